@@ -1,0 +1,37 @@
+cmake_minimum_required(VERSION 3.25)
+project(tells VERSION 0.1.0 LANGUAGES CXX)
+
+# One build; no global flags. Every target opts into warnings through tells_warnings,
+# and the numeric code opts into tells_fp (see below).
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(TELLS_BUILD_TESTS "Build the test suites" ON)
+option(TELLS_BUILD_BENCH "Build the benchmarks" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(absl REQUIRED CONFIG)
+find_package(nlohmann_json 3.11 REQUIRED CONFIG)
+find_package(CLI11 REQUIRED CONFIG)
+
+add_library(tells_warnings INTERFACE)
+target_compile_options(tells_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
+
+# Floating-point contract of the training code: results must be bit-identical for the
+# same binary on any x86-64 machine. No FMA contraction (it would make the result depend
+# on whether the compiler fused), no fast-math; -fno-math-errno only lets sqrt vectorise.
+add_library(tells_fp INTERFACE)
+target_compile_options(tells_fp INTERFACE -ffp-contract=off -fno-math-errno)
+
+add_subdirectory(worker)
+
+if(TELLS_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED CONFIG)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,31 @@
+#!/bin/sh
+# Installs every Debian (bookworm) package that tells needs to build, test and run.
+# Idempotent: packages already present are skipped, apt is only consulted when
+# something is missing.  Run as root (or through sudo).
+set -eu
+export DEBIAN_FRONTEND=noninteractive
+
+PKGS="build-essential cmake pkg-config git
+libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
+libeigen3-dev libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev
+nlohmann-json3-dev libyaml-cpp-dev libcli11-dev
+libgtest-dev libgmock-dev libbenchmark-dev
+gnuplot-nox clang-format clang-tidy"
+
+missing=""
+for p in $PKGS; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing="$missing $p"
+  fi
+done
+
+if [ -n "$missing" ]; then
+  SUDO=""
+  [ "$(id -u)" = 0 ] || SUDO=sudo
+  echo "install-deps: installing:$missing"
+  $SUDO apt-get update -qq
+  # shellcheck disable=SC2086
+  $SUDO apt-get install -y -qq --no-install-recommends $missing >/dev/null
+else
+  echo "install-deps: all packages present"
+fi

@@ -1,0 +1,4 @@
+add_subdirectory(unit)
+if(TELLS_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,71 @@
+// Tabular, goal-conditioned Alice trained with REINFORCE, a value baseline and optional
+// information regularisation (SPEC.md; the paper's Algorithms 1 and 2).
+//
+// Parameters are float32, as in the authors' TensorFlow code: logits[g][s][a] and
+// values[g][s]. All per-transition arithmetic is done in double and then applied by a
+// dense Adam step (adam.h), one step per transition, in episode order.
+//
+// Determinism: the result depends only on (game, config); one Rng stream per purpose is
+// derived from config.seed. No global state: any number of trainings may run in parallel.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "worker/train/control.h"
+#include "worker/train/curves.h"
+#include "worker/train/game.h"
+
+namespace tells {
+
+enum class Regularizer { kNone, kAction, kState };
+const char* RegularizerName(Regularizer r);
+
+struct AliceConfig {
+  Regularizer regularizer = Regularizer::kAction;
+  double beta = 0.0;              // information weight, per bit
+  uint64_t seed = 0;
+  int64_t steps = 100000;         // step budget N
+  int max_episode_steps = 100;    // episode cap (no bootstrap)
+  double lr = 2.5e-2;
+  double adam_beta1 = 0.9;
+  double adam_beta2 = 0.999;
+  double adam_eps = 1e-8;
+  double gamma = 0.8;
+  double value_weight = 0.5;      // loss term value_weight * (V - R)^2
+  double entropy_start = 0.5;     // eta annealed log-linearly start -> end over the budget
+  double entropy_end = 0.005;
+  double init_std = 0.1;          // logits and values ~ N(0, init_std^2)
+  bool info_in_return = true;     // add the information bonus to the reward (Algorithm 1/2)
+  double iw_clip = 10.0;          // bound on the counterfactual importance-weight product
+};
+
+struct AliceResult {
+  int num_goals = 0;
+  int num_states = 0;
+  std::vector<float> logits;      // [g][s][a]
+  std::vector<float> values;      // [g][s]
+  std::vector<double> policy;     // softmax(logits), [g][s][a]
+  int64_t steps_taken = 0;
+  int64_t episodes = 0;
+  // Last 10% of training (episodes that start at k >= 0.9 N).
+  double mean_reward = 0.0;
+  double mean_length = 0.0;
+  double i_action_bits_est = 0.0;
+  double i_state_bits_est = 0.0;
+  double master_key_rate = 0.0;   // games with a master key only
+  double own_key_rate = 0.0;      // games with keys only
+  double clip_rate = 0.0;         // state regulariser: share of transitions whose weight was clipped
+  Curves curves;                  // thinned to kMaxCurvePoints
+};
+
+// REQUIRES: config validated (job.h does this for every job).
+absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& config,
+                                       const RunControl* control = nullptr);
+
+// eta(k) = start * (end/start)^(k/(N-1)), clamped to end for k >= N-1.
+double AnnealedEntropy(double start, double end, int64_t k, int64_t budget);
+
+}  // namespace tells

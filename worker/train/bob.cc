@@ -1,0 +1,233 @@
+#include "worker/train/bob.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "worker/train/adam.h"
+#include "worker/train/alice.h"
+#include "worker/train/bob_net.h"
+#include "worker/train/rng.h"
+
+namespace tells {
+namespace {
+
+constexpr int A = kNumActions;
+
+// One joint episode's trajectory (Bob's side) and outcome. Buffers are sized once.
+struct JointEpisode {
+  explicit JointEpisode(int cap) : inputs(cap), bob_states(cap), bob_actions(cap), bob_rewards(cap) {}
+  std::vector<int> inputs;        // Alice's (state, action) index seen by Bob at each step
+  std::vector<int> bob_states;
+  std::vector<int> bob_actions;
+  std::vector<double> bob_rewards;
+  int bob_length = 0;
+  int alice_length = 0;
+  double bob_reward = 0.0;
+  double alice_reward = 0.0;
+  bool bob_success = false;
+  bool alice_success = false;
+  bool alice_master = false;
+};
+
+class JointPlayer {
+ public:
+  JointPlayer(const Game& game, std::span<const double> pi, const BobNet<float>& net, int cap)
+      : game_(game), pi_(pi), net_(net), cap_(cap), work_(2 * net.hidden()) {}
+
+  void Play(const float* params, Rng& rng, JointEpisode* ep) {
+    const int S = game_.num_states();
+    const int g = static_cast<int>(rng.Below(game_.num_goals()));
+    const auto a_spawns = game_.spawn_states(Role::kAlice);
+    const auto b_spawns = game_.spawn_states(Role::kBob);
+    int sa = a_spawns[rng.Below(static_cast<uint32_t>(a_spawns.size()))];
+    int sb = b_spawns[rng.Below(static_cast<uint32_t>(b_spawns.size()))];
+    ep->bob_length = ep->alice_length = 0;
+    ep->bob_reward = ep->alice_reward = 0.0;
+    ep->bob_success = ep->alice_success = ep->alice_master = false;
+    bool alice_done = false;
+    bool bob_done = false;
+    float h = 0.0f;
+    float logp[A];
+    float p[A];
+    double pd[A];
+    auto alice_step = [&]() {
+      const int a = rng.Categorical(pi_.subspan(static_cast<size_t>(g * S + sa) * A, A));
+      const int x = sa * A + a;
+      const Transition& tr = game_.Step(Role::kAlice, sa, a);
+      ep->alice_reward += game_.Reward(tr, g);
+      if (tr.picked && game_.holding(tr.next) == game_.master_holding()) ep->alice_master = true;
+      sa = tr.next;
+      ++ep->alice_length;
+      if (tr.goal >= 0 || ep->alice_length >= cap_) {
+        alice_done = true;
+        ep->alice_success = tr.goal == g;
+      }
+      return x;
+    };
+    while (!bob_done) {
+      const int x = alice_done ? sa * A + kStay : alice_step();
+      const int t = ep->bob_length;
+      h = net_.GruStep(params, h, x, nullptr);
+      net_.Head(params, h, sb, work_.data(), logp, p);
+      for (int a = 0; a < A; ++a) pd[a] = p[a];
+      const int a = rng.Categorical(pd);
+      const Transition& tr = game_.Step(Role::kBob, sb, a);
+      ep->inputs[t] = x;
+      ep->bob_states[t] = sb;
+      ep->bob_actions[t] = a;
+      ep->bob_rewards[t] = game_.Reward(tr, g);
+      ep->bob_reward += ep->bob_rewards[t];
+      sb = tr.next;
+      ++ep->bob_length;
+      if (tr.goal >= 0 || ep->bob_length >= cap_) {
+        bob_done = true;
+        ep->bob_success = tr.goal == g;
+      }
+    }
+    while (!alice_done) alice_step();  // her outcome decides who won
+  }
+
+ private:
+  const Game& game_;
+  std::span<const double> pi_;
+  const BobNet<float>& net_;
+  int cap_;
+  std::vector<float> work_;
+};
+
+bool BobBeatsOrTies(const JointEpisode& e) {
+  return e.bob_success && (!e.alice_success || e.bob_length <= e.alice_length);
+}
+bool AliceBeatsBob(const JointEpisode& e) {
+  return e.alice_success && (!e.bob_success || e.alice_length < e.bob_length);
+}
+
+double StepsPerReward(double steps, double reward) {
+  return reward > steps / kMaxStepsPerReward ? steps / reward : kMaxStepsPerReward;
+}
+
+class StatsAccumulator {
+ public:
+  void Add(const JointEpisode& e) {
+    ++n_;
+    bob_len_ += e.bob_length;
+    bob_rew_ += e.bob_reward;
+    alice_len_ += e.alice_length;
+    alice_rew_ += e.alice_reward;
+    beats_or_ties_ += BobBeatsOrTies(e) ? 1 : 0;
+    alice_beats_ += AliceBeatsBob(e) ? 1 : 0;
+    master_ += e.alice_master ? 1 : 0;
+  }
+  JointStats Get() const {
+    JointStats s;
+    const double n = static_cast<double>(std::max<int64_t>(n_, 1));
+    s.normalized_length = std::min(kMaxStepsPerReward, StepsPerReward(bob_len_, bob_rew_) /
+                                                           StepsPerReward(alice_len_, alice_rew_));
+    s.bob_beats_or_ties = beats_or_ties_ / n;
+    s.alice_beats_bob = alice_beats_ / n;
+    s.bob_reward = bob_rew_ / n;
+    s.bob_length = bob_len_ / n;
+    s.alice_reward = alice_rew_ / n;
+    s.alice_length = alice_len_ / n;
+    s.master_key_rate = master_ / n;
+    return s;
+  }
+
+ private:
+  int64_t n_ = 0;
+  double bob_len_ = 0, bob_rew_ = 0, alice_len_ = 0, alice_rew_ = 0;
+  double beats_or_ties_ = 0, alice_beats_ = 0, master_ = 0;
+};
+
+}  // namespace
+
+absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> alice_pi,
+                                   const BobConfig& c, const RunControl* control) {
+  const int cap = c.max_episode_steps;
+  const BobNet<float> net(game.num_states() * A, game.num_states(), c.hidden);
+  const int n = net.num_params();
+  std::vector<float> params(n);
+  std::vector<float> grad(n, 0.0f);
+  {
+    Rng init_rng(c.seed, 1);
+    net.Init(init_rng, params.data());
+  }
+  Rng rng(c.seed, 2);
+  Adam adam(n, AdamConfig{c.lr, c.adam_beta1, c.adam_beta2, c.adam_eps});
+  JointPlayer player(game, alice_pi, net, cap);
+  JointEpisode ep(cap);
+  std::vector<GruCache> prefix(cap);
+  std::vector<float> work(2 * c.hidden);
+  std::vector<double> ret(cap);
+  float logp[A];
+  float p[A];
+
+  std::vector<double> c_step, c_bob_len, c_bob_rew, c_alice_len, c_alice_rew, c_bot, c_abb;
+  int64_t k = 0;
+  double next_report = 0.01;
+  while (true) {
+    const double eta = AnnealedEntropy(c.entropy_start, c.entropy_end, k, c.steps);
+    player.Play(params.data(), rng, &ep);
+    const int T = ep.bob_length;
+    double acc = 0.0;
+    for (int t = T - 1; t >= 0; --t) {
+      acc = ep.bob_rewards[t] + c.gamma * acc;
+      ret[t] = acc;
+    }
+    for (int t = 0; t < T; ++t) {
+      float h = 0.0f;
+      for (int i = 0; i <= t; ++i) h = net.GruStep(params.data(), h, ep.inputs[i], &prefix[i]);
+      const int sb = ep.bob_states[t];
+      const float v = net.Head(params.data(), h, sb, work.data(), logp, p);
+      net.Backward(params.data(), std::span<const GruCache>(prefix.data(), t + 1), h, sb, work.data(),
+                   logp, p, ep.bob_actions[t], ret[t] - v, ret[t], v, eta, c.value_weight,
+                   grad.data());
+      adam.StepAndClear(params.data(), grad.data());
+    }
+    k += T;
+    c_step.push_back(static_cast<double>(k));
+    c_bob_len.push_back(T);
+    c_bob_rew.push_back(ep.bob_reward);
+    c_alice_len.push_back(ep.alice_length);
+    c_alice_rew.push_back(ep.alice_reward);
+    c_bot.push_back(BobBeatsOrTies(ep) ? 1.0 : 0.0);
+    c_abb.push_back(AliceBeatsBob(ep) ? 1.0 : 0.0);
+
+    const double fraction = std::min(1.0, static_cast<double>(k) / static_cast<double>(c.steps));
+    if (control != nullptr && control->progress && (fraction >= next_report || k >= c.steps)) {
+      next_report = fraction + 0.01;
+      if (!control->progress(fraction)) return absl::CancelledError("bob training cancelled");
+    }
+    if (k >= c.steps) break;
+  }
+
+  BobResult out;
+  out.steps_taken = k;
+  out.episodes = static_cast<int64_t>(c_step.size());
+  {
+    Rng eval_rng(c.seed, 3);
+    StatsAccumulator stats;
+    for (int i = 0; i < c.eval_episodes; ++i) {
+      player.Play(params.data(), eval_rng, &ep);
+      stats.Add(ep);
+    }
+    out.eval = stats.Get();
+  }
+
+  // Curves: running means with the paper's windows, sampled at bin ends.
+  const auto bob_spr = RunningRatio(c_bob_len, c_bob_rew, c.length_window, kMaxStepsPerReward);
+  const auto alice_spr = RunningRatio(c_alice_len, c_alice_rew, c.length_window, kMaxStepsPerReward);
+  std::vector<double> norm(bob_spr.size());
+  for (size_t i = 0; i < norm.size(); ++i) norm[i] = std::min(kMaxStepsPerReward, bob_spr[i] / alice_spr[i]);
+  out.curves.emplace_back("step", BinLast(c_step));
+  out.curves.emplace_back("normalized_length", BinLast(norm));
+  out.curves.emplace_back("bob_length", BinLast(RunningMean(c_bob_len, c.length_window)));
+  out.curves.emplace_back("alice_length", BinLast(RunningMean(c_alice_len, c.length_window)));
+  out.curves.emplace_back("bob_reward", BinLast(RunningMean(c_bob_rew, c.length_window)));
+  out.curves.emplace_back("bob_beats_or_ties", BinLast(RunningMean(c_bot, c.win_window)));
+  out.curves.emplace_back("alice_beats_bob", BinLast(RunningMean(c_abb, c.win_window)));
+  out.params = std::move(params);
+  return out;
+}
+
+}  // namespace tells

@@ -1,0 +1,71 @@
+// Bob: goal-blind, trained with REINFORCE and a value baseline against a frozen Alice
+// (SPEC.md), then evaluated on fresh joint episodes.
+//
+// A joint step: Alice acts first (while not done), then Bob, whose GRU reads Alice's state
+// and action of this step (her terminal state and STAY once she is done). Bob's policy at
+// step t depends only on Alice's prefix up to t. After each of Bob's episodes, one dense
+// Adam step per transition, in order, each recomputing the GRU prefix with the parameters
+// as already updated and back-propagating through it.
+//
+// Determinism: the result depends only on (game, alice policy, config); Rng streams are
+// derived from config.seed (1: init, 2: training episodes, 3: evaluation).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "worker/train/control.h"
+#include "worker/train/curves.h"
+#include "worker/train/game.h"
+
+namespace tells {
+
+struct BobConfig {
+  uint64_t seed = 0;
+  int64_t steps = 200000;
+  int max_episode_steps = 100;
+  double lr = 5e-5;
+  double adam_beta1 = 0.9;
+  double adam_beta2 = 0.999;
+  double adam_eps = 1e-8;
+  double gamma = 0.8;
+  double value_weight = 0.5;
+  double entropy_start = 0.5;    // the paper's table; the authors' code used 0.05
+  double entropy_end = 0.01;
+  int hidden = 128;
+  int eval_episodes = 10000;
+  int length_window = 500;       // running-mean windows of the curves (the paper's)
+  int win_window = 1000;
+};
+
+// Joint-episode statistics over a set of episodes.
+struct JointStats {
+  double normalized_length = 0.0;  // (Bob steps per unit reward) / (Alice's), capped
+  double bob_beats_or_ties = 0.0;
+  double alice_beats_bob = 0.0;
+  double bob_reward = 0.0;
+  double bob_length = 0.0;
+  double alice_reward = 0.0;
+  double alice_length = 0.0;
+  double master_key_rate = 0.0;    // Alice picked the master key
+};
+
+// Steps per unit reward above this are reported as this (a Bob that never scores).
+inline constexpr double kMaxStepsPerReward = 1000.0;
+
+struct BobResult {
+  int64_t steps_taken = 0;
+  int64_t episodes = 0;
+  JointStats eval;                 // fresh episodes, frozen Alice and frozen Bob
+  std::vector<float> params;
+  Curves curves;                   // running means (paper's windows), thinned
+};
+
+// alice_pi is [g][s][a] over game.num_goals() x game.num_states() x kNumActions.
+// REQUIRES: config validated and alice_pi of that shape (job.h checks both).
+absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> alice_pi,
+                                   const BobConfig& config, const RunControl* control = nullptr);
+
+}  // namespace tells

@@ -1,0 +1,12 @@
+// SHA-256 (FIPS 180-4), for job keys and content-addressed policies.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+namespace tells {
+
+// Lower-case hex digest (64 characters) of `data`.
+std::string Sha256Hex(std::string_view data);
+
+}  // namespace tells
