@@ -12,7 +12,8 @@ add_library(tells_train
   train/bob.cc
   train/curves.cc
   train/sha256.cc
-  train/strings.cc)
+  train/strings.cc
+  train/info_estimate.cc)
 target_include_directories(tells_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_train
   PUBLIC Eigen3::Eigen absl::status absl::statusor

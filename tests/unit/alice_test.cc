@@ -1,2 +1,125 @@
+// Alice trained with the paper's settings (SPEC.md) on nav5x5 over fixed seeds.
+#include "worker/train/alice.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Todo) { GTEST_SKIP(); }
+
+#include <map>
+
+#include "worker/train/exact.h"
+
+namespace tells {
+namespace {
+
+struct Summary {
+  double info = 0.0;        // mean exact information of the regulariser's kind
+  double min_reward = 1e9;  // worst exact expected reward
+  double max_clip = 0.0;
+};
+
+Summary TrainSeeds(Regularizer reg, double beta, int seeds) {
+  const GamePtr g = *Game::Builtin("nav5x5");
+  Summary out;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    AliceConfig c;  // SPEC.md defaults: 100k steps, lr 2.5e-2, gamma 0.8, eta 0.5 -> 0.005
+    c.regularizer = reg;
+    c.beta = beta;
+    c.seed = static_cast<uint64_t>(seed);
+    const AliceResult r = *TrainAlice(*g, c);
+    const ExactEval e = EvaluateExact(*g, r.policy, c.max_episode_steps);
+    out.info += (reg == Regularizer::kState ? e.i_state_bits : e.i_action_bits) / seeds;
+    out.min_reward = std::min(out.min_reward, e.reward);
+    out.max_clip = std::max(out.max_clip, r.clip_rate);
+  }
+  return out;
+}
+
+class PaperNav : public ::testing::TestWithParam<Regularizer> {};
+
+TEST_P(PaperNav, InformationOrdersWithBetaAndRewardStaysHigh) {
+  const Regularizer reg = GetParam();
+  const Summary share = TrainSeeds(reg, 0.025, 5);
+  const Summary none = TrainSeeds(reg, 0.0, 5);
+  const Summary hide = TrainSeeds(reg, -0.025, 5);
+  // Ordering of the mean over 5 seeds, with a margin of 0.05 bit between neighbours
+  // (seen here: action 1.00 / 0.66 / 0.46, state 0.45 / 0.33 / 0.22).
+  EXPECT_GT(share.info, none.info + 0.05);
+  EXPECT_GT(none.info, hide.info + 0.05);
+  for (const Summary* s : {&share, &none, &hide}) EXPECT_GE(s->min_reward, 0.9);
+  if (reg == Regularizer::kState) {
+    // The importance-weight clip (iw_clip = 10) is rarely hit with the paper's settings.
+    for (const Summary* s : {&share, &hide}) EXPECT_LT(s->max_clip, 0.02);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Regularizers, PaperNav, ::testing::Values(Regularizer::kAction, Regularizer::kState),
+                         [](const auto& param_info) { return std::string(RegularizerName(param_info.param)); });
+
+TEST(Alice, BetaZeroIsTheSameForBothRegularizers) {
+  const GamePtr g = *Game::Builtin("nav5x5");
+  AliceConfig a;
+  a.regularizer = Regularizer::kAction;
+  a.beta = 0.0;
+  a.seed = 3;
+  a.steps = 20000;
+  AliceConfig s = a;
+  s.regularizer = Regularizer::kState;
+  AliceConfig n = a;
+  n.regularizer = Regularizer::kNone;
+  const auto ra = *TrainAlice(*g, a);
+  EXPECT_EQ(ra.logits, TrainAlice(*g, s)->logits);
+  EXPECT_EQ(ra.logits, TrainAlice(*g, n)->logits);
+}
+
+TEST(Alice, EntropyAnnealsLogLinearly) {
+  EXPECT_DOUBLE_EQ(AnnealedEntropy(0.5, 0.005, 0, 100001), 0.5);
+  EXPECT_NEAR(AnnealedEntropy(0.5, 0.005, 50000, 100001), 0.05, 1e-12);
+  EXPECT_DOUBLE_EQ(AnnealedEntropy(0.5, 0.005, 100000, 100001), 0.005);
+  EXPECT_DOUBLE_EQ(AnnealedEntropy(0.5, 0.005, 200000, 100001), 0.005);
+}
+
+TEST(Alice, StopsAfterTheFirstEpisodeThatReachesTheBudget) {
+  const GamePtr g = *Game::Builtin("keydoor");
+  AliceConfig c;
+  c.steps = 3000;
+  c.seed = 2;
+  const AliceResult r = *TrainAlice(*g, c);
+  EXPECT_GE(r.steps_taken, c.steps);
+  EXPECT_LT(r.steps_taken, c.steps + c.max_episode_steps);
+  // Curves are thinned and aligned.
+  for (const auto& [name, values] : r.curves) {
+    EXPECT_EQ(values.size(), r.curves[0].second.size()) << name;
+    EXPECT_LE(values.size(), static_cast<size_t>(kMaxCurvePoints));
+  }
+}
+
+TEST(Alice, ProgressIsReportedAndCancellationStops) {
+  const GamePtr g = *Game::Builtin("nav5x5");
+  AliceConfig c;
+  c.steps = 20000;
+  int calls = 0;
+  double last = 0.0;
+  RunControl control{[&](double f) {
+    ++calls;
+    EXPECT_GE(f, last);
+    last = f;
+    return f < 0.5;
+  }};
+  auto r = TrainAlice(*g, c, &control);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled);
+  EXPECT_GE(last, 0.5);
+  EXPECT_LT(last, 0.6);
+  EXPECT_GE(calls, 40);
+}
+
+TEST(Alice, InfoOutsideTheReturnChangesTraining) {
+  const GamePtr g = *Game::Builtin("nav5x5");
+  AliceConfig c;
+  c.beta = 0.25;
+  c.steps = 20000;
+  AliceConfig local = c;
+  local.info_in_return = false;
+  EXPECT_NE(TrainAlice(*g, c)->logits, TrainAlice(*g, local)->logits);
+}
+
+}  // namespace
+}  // namespace tells

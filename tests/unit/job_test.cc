@@ -1,2 +1,157 @@
+// Jobs as JSON: validation before training, byte-identical results, the worker binary.
+#include "worker/job/job.h"
+
 #include <gtest/gtest.h>
-TEST(Placeholder, Todo) { GTEST_SKIP(); }
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+namespace tells {
+namespace {
+
+using json = nlohmann::json;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string Error(const json& j) {
+  auto spec = ParseJob(j, "job.json", ".");
+  EXPECT_FALSE(spec.ok()) << j.dump();
+  if (spec.ok()) return "";
+  EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
+  return std::string(spec.status().message());
+}
+
+json SmallAlice() { return {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"}, {"beta", 0.025}, {"seed", 1}, {"steps", 5000}}; }
+
+TEST(Job, InvalidValuesAreRejectedWithTheField) {
+  auto with = [](const char* key, json v) {
+    json j = SmallAlice();
+    j[key] = std::move(v);
+    return j;
+  };
+  EXPECT_EQ(Error(with("steps", -5)), "job.json: steps: must be in [1, 1000000000], got -5");
+  EXPECT_EQ(Error(with("beta", std::nan(""))), "job.json: beta: must be a finite number");
+  EXPECT_EQ(Error(with("beta", "0.1")), "job.json: beta: expected a number, got string");
+  EXPECT_EQ(Error(with("regularizer", "entropy")),
+            "job.json: regularizer: expected none, action or state, got \"entropy\"");
+  EXPECT_EQ(Error(with("steps", 1.5)), "job.json: steps: expected an integer, got 1.5");
+  EXPECT_EQ(Error(with("gamma", 1.2)), "job.json: gamma: must be in [0, 1], got 1.2");
+  EXPECT_EQ(Error(with("lr", 0)), "job.json: lr: must be in (0, 10], got 0");
+  EXPECT_EQ(Error(with("info_in_return", 1)), "job.json: info_in_return: expected true or false, got integer");
+  EXPECT_NE(Error(with("betta", 0.1)).find("job.json: betta: unknown field for a alice job"), std::string::npos);
+  EXPECT_NE(Error(with("game", "chess")).find("unknown game 'chess'"), std::string::npos);
+  EXPECT_NE(Error(with("game", "no/such/map.txt")).find("cannot open file"), std::string::npos);
+  EXPECT_NE(Error(with("map", "map:\nG0 Q G1\n")).find("job.json: map:2: column 2: unknown cell 'Q'"),
+            std::string::npos);
+  EXPECT_EQ(Error(json{{"game", "nav5x5"}}), "job.json: role: expected \"alice\" or \"bob\", got \"\"");
+  EXPECT_EQ(Error(json::array()), "job.json: a job must be a JSON object");
+}
+
+TEST(Job, BobPolicyShapeIsChecked) {
+  json bob = {{"role", "bob"}, {"game", "nav5x5"}, {"seed", 1}};
+  EXPECT_NE(Error(bob).find("needs exactly one of alice_policy and alice_policy_file"), std::string::npos);
+  json pi = json::array();
+  for (int g = 0; g < 2; ++g) {
+    json rows = json::array();
+    for (int s = 0; s < 24; ++s) rows.push_back({0.2, 0.2, 0.2, 0.2, 0.2});  // one state short
+    pi.push_back(rows);
+  }
+  bob["alice_policy"] = {{"pi", pi}};
+  EXPECT_EQ(Error(bob), "job.json: alice_policy: pi[0] must have 25 states, has 24");
+  bob["alice_policy"]["pi"][0].push_back({0.5, 0.5, 0.5, 0.0, 0.0});
+  bob["alice_policy"]["pi"][1].push_back({0.2, 0.2, 0.2, 0.2, 0.2});
+  EXPECT_EQ(Error(bob), "job.json: alice_policy: pi[0][24] sums to 1.5, not 1");
+  bob["game"] = "keydoor";
+  EXPECT_EQ(Error(bob), "job.json: alice_policy: pi[0] must have 80 states, has 25");
+  bob["game"] = "nav5x5";
+  bob["alice_policy"]["pi"][0][24] = {0.2, 0.2, 0.2, 0.2, 0.2};
+  EXPECT_TRUE(ParseJob(bob, "job.json", ".").ok());
+}
+
+TEST(Job, DefaultsAreFilledAndKeyDependsOnConfig) {
+  const JobSpec a = *ParseJob(SmallAlice(), "a", ".");
+  EXPECT_EQ(a.normalized["gamma"], 0.8);
+  EXPECT_EQ(a.normalized["entropy_end"], 0.005);
+  EXPECT_EQ(a.normalized["max_episode_steps"], 100);
+  EXPECT_EQ(a.key.size(), 64u);
+  json other = SmallAlice();
+  other["seed"] = 2;
+  EXPECT_NE(ParseJob(other, "b", ".")->key, a.key);
+  json same = SmallAlice();
+  same["gamma"] = 0.8;  // an explicit default is the same job
+  EXPECT_EQ(ParseJob(same, "c", ".")->key, a.key);
+}
+
+TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
+  const JobSpec alice = *ParseJob(SmallAlice(), "a", ".");
+  const std::string first = *RunJob(alice);
+  EXPECT_EQ(*RunJob(alice), first);
+  const json result = json::parse(first);
+  EXPECT_EQ(result["key"], alice.key);
+  EXPECT_TRUE(result.contains("policy"));
+  EXPECT_TRUE(result["metrics"].contains("i_action_bits"));
+
+  json bob = {{"role", "bob"}, {"game", "nav5x5"}, {"seed", 4}, {"steps", 5000}, {"eval_episodes", 500},
+              {"alice_policy", result["policy"]}};
+  const JobSpec bob_spec = *ParseJob(bob, "b", ".");
+  const std::string bob_first = *RunJob(bob_spec);
+  std::string t1, t2, t3;
+  std::thread a([&] { t1 = *RunJob(alice); });
+  std::thread b([&] { t2 = *RunJob(bob_spec); });
+  std::thread c([&] { t3 = *RunJob(bob_spec); });
+  a.join();
+  b.join();
+  c.join();
+  EXPECT_EQ(t1, first);
+  EXPECT_EQ(t2, bob_first);
+  EXPECT_EQ(t3, bob_first);
+  EXPECT_EQ(json::parse(bob_first)["job"]["alice_policy_digest"], result["policy"]["digest"]);
+}
+
+TEST(Job, CustomMapFileIsEmbedded) {
+  json j = SmallAlice();
+  j["game"] = "test_map.txt";
+  const JobSpec spec = *ParseJob(j, "job.json", TELLS_TEST_DATA);
+  EXPECT_EQ(spec.normalized["game"], "testmap");
+  ASSERT_TRUE(spec.normalized.contains("map"));
+  EXPECT_EQ(spec.normalized["max_episode_steps"], 50);
+  // The same map given inline is the same job.
+  json inline_job = SmallAlice();
+  inline_job["game"] = "testmap";
+  inline_job["map"] = spec.normalized["map"];
+  EXPECT_EQ(ParseJob(inline_job, "inline", ".")->key, spec.key);
+  EXPECT_TRUE(RunJob(spec).ok());
+}
+
+// The worker binary, run twice on the same job file, writes the same bytes as RunJob.
+TEST(WorkerOnce, BinaryWritesTheSameBytes) {
+  const std::string dir = ::testing::TempDir();
+  const std::string job = dir + "/once_job.json";
+  std::ofstream(job) << SmallAlice().dump();
+  const std::string out1 = dir + "/once_r1.json", out2 = dir + "/once_r2.json";
+  ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out1).c_str()), 0);
+  ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out2).c_str()), 0);
+  EXPECT_EQ(ReadAll(out1), ReadAll(out2));
+  EXPECT_EQ(ReadAll(out1), *RunJob(*ParseJob(SmallAlice(), "a", ".")));
+
+  // Bad input: exit code 2 and a message naming the field; nothing written.
+  const std::string bad = dir + "/once_bad.json";
+  std::ofstream(bad) << R"({"role": "alice", "game": "nav5x5", "steps": -1})";
+  const std::string out3 = dir + "/once_r3.json";
+  const int rc = std::system((std::string(TELLS_WORKER_BIN) + " once " + bad + " --out " + out3 + " 2>" + dir +
+                              "/once_err.txt").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  EXPECT_NE(ReadAll(dir + "/once_err.txt").find("steps: must be in"), std::string::npos);
+  EXPECT_FALSE(std::ifstream(out3).good());
+}
+
+}  // namespace
+}  // namespace tells

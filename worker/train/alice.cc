@@ -6,6 +6,7 @@
 
 #include "worker/train/adam.h"
 #include "worker/train/alice_loss.h"
+#include "worker/train/info_estimate.h"
 #include "worker/train/rng.h"
 
 namespace tells {
@@ -26,36 +27,6 @@ double AnnealedEntropy(double start, double end, int64_t k, int64_t budget) {
 }
 
 namespace {
-
-// Empirical state counts of Algorithm 2: N_g(s) start at 1.
-class StateCounts {
- public:
-  StateCounts(int goals, int states, const std::vector<double>& rho)
-      : goals_(goals), states_(states), rho_(rho), n_(static_cast<size_t>(goals) * states, 1.0),
-        n_goal_(goals, states), n_state_(states, goals), n_total_(static_cast<double>(goals) * states) {}
-
-  void Add(int g, int s) {
-    n_[g * states_ + s] += 1.0;
-    n_goal_[g] += 1.0;
-    n_state_[s] += 1.0;
-    n_total_ += 1.0;
-  }
-  // p_emp(s | g) / p_emp(s).
-  double Ratio(int g, int s) const {
-    return (n_[g * states_ + s] / n_goal_[g]) / (n_state_[s] / n_total_);
-  }
-  // p_emp(g | s) = rho(g) p_emp(s | g) / p_emp(s).
-  double Posterior(int g, int s) const { return rho_[g] * Ratio(g, s); }
-
- private:
-  int goals_;
-  int states_;
-  const std::vector<double>& rho_;
-  std::vector<double> n_;
-  std::vector<double> n_goal_;
-  std::vector<double> n_state_;
-  double n_total_;
-};
 
 struct EpisodeRecord {
   int goal;
@@ -91,7 +62,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
   Rng rng(c.seed, 2);
   Adam adam(n_params, AdamConfig{c.lr, c.adam_beta1, c.adam_beta2, c.adam_eps});
   const std::vector<double> rho(G, 1.0 / G);
-  StateCounts counts(G, S, rho);
+  StateCounts counts(G, S);
   const auto spawns = game.spawn_states(Role::kAlice);
 
   // Episode buffers, sized once.
@@ -171,7 +142,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
       if (c.info_in_return && is_action) r += c.beta * kl[t];
       if (c.info_in_return && is_state) {
         const int st = states[t];
-        r += c.beta * inv_ln2 * (1.0 - counts.Posterior(g, st) + std::log(counts.Ratio(g, st)));
+        r += c.beta * inv_ln2 * (1.0 - counts.Posterior(rho[g], g, st) + std::log(counts.Ratio(g, st)));
       }
       acc = r + c.gamma * acc;
       ret[t] = acc;
@@ -264,7 +235,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
   const int64_t tail_start = c.steps - c.steps / 10;
   size_t first = episodes.size() - 1;
   while (first > 0 && episodes[first - 1].start_k >= tail_start) --first;
-  std::vector<double> kl_g(G, 0.0), steps_g(G, 0.0), ratio_g(G, 0.0), visits_g(G, 0.0);
+  InfoEstimate estimate(G);
   double reward_sum = 0.0;
   double length_sum = 0.0;
   double master_sum = 0.0;
@@ -275,21 +246,15 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
     length_sum += e.length;
     master_sum += e.master ? 1.0 : 0.0;
     own_sum += e.own_key ? 1.0 : 0.0;
-    kl_g[e.goal] += e.kl_sum;
-    steps_g[e.goal] += e.length;
-    ratio_g[e.goal] += e.ratio_sum;
-    visits_g[e.goal] += e.length + 1;
+    estimate.Add(e.goal, e.kl_sum, e.length, e.ratio_sum, e.length + 1);
   }
   const double n_tail = static_cast<double>(episodes.size() - first);
   out.mean_reward = reward_sum / n_tail;
   out.mean_length = length_sum / n_tail;
   out.master_key_rate = master_sum / n_tail;
   out.own_key_rate = own_sum / n_tail;
-  // Per-goal means weighted by the prior: the same normalisation as the exact values.
-  for (int h = 0; h < G; ++h) {
-    if (steps_g[h] > 0) out.i_action_bits_est += rho[h] * kl_g[h] / steps_g[h];
-    if (visits_g[h] > 0) out.i_state_bits_est += rho[h] * ratio_g[h] / visits_g[h];
-  }
+  out.i_action_bits_est = estimate.ActionBits(rho);
+  out.i_state_bits_est = estimate.StateBits(rho);
 
   // Curves, thinned by bin means over episodes.
   std::vector<double> step(episodes.size()), reward(episodes.size()), length(episodes.size()),
