@@ -1,1 +1,70 @@
-int main(){}
+// Training speed, one job on one core (README "Speed"). Run:
+//   build/tests/bench/train_bench --benchmark_min_time=2
+#include <benchmark/benchmark.h>
+
+#include "worker/train/alice.h"
+#include "worker/train/bob.h"
+#include "worker/train/exact.h"
+
+namespace tells {
+namespace {
+
+void RunAlice(benchmark::State& state, const char* game_name, Regularizer reg, int64_t steps) {
+  const GamePtr g = *Game::Builtin(game_name);
+  AliceConfig c;
+  c.regularizer = reg;
+  c.beta = reg == Regularizer::kNone ? 0.0 : -0.025;
+  c.steps = steps;
+  uint64_t seed = 1;
+  for (auto _ : state) {
+    c.seed = seed++;
+    auto r = TrainAlice(*g, c);
+    benchmark::DoNotOptimize(r);
+  }
+  state.counters["steps/s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_AliceNavAction100k(benchmark::State& s) { RunAlice(s, "nav5x5", Regularizer::kAction, 100000); }
+void BM_AliceNavState100k(benchmark::State& s) { RunAlice(s, "nav5x5", Regularizer::kState, 100000); }
+void BM_AliceKeydoorAction250k(benchmark::State& s) { RunAlice(s, "keydoor", Regularizer::kAction, 250000); }
+BENCHMARK(BM_AliceNavAction100k)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_AliceNavState100k)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_AliceKeydoorAction250k)->Unit(benchmark::kMillisecond);
+
+void RunBob(benchmark::State& state, const char* game_name, int eval_episodes) {
+  const GamePtr g = *Game::Builtin(game_name);
+  AliceConfig ac;
+  ac.beta = 0.025;
+  ac.seed = 1;
+  ac.steps = std::string(game_name) == "keydoor" ? 250000 : 100000;
+  const std::vector<double> alice = TrainAlice(*g, ac)->policy;
+  BobConfig c;
+  c.eval_episodes = eval_episodes;
+  uint64_t seed = 1;
+  for (auto _ : state) {
+    c.seed = seed++;
+    auto r = TrainBob(*g, alice, c);
+    benchmark::DoNotOptimize(r);
+  }
+  state.counters["steps/s"] = benchmark::Counter(200000.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// Training alone (one evaluation episode), then a whole job with the default 10k evaluation.
+void BM_BobNav200k(benchmark::State& s) { RunBob(s, "nav5x5", 1); }
+void BM_BobNav200kWithEval10k(benchmark::State& s) { RunBob(s, "nav5x5", 10000); }
+void BM_BobKeydoor200k(benchmark::State& s) { RunBob(s, "keydoor", 1); }
+BENCHMARK(BM_BobNav200k)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BobNav200kWithEval10k)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BobKeydoor200k)->Unit(benchmark::kMillisecond);
+
+void BM_ExactEvalKeydoor(benchmark::State& state) {
+  const GamePtr g = *Game::Builtin("keydoor");
+  std::vector<double> pi(static_cast<size_t>(g->num_goals()) * g->num_states() * kNumActions, 0.2);
+  for (auto _ : state) benchmark::DoNotOptimize(EvaluateExact(*g, pi, 100));
+}
+BENCHMARK(BM_ExactEvalKeydoor)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+}  // namespace tells
+
+BENCHMARK_MAIN();

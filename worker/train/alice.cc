@@ -6,6 +6,7 @@
 
 #include "worker/train/adam.h"
 #include "worker/train/alice_loss.h"
+#include "worker/train/det_math.h"
 #include "worker/train/info_estimate.h"
 #include "worker/train/rng.h"
 
@@ -23,7 +24,7 @@ const char* RegularizerName(Regularizer r) {
 double AnnealedEntropy(double start, double end, int64_t k, int64_t budget) {
   if (budget <= 1 || k >= budget - 1) return end;
   const double frac = static_cast<double>(k) / static_cast<double>(budget - 1);
-  return start * std::pow(end / start, frac);
+  return start * dmath::Pow(end / start, frac);
 }
 
 namespace {
@@ -112,7 +113,11 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
       for (int h = 0; h < G; ++h) {
         for (int b = 0; b < A; ++b) q[b] += rho[h] * p[h][b];
       }
-      kl[T] = KlBits(p[g], q);
+      double logq[A];
+      for (int b = 0; b < A; ++b) logq[b] = dmath::Log(q[b]);
+      kl[T] = 0.0;
+      for (int b = 0; b < A; ++b) kl[T] += p[g][b] * (logp[g][b] - logq[b]);
+      kl[T] *= inv_ln2;
       kl_sum += kl[T];
       if (is_state) {
         for (int h = 0; h < G; ++h) log_iw[T * G + h] = logp[h][a] - logp[g][a];
@@ -133,7 +138,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
     // kept for every regulariser: they give the state-information estimate.
     for (int t = 0; t <= T; ++t) counts.Add(g, states[t]);
     double ratio_sum = 0.0;
-    for (int t = 0; t <= T; ++t) ratio_sum += std::log(counts.Ratio(g, states[t])) * inv_ln2;
+    for (int t = 0; t <= T; ++t) ratio_sum += dmath::Log(counts.Ratio(g, states[t])) * inv_ln2;
 
     // Modified rewards and returns.
     double acc = 0.0;
@@ -142,7 +147,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
       if (c.info_in_return && is_action) r += c.beta * kl[t];
       if (c.info_in_return && is_state) {
         const int st = states[t];
-        r += c.beta * inv_ln2 * (1.0 - counts.Posterior(rho[g], g, st) + std::log(counts.Ratio(g, st)));
+        r += c.beta * inv_ln2 * (1.0 - counts.Posterior(rho[g], g, st) + dmath::Log(counts.Ratio(g, st)));
       }
       acc = r + c.gamma * acc;
       ret[t] = acc;
@@ -154,7 +159,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
         double log_w = 0.0;
         for (int t = 0; t < T; ++t) {
           log_w += log_iw[t * G + h];
-          double w = std::exp(log_w);
+          double w = dmath::Exp(log_w);
           ++cf_weights;
           if (w > c.iw_clip) {
             w = c.iw_clip;

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "worker/train/det_math.h"
+
 namespace tells {
 
 void Softmax(const double* logits, int n, double* p, double* logp) {
@@ -11,10 +13,10 @@ void Softmax(const double* logits, int n, double* p, double* logp) {
   for (int i = 1; i < n; ++i) mx = std::max(mx, logits[i]);
   double sum = 0.0;
   for (int i = 0; i < n; ++i) {
-    p[i] = std::exp(logits[i] - mx);
+    p[i] = dmath::Exp(logits[i] - mx);
     sum += p[i];
   }
-  const double log_sum = std::log(sum);
+  const double log_sum = dmath::Log(sum);
   for (int i = 0; i < n; ++i) {
     p[i] /= sum;
     logp[i] = logits[i] - mx - log_sum;
@@ -24,7 +26,7 @@ void Softmax(const double* logits, int n, double* p, double* logp) {
 double KlBits(const double* p, const double* q) {
   double kl = 0.0;
   for (int a = 0; a < kNumActions; ++a) {
-    if (p[a] > 0.0) kl += p[a] * (std::log(p[a]) - std::log(q[a]));
+    if (p[a] > 0.0) kl += p[a] * (dmath::Log(p[a]) - dmath::Log(q[a]));
   }
   return kl / std::numbers::ln2;
 }
@@ -53,7 +55,7 @@ double AliceTransitionLoss(std::span<const double> logits, double value, const T
     }
     double kl = 0.0;
     for (int a = 0; a < A; ++a) {
-      logq[a] = std::log(q[a]);
+      logq[a] = dmath::Log(q[a]);
       kl += p[g][a] * (logp[g][a] - logq[a]);
     }
     loss -= t.beta_kl * kl / std::numbers::ln2;

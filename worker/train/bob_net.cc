@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "worker/train/det_math.h"
+
 namespace tells {
 namespace {
 
@@ -9,7 +11,7 @@ constexpr int A = kNumActions;
 
 template <class T>
 T Sigmoid(T x) {
-  return T(1) / (T(1) + std::exp(-x));
+  return static_cast<T>(dmath::Sigmoid(static_cast<double>(x)));
 }
 
 }  // namespace
@@ -62,7 +64,7 @@ T BobNet<T>::GruStep(const T* params, T h_prev, int x, GruCache* cache) const {
   const T* s = params + o_gru_s_;
   const T r = Sigmoid<T>(params[x] + s[0] * h_prev + s[3]);
   const T u = Sigmoid<T>(params[d_ + x] + s[1] * h_prev + s[4]);
-  const T c = std::tanh(params[2 * d_ + x] + s[2] * (r * h_prev) + s[5]);
+  const T c = static_cast<T>(dmath::Tanh(static_cast<double>(params[2 * d_ + x] + s[2] * (r * h_prev) + s[5])));
   const T h = u * h_prev + (T(1) - u) * c;
   if (cache != nullptr) *cache = GruCache{x, h_prev, r, u, c};
   return h;
@@ -92,10 +94,10 @@ T BobNet<T>::Head(const T* params, T z, int bob_state, T* work, T* logp, T* p) c
   for (int a = 1; a < A; ++a) mx = out[a] > mx ? out[a] : mx;
   T sum = T(0);
   for (int a = 0; a < A; ++a) {
-    p[a] = std::exp(out[a] - mx);
+    p[a] = static_cast<T>(dmath::Exp(static_cast<double>(out[a] - mx)));
     sum += p[a];
   }
-  const T log_sum = std::log(sum);
+  const T log_sum = static_cast<T>(dmath::Log(static_cast<double>(sum)));
   for (int a = 0; a < A; ++a) {
     p[a] /= sum;
     logp[a] = out[a] - mx - log_sum;

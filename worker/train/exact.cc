@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "worker/train/alice_loss.h"
+#include "worker/train/det_math.h"
 
 namespace tells {
 
@@ -71,7 +72,7 @@ ExactEval EvaluateExact(const Game& game, std::span<const double> pi, int horizo
     for (int g = 0; g < G; ++g) marginal += rho * out.state_occupancy[g * S + s];
     for (int g = 0; g < G; ++g) {
       const double qg = out.state_occupancy[g * S + s];
-      if (qg > 0.0) out.i_state_bits += rho * qg * std::log2(qg / marginal);
+      if (qg > 0.0) out.i_state_bits += rho * qg * dmath::Log(qg / marginal) * dmath::kInvLn2;
     }
   }
   return out;

@@ -1,7 +1,7 @@
 #include "worker/train/rng.h"
 
 #include <cmath>
-#include <numbers>
+#include "worker/train/det_math.h"
 
 namespace tells {
 namespace {
@@ -55,16 +55,17 @@ double Rng::Normal() {
     has_cached_ = false;
     return cached_normal_;
   }
-  double u1 = 0.0;
+  // Marsaglia's polar method: no trigonometry, only dmath::Log and the exact sqrt.
+  double u = 0.0, v = 0.0, s = 0.0;
   do {
-    u1 = Uniform();
-  } while (u1 <= 0.0);
-  const double u2 = Uniform();
-  const double r = std::sqrt(-2.0 * std::log(u1));
-  const double theta = 2.0 * std::numbers::pi * u2;
-  cached_normal_ = r * std::sin(theta);
+    u = 2.0 * Uniform() - 1.0;
+    v = 2.0 * Uniform() - 1.0;
+    s = u * u + v * v;
+  } while (s >= 1.0 || s == 0.0);
+  const double f = std::sqrt(-2.0 * dmath::Log(s) / s);
+  cached_normal_ = v * f;
   has_cached_ = true;
-  return r * std::cos(theta);
+  return u * f;
 }
 
 int Rng::Categorical(std::span<const double> p) {

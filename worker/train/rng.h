@@ -23,7 +23,7 @@ class Rng {
   double Uniform();
   // Uniform integer in [0, n). REQUIRES: n > 0.
   uint32_t Below(uint32_t n);
-  // Standard normal (Box-Muller; the second value of each pair is cached).
+  // Standard normal (polar method; the second value of each pair is cached).
   double Normal();
   // Index i with probability p[i] / sum(p). REQUIRES: p non-empty, entries >= 0, sum > 0.
   int Categorical(std::span<const double> p);
