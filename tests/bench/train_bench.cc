@@ -21,7 +21,8 @@ void RunAlice(benchmark::State& state, const char* game_name, Regularizer reg, i
     auto r = TrainAlice(*g, c);
     benchmark::DoNotOptimize(r);
   }
-  state.counters["steps/s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["steps/s"] =
+      benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsIterationInvariantRate);
 }
 
 void BM_AliceNavAction100k(benchmark::State& s) { RunAlice(s, "nav5x5", Regularizer::kAction, 100000); }

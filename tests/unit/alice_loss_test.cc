@@ -50,20 +50,23 @@ TEST_P(AliceGrad, MatchesFiniteDifferences) {
       up[i] += h;
       down[i] -= h;
       const double fd = (AliceTransitionLoss(up, value, t, nullptr, nullptr) -
-                         AliceTransitionLoss(down, value, t, nullptr, nullptr)) / (2 * h);
+                         AliceTransitionLoss(down, value, t, nullptr, nullptr)) /
+                        (2 * h);
       // Central differences: O(h^2) truncation plus ~1e-11 rounding.
       EXPECT_NEAR(grad[i], fd, 1e-7 + 1e-6 * std::abs(fd)) << c.name << " trial " << trial << " logit " << i;
     }
     const double fdv = (AliceTransitionLoss(logits, value + h, t, nullptr, nullptr) -
-                        AliceTransitionLoss(logits, value - h, t, nullptr, nullptr)) / (2 * h);
+                        AliceTransitionLoss(logits, value - h, t, nullptr, nullptr)) /
+                       (2 * h);
     EXPECT_NEAR(dv, fdv, 1e-7);
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(Losses, AliceGrad,
                          ::testing::Values(Case{"none", 2, 0.0, false}, Case{"action_share", 2, 0.025, false},
-                                           Case{"action_hide", 2, -0.25, false}, Case{"action_3goals", 3, 0.7, false},
-                                           Case{"state", 2, 0.0, true}, Case{"state_4goals", 4, 0.0, true}),
+                                           Case{"action_hide", 2, -0.25, false},
+                                           Case{"action_3goals", 3, 0.7, false}, Case{"state", 2, 0.0, true},
+                                           Case{"state_4goals", 4, 0.0, true}),
                          [](const auto& param_info) { return std::string(param_info.param.name); });
 
 TEST(AliceGrad, KlGradientReachesEveryGoal) {

@@ -52,7 +52,9 @@ TEST_P(PaperNav, InformationOrdersWithBetaAndRewardStaysHigh) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Regularizers, PaperNav, ::testing::Values(Regularizer::kAction, Regularizer::kState),
-                         [](const auto& param_info) { return std::string(RegularizerName(param_info.param)); });
+                         [](const auto& param_info) {
+                           return std::string(RegularizerName(param_info.param));
+                         });
 
 TEST(Alice, BetaZeroIsTheSameForBothRegularizers) {
   const GamePtr g = *Game::Builtin("nav5x5");

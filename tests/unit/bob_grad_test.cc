@@ -63,9 +63,10 @@ TEST(BobGrad, MatchesFiniteDifferencesThroughTheGruPrefix) {
       std::vector<double> up = params, down = params;
       up[i] += h;
       down[i] -= h;
-      const double fd = (net.Loss(up.data(), t.inputs, t.bob_state, t.action, t.advantage, t.target, eta, vw) -
-                         net.Loss(down.data(), t.inputs, t.bob_state, t.action, t.advantage, t.target, eta, vw)) /
-                        (2 * h);
+      const double fd =
+          (net.Loss(up.data(), t.inputs, t.bob_state, t.action, t.advantage, t.target, eta, vw) -
+           net.Loss(down.data(), t.inputs, t.bob_state, t.action, t.advantage, t.target, eta, vw)) /
+          (2 * h);
       // Away from ReLU kinks the central difference is accurate to ~1e-8.
       EXPECT_NEAR(grad[i], fd, 1e-6 + 1e-5 * std::abs(fd)) << "length " << length << " param " << i;
       checked += fd != 0.0;

@@ -121,7 +121,8 @@ TEST(Exact, TrainingEstimatesAgreeOnFixedPolicy) {
     double ratio_sum = 0.0;
     for (int st : states) ratio_sum += std::log2(counts.Ratio(goal, st));
     // Like training, the estimate averages the later episodes (here the last half).
-    if (episode >= 30000) est.Add(goal, kl_sum, static_cast<int>(states.size()) - 1, ratio_sum, static_cast<int>(states.size()));
+    if (episode >= 30000)
+      est.Add(goal, kl_sum, static_cast<int>(states.size()) - 1, ratio_sum, static_cast<int>(states.size()));
   }
   // Tolerance 0.01 bit: the Monte Carlo error of 30k episodes is ~0.003 bit, and p_emp(s)
   // weights goals by their visit counts rather than by rho (a bias below 0.005 bit here).

@@ -120,7 +120,8 @@ std::vector<int> Rollout(const Game& g, uint64_t seed) {
 TEST_P(Conformance, SameSeedSameTrajectory) {
   for (uint64_t seed = 1; seed <= 20; ++seed) EXPECT_EQ(Rollout(*game_, seed), Rollout(*game_, seed));
   bool any_differs = false;
-  for (uint64_t seed = 1; seed <= 20; ++seed) any_differs |= Rollout(*game_, seed) != Rollout(*game_, seed + 100);
+  for (uint64_t seed = 1; seed <= 20; ++seed)
+    any_differs |= Rollout(*game_, seed) != Rollout(*game_, seed + 100);
   EXPECT_TRUE(any_differs);
 }
 
@@ -138,11 +139,11 @@ TEST_P(Conformance, MapTextRoundTrips) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllGames, Conformance,
-                         ::testing::Values("nav5x5", "keydoor", "test_map.txt"),
+INSTANTIATE_TEST_SUITE_P(AllGames, Conformance, ::testing::Values("nav5x5", "keydoor", "test_map.txt"),
                          [](const auto& param_info) {
                            std::string n = param_info.param;
-                           for (char& c : n) if (!isalnum(static_cast<unsigned char>(c))) c = '_';
+                           for (char& c : n)
+                             if (!isalnum(static_cast<unsigned char>(c))) c = '_';
                            return n;
                          });
 

@@ -29,7 +29,10 @@ std::string Error(const json& j) {
   return std::string(spec.status().message());
 }
 
-json SmallAlice() { return {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"}, {"beta", 0.025}, {"seed", 1}, {"steps", 5000}}; }
+json SmallAlice() {
+  return {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+          {"beta", 0.025},   {"seed", 1},        {"steps", 5000}};
+}
 
 TEST(Job, InvalidValuesAreRejectedWithTheField) {
   auto with = [](const char* key, json v) {
@@ -45,8 +48,10 @@ TEST(Job, InvalidValuesAreRejectedWithTheField) {
   EXPECT_EQ(Error(with("steps", 1.5)), "job.json: steps: expected an integer, got 1.5");
   EXPECT_EQ(Error(with("gamma", 1.2)), "job.json: gamma: must be in [0, 1], got 1.2");
   EXPECT_EQ(Error(with("lr", 0)), "job.json: lr: must be in (0, 10], got 0");
-  EXPECT_EQ(Error(with("info_in_return", 1)), "job.json: info_in_return: expected true or false, got integer");
-  EXPECT_NE(Error(with("betta", 0.1)).find("job.json: betta: unknown field for a alice job"), std::string::npos);
+  EXPECT_EQ(Error(with("info_in_return", 1)),
+            "job.json: info_in_return: expected true or false, got integer");
+  EXPECT_NE(Error(with("betta", 0.1)).find("job.json: betta: unknown field for a alice job"),
+            std::string::npos);
   EXPECT_NE(Error(with("game", "chess")).find("unknown game 'chess'"), std::string::npos);
   EXPECT_NE(Error(with("game", "no/such/map.txt")).find("cannot open file"), std::string::npos);
   EXPECT_NE(Error(with("map", "map:\nG0 Q G1\n")).find("job.json: map:2: column 2: unknown cell 'Q'"),
@@ -99,8 +104,8 @@ TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
   EXPECT_TRUE(result.contains("policy"));
   EXPECT_TRUE(result["metrics"].contains("i_action_bits"));
 
-  json bob = {{"role", "bob"}, {"game", "nav5x5"}, {"seed", 4}, {"steps", 5000}, {"eval_episodes", 500},
-              {"alice_policy", result["policy"]}};
+  json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
+              {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
   const JobSpec bob_spec = *ParseJob(bob, "b", ".");
   const std::string bob_first = *RunJob(bob_spec);
   std::string t1, t2, t3;
@@ -146,8 +151,9 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
   const std::string bad = dir + "/once_bad.json";
   std::ofstream(bad) << R"({"role": "alice", "game": "nav5x5", "steps": -1})";
   const std::string out3 = dir + "/once_r3.json";
-  const int rc = std::system((std::string(TELLS_WORKER_BIN) + " once " + bad + " --out " + out3 + " 2>" + dir +
-                              "/once_err.txt").c_str());
+  const int rc = std::system(
+      (std::string(TELLS_WORKER_BIN) + " once " + bad + " --out " + out3 + " 2>" + dir + "/once_err.txt")
+          .c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 2);
   EXPECT_NE(ReadAll(dir + "/once_err.txt").find("steps: must be in"), std::string::npos);
   EXPECT_FALSE(std::ifstream(out3).good());

@@ -70,8 +70,8 @@ TEST(Rng, NormalMoments) {
     s += x;
     s2 += x * x;
   }
-  EXPECT_NEAR(s / n, 0.0, 0.012);        // sd of the mean 2.2e-3
-  EXPECT_NEAR(s2 / n, 1.0, 0.016);       // sd of the variance estimate 3.2e-3
+  EXPECT_NEAR(s / n, 0.0, 0.012);   // sd of the mean 2.2e-3
+  EXPECT_NEAR(s2 / n, 1.0, 0.016);  // sd of the variance estimate 3.2e-3
 }
 
 TEST(Rng, CategoricalFrequenciesAndSupport) {

@@ -111,10 +111,9 @@ class FieldReader {
 };
 
 const std::vector<std::string>& CommonFields() {
-  static const std::vector<std::string> f = {"role", "game", "map", "seed", "steps",
-                                             "max_episode_steps", "lr", "adam_beta1", "adam_beta2",
-                                             "adam_eps", "gamma", "value_weight", "entropy_start",
-                                             "entropy_end"};
+  static const std::vector<std::string> f = {
+      "role",       "game",       "map",      "seed",  "steps",        "max_episode_steps", "lr",
+      "adam_beta1", "adam_beta2", "adam_eps", "gamma", "value_weight", "entropy_start",     "entropy_end"};
   return f;
 }
 const std::vector<std::string>& AliceFields() {
@@ -132,9 +131,9 @@ absl::Status CheckKnownFields(const json& j, JobRole role, std::string_view sour
   known.insert(extra.begin(), extra.end());
   for (const auto& [k, v] : j.items()) {
     if (!known.contains(k)) {
-      return absl::InvalidArgumentError(Cat(
-          source, ": ", k, ": unknown field for a ", role == JobRole::kAlice ? "alice" : "bob",
-          " job (known: ", Join(std::vector<std::string>(known.begin(), known.end()), ", "), ")"));
+      return absl::InvalidArgumentError(
+          Cat(source, ": ", k, ": unknown field for a ", role == JobRole::kAlice ? "alice" : "bob",
+              " job (known: ", Join(std::vector<std::string>(known.begin(), known.end()), ", "), ")"));
     }
   }
   return absl::OkStatus();
@@ -154,8 +153,8 @@ absl::StatusOr<GamePtr> LoadGame(FieldReader& r, const json& j, std::string_view
   }
   if (Game::IsBuiltin(game)) return Game::Builtin(game);
   if (game.find('/') == std::string::npos && game.find('.') == std::string::npos) {
-    return absl::InvalidArgumentError(Cat(
-        source, ": game: unknown game '", game, "' (built-in: nav5x5, keydoor; or a path to a map file)"));
+    return absl::InvalidArgumentError(Cat(source, ": game: unknown game '", game,
+                                          "' (built-in: nav5x5, keydoor; or a path to a map file)"));
   }
   std::filesystem::path path(game);
   if (path.is_relative()) path = base_dir / path;
@@ -185,8 +184,7 @@ absl::Status ParsePolicy(const json& policy, const Game& game, std::string_view 
   for (int g = 0; g < G; ++g) {
     const json& rows = (*pi)[g];
     if (!rows.is_array() || static_cast<int>(rows.size()) != S) {
-      return fail(Cat("pi[", g, "] must have ", S, " states, has ",
-                               rows.is_array() ? rows.size() : 0));
+      return fail(Cat("pi[", g, "] must have ", S, " states, has ", rows.is_array() ? rows.size() : 0));
     }
     for (int s = 0; s < S; ++s) {
       const json& row = rows[s];
@@ -256,7 +254,8 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
   } else if (role == "bob") {
     spec.role = JobRole::kBob;
   } else {
-    return absl::InvalidArgumentError(Cat(source, ": role: expected \"alice\" or \"bob\", got \"", role, "\""));
+    return absl::InvalidArgumentError(
+        Cat(source, ": role: expected \"alice\" or \"bob\", got \"", role, "\""));
   }
   if (auto st = CheckKnownFields(j, spec.role, source); !st.ok()) return st;
   auto game = LoadGame(r, j, source, base_dir);
@@ -332,8 +331,8 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     const bool inline_policy = j.contains("alice_policy");
     const bool file_policy = j.contains("alice_policy_file");
     if (inline_policy == file_policy) {
-      return absl::InvalidArgumentError(Cat(
-          source, ": alice_policy: a bob job needs exactly one of alice_policy and alice_policy_file"));
+      return absl::InvalidArgumentError(
+          Cat(source, ": alice_policy: a bob job needs exactly one of alice_policy and alice_policy_file"));
     }
     if (inline_policy) {
       if (auto st = ParsePolicy(j["alice_policy"], *spec.game, source, &spec); !st.ok()) return st;
@@ -348,7 +347,8 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
       }
       json policy = json::parse(*text, nullptr, /*allow_exceptions=*/false);
       if (policy.is_discarded()) {
-        return absl::InvalidArgumentError(Cat(source, ": alice_policy_file: ", path.string(), " is not valid JSON"));
+        return absl::InvalidArgumentError(
+            Cat(source, ": alice_policy_file: ", path.string(), " is not valid JSON"));
       }
       if (auto st = ParsePolicy(policy, *spec.game, source, &spec); !st.ok()) return st;
     }

@@ -6,8 +6,8 @@ namespace tells {
 namespace {
 
 __attribute__((target_clones("avx512f", "avx2", "default"))) void AdamKernel(
-    float* __restrict p, float* __restrict m, float* __restrict v, float* __restrict g,
-    int n, float b1, float b2, float lr_t, float eps) {
+    float* __restrict p, float* __restrict m, float* __restrict v, float* __restrict g, int n, float b1,
+    float b2, float lr_t, float eps) {
   const float c1 = 1.0f - b1;
   const float c2 = 1.0f - b2;
   const float tiny = 1e-30f;
@@ -35,8 +35,8 @@ void Adam::StepAndClear(float* params, float* grad) {
   beta2_pow_ *= config_.beta2;
   const double lr_t = config_.lr * std::sqrt(1.0 - beta2_pow_) / (1.0 - beta1_pow_);
   AdamKernel(params, m_.data(), v_.data(), grad, static_cast<int>(m_.size()),
-             static_cast<float>(config_.beta1), static_cast<float>(config_.beta2),
-             static_cast<float>(lr_t), static_cast<float>(config_.eps));
+             static_cast<float>(config_.beta1), static_cast<float>(config_.beta2), static_cast<float>(lr_t),
+             static_cast<float>(config_.eps));
 }
 
 }  // namespace tells

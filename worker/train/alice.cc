@@ -14,9 +14,12 @@ namespace tells {
 
 const char* RegularizerName(Regularizer r) {
   switch (r) {
-    case Regularizer::kNone: return "none";
-    case Regularizer::kAction: return "action";
-    case Regularizer::kState: return "state";
+    case Regularizer::kNone:
+      return "none";
+    case Regularizer::kAction:
+      return "action";
+    case Regularizer::kState:
+      return "state";
   }
   return "?";
 }
@@ -34,16 +37,15 @@ struct EpisodeRecord {
   int64_t start_k;
   int length;
   double reward;
-  double kl_sum;        // sum over t of KL[pi_g || pi_0](s_t), bits
-  double ratio_sum;     // sum over s_0..s_T of log2 p_emp(s|g)/p_emp(s)
+  double kl_sum;     // sum over t of KL[pi_g || pi_0](s_t), bits
+  double ratio_sum;  // sum over s_0..s_T of log2 p_emp(s|g)/p_emp(s)
   bool master;
   bool own_key;
 };
 
 }  // namespace
 
-absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c,
-                                       const RunControl* control) {
+absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c, const RunControl* control) {
   constexpr int A = kNumActions;
   const int G = game.num_goals();
   const int S = game.num_states();

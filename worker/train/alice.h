@@ -25,29 +25,29 @@ const char* RegularizerName(Regularizer r);
 
 struct AliceConfig {
   Regularizer regularizer = Regularizer::kAction;
-  double beta = 0.0;              // information weight, per bit
+  double beta = 0.0;  // information weight, per bit
   uint64_t seed = 0;
-  int64_t steps = 100000;         // step budget N
-  int max_episode_steps = 100;    // episode cap (no bootstrap)
+  int64_t steps = 100000;       // step budget N
+  int max_episode_steps = 100;  // episode cap (no bootstrap)
   double lr = 2.5e-2;
   double adam_beta1 = 0.9;
   double adam_beta2 = 0.999;
   double adam_eps = 1e-8;
   double gamma = 0.8;
-  double value_weight = 0.5;      // loss term value_weight * (V - R)^2
-  double entropy_start = 0.5;     // eta annealed log-linearly start -> end over the budget
+  double value_weight = 0.5;   // loss term value_weight * (V - R)^2
+  double entropy_start = 0.5;  // eta annealed log-linearly start -> end over the budget
   double entropy_end = 0.005;
-  double init_std = 0.1;          // logits and values ~ N(0, init_std^2)
-  bool info_in_return = true;     // add the information bonus to the reward (Algorithm 1/2)
-  double iw_clip = 10.0;          // bound on the counterfactual importance-weight product
+  double init_std = 0.1;       // logits and values ~ N(0, init_std^2)
+  bool info_in_return = true;  // add the information bonus to the reward (Algorithm 1/2)
+  double iw_clip = 10.0;       // bound on the counterfactual importance-weight product
 };
 
 struct AliceResult {
   int num_goals = 0;
   int num_states = 0;
-  std::vector<float> logits;      // [g][s][a]
-  std::vector<float> values;      // [g][s]
-  std::vector<double> policy;     // softmax(logits), [g][s][a]
+  std::vector<float> logits;   // [g][s][a]
+  std::vector<float> values;   // [g][s]
+  std::vector<double> policy;  // softmax(logits), [g][s][a]
   int64_t steps_taken = 0;
   int64_t episodes = 0;
   // Last 10% of training (episodes that start at k >= 0.9 N).
@@ -55,10 +55,10 @@ struct AliceResult {
   double mean_length = 0.0;
   double i_action_bits_est = 0.0;
   double i_state_bits_est = 0.0;
-  double master_key_rate = 0.0;   // games with a master key only
-  double own_key_rate = 0.0;      // games with keys only
-  double clip_rate = 0.0;         // state regulariser: share of transitions whose weight was clipped
-  Curves curves;                  // thinned to kMaxCurvePoints
+  double master_key_rate = 0.0;  // games with a master key only
+  double own_key_rate = 0.0;     // games with keys only
+  double clip_rate = 0.0;        // state regulariser: share of transitions whose weight was clipped
+  Curves curves;                 // thinned to kMaxCurvePoints
 };
 
 // REQUIRES: config validated (job.h does this for every job).

@@ -17,8 +17,9 @@ void Softmax(const double* logits, int n, double* p, double* logp) {
     sum += p[i];
   }
   const double log_sum = dmath::Log(sum);
+  const double inv_sum = 1.0 / sum;
   for (int i = 0; i < n; ++i) {
-    p[i] /= sum;
+    p[i] *= inv_sum;
     logp[i] = logits[i] - mx - log_sum;
   }
 }

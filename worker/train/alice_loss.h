@@ -22,13 +22,13 @@ namespace tells {
 
 struct TransitionTerms {
   int num_goals = 2;
-  const double* rho = nullptr;     // goal prior, num_goals entries
-  int goal = 0;                    // the episode's goal g
-  int action = 0;                  // a_t
-  double advantage = 0.0;          // R~_t - V_g(s_t) at the start of this update, held constant
-  double target = 0.0;             // R~_t, what V regresses toward
-  double beta_kl = 0.0;            // weight of KL[pi_g || pi_0] in bits
-  const double* cf_coef = nullptr; // per goal, or nullptr
+  const double* rho = nullptr;      // goal prior, num_goals entries
+  int goal = 0;                     // the episode's goal g
+  int action = 0;                   // a_t
+  double advantage = 0.0;           // R~_t - V_g(s_t) at the start of this update, held constant
+  double target = 0.0;              // R~_t, what V regresses toward
+  double beta_kl = 0.0;             // weight of KL[pi_g || pi_0] in bits
+  const double* cf_coef = nullptr;  // per goal, or nullptr
   double eta = 0.0;
   double value_weight = 0.5;
 };

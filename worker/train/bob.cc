@@ -16,7 +16,7 @@ constexpr int A = kNumActions;
 // One joint episode's trajectory (Bob's side) and outcome. Buffers are sized once.
 struct JointEpisode {
   explicit JointEpisode(int cap) : inputs(cap), bob_states(cap), bob_actions(cap), bob_rewards(cap) {}
-  std::vector<int> inputs;        // Alice's (state, action) index seen by Bob at each step
+  std::vector<int> inputs;  // Alice's (state, action) index seen by Bob at each step
   std::vector<int> bob_states;
   std::vector<int> bob_actions;
   std::vector<double> bob_rewards;
@@ -121,8 +121,8 @@ class StatsAccumulator {
   JointStats Get() const {
     JointStats s;
     const double n = static_cast<double>(std::max<int64_t>(n_, 1));
-    s.normalized_length = std::min(kMaxStepsPerReward, StepsPerReward(bob_len_, bob_rew_) /
-                                                           StepsPerReward(alice_len_, alice_rew_));
+    s.normalized_length = std::min(
+        kMaxStepsPerReward, StepsPerReward(bob_len_, bob_rew_) / StepsPerReward(alice_len_, alice_rew_));
     s.bob_beats_or_ties = beats_or_ties_ / n;
     s.alice_beats_bob = alice_beats_ / n;
     s.bob_reward = bob_rew_ / n;
@@ -141,8 +141,8 @@ class StatsAccumulator {
 
 }  // namespace
 
-absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> alice_pi,
-                                   const BobConfig& c, const RunControl* control) {
+absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> alice_pi, const BobConfig& c,
+                                   const RunControl* control) {
   const int cap = c.max_episode_steps;
   const BobNet<float> net(game.num_states() * A, game.num_states(), c.hidden);
   const int n = net.num_params();
@@ -179,9 +179,8 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
       for (int i = 0; i <= t; ++i) h = net.GruStep(params.data(), h, ep.inputs[i], &prefix[i]);
       const int sb = ep.bob_states[t];
       const float v = net.Head(params.data(), h, sb, work.data(), logp, p);
-      net.Backward(params.data(), std::span<const GruCache>(prefix.data(), t + 1), h, sb, work.data(),
-                   logp, p, ep.bob_actions[t], ret[t] - v, ret[t], v, eta, c.value_weight,
-                   grad.data());
+      net.Backward(params.data(), std::span<const GruCache>(prefix.data(), t + 1), h, sb, work.data(), logp,
+                   p, ep.bob_actions[t], ret[t] - v, ret[t], v, eta, c.value_weight, grad.data());
       adam.StepAndClear(params.data(), grad.data());
     }
     k += T;

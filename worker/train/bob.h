@@ -32,11 +32,11 @@ struct BobConfig {
   double adam_eps = 1e-8;
   double gamma = 0.8;
   double value_weight = 0.5;
-  double entropy_start = 0.5;    // the paper's table; the authors' code used 0.05
+  double entropy_start = 0.5;  // the paper's table; the authors' code used 0.05
   double entropy_end = 0.01;
   int hidden = 128;
   int eval_episodes = 10000;
-  int length_window = 500;       // running-mean windows of the curves (the paper's)
+  int length_window = 500;  // running-mean windows of the curves (the paper's)
   int win_window = 1000;
 };
 
@@ -49,7 +49,7 @@ struct JointStats {
   double bob_length = 0.0;
   double alice_reward = 0.0;
   double alice_length = 0.0;
-  double master_key_rate = 0.0;    // Alice picked the master key
+  double master_key_rate = 0.0;  // Alice picked the master key
 };
 
 // Steps per unit reward above this are reported as this (a Bob that never scores).
@@ -58,9 +58,9 @@ inline constexpr double kMaxStepsPerReward = 1000.0;
 struct BobResult {
   int64_t steps_taken = 0;
   int64_t episodes = 0;
-  JointStats eval;                 // fresh episodes, frozen Alice and frozen Bob
+  JointStats eval;  // fresh episodes, frozen Alice and frozen Bob
   std::vector<float> params;
-  Curves curves;                   // running means (paper's windows), thinned
+  Curves curves;  // running means (paper's windows), thinned
 };
 
 // alice_pi is [g][s][a] over game.num_goals() x game.num_states() x kNumActions.

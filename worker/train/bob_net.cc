@@ -64,7 +64,8 @@ T BobNet<T>::GruStep(const T* params, T h_prev, int x, GruCache* cache) const {
   const T* s = params + o_gru_s_;
   const T r = Sigmoid<T>(params[x] + s[0] * h_prev + s[3]);
   const T u = Sigmoid<T>(params[d_ + x] + s[1] * h_prev + s[4]);
-  const T c = static_cast<T>(dmath::Tanh(static_cast<double>(params[2 * d_ + x] + s[2] * (r * h_prev) + s[5])));
+  const T c =
+      static_cast<T>(dmath::Tanh(static_cast<double>(params[2 * d_ + x] + s[2] * (r * h_prev) + s[5])));
   const T h = u * h_prev + (T(1) - u) * c;
   if (cache != nullptr) *cache = GruCache{x, h_prev, r, u, c};
   return h;
@@ -106,9 +107,9 @@ T BobNet<T>::Head(const T* params, T z, int bob_state, T* work, T* logp, T* p) c
 }
 
 template <class T>
-void BobNet<T>::Backward(const T* params, std::span<const GruCache> prefix, T z, int bob_state,
-                         const T* work, const T* logp, const T* p, int action, double advantage,
-                         double target, T value, double eta, double value_weight, T* grad) const {
+void BobNet<T>::Backward(const T* params, std::span<const GruCache> prefix, T z, int bob_state, const T* work,
+                         const T* logp, const T* p, int action, double advantage, double target, T value,
+                         double eta, double value_weight, T* grad) const {
   const int H = hidden_;
   // d loss / d head outputs.
   T entropy = T(0);

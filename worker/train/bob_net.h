@@ -51,16 +51,16 @@ class BobNet {
   // step of `prefix`, accumulated into grad. `work` and `p`/`logp` come from Head() on the
   // same params. Touches only the gradient entries the transition reaches.
   void Backward(const T* params, std::span<const GruCache> prefix, T z, int bob_state, const T* work,
-                const T* logp, const T* p, int action, double advantage, double target, T value,
-                double eta, double value_weight, T* grad) const;
+                const T* logp, const T* p, int action, double advantage, double target, T value, double eta,
+                double value_weight, T* grad) const;
 
   // The full per-transition loss from scratch (GRU over `inputs`, then the head), for tests.
-  double Loss(const T* params, std::span<const int> inputs, int bob_state, int action,
-              double advantage, double target, double eta, double value_weight) const;
+  double Loss(const T* params, std::span<const int> inputs, int bob_state, int action, double advantage,
+              double target, double eta, double value_weight) const;
 
  private:
-  int d_;        // alice inputs
-  int sb_;       // bob states
+  int d_;   // alice inputs
+  int sb_;  // bob states
   int hidden_;
   int o_gru_s_;  // wr_h
   int o_w1_;

@@ -41,8 +41,8 @@ std::vector<double> RunningMean(const std::vector<double>& x, int window) {
   return out;
 }
 
-std::vector<double> RunningRatio(const std::vector<double>& num, const std::vector<double>& den,
-                                 int window, double cap) {
+std::vector<double> RunningRatio(const std::vector<double>& num, const std::vector<double>& den, int window,
+                                 double cap) {
   std::vector<double> out(num.size());
   double sn = 0.0;
   double sd = 0.0;

@@ -19,7 +19,7 @@ std::vector<double> BinLast(const std::vector<double>& x, int max_points = kMaxC
 // Trailing running mean over `window` values (fewer at the start).
 std::vector<double> RunningMean(const std::vector<double>& x, int window);
 // Trailing running ratio sum(num)/sum(den) over `window` values; `cap` where sum(den) <= 0.
-std::vector<double> RunningRatio(const std::vector<double>& num, const std::vector<double>& den,
-                                 int window, double cap);
+std::vector<double> RunningRatio(const std::vector<double>& num, const std::vector<double>& den, int window,
+                                 double cap);
 
 }  // namespace tells

@@ -153,8 +153,8 @@ inline double Log(double x) {
   uint64_t bits = std::bit_cast<uint64_t>(x);
   int64_t e = 0;
   if (!(bits - 0x0010000000000000ULL < 0x7fe0000000000000ULL)) {  // not positive normal
-    if (!(x > 0.0)) return x == 0.0 ? -std::numeric_limits<double>::infinity()
-                                    : std::numeric_limits<double>::quiet_NaN();
+    if (!(x > 0.0))
+      return x == 0.0 ? -std::numeric_limits<double>::infinity() : std::numeric_limits<double>::quiet_NaN();
     if (x == std::numeric_limits<double>::infinity()) return x;
     x *= 0x1p54;  // subnormal: normalise first
     bits = std::bit_cast<uint64_t>(x);

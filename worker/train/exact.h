@@ -21,11 +21,11 @@ namespace tells {
 struct ExactEval {
   double i_action_bits = 0.0;
   double i_state_bits = 0.0;
-  double reward = 0.0;            // expected undiscounted episode reward
-  double length = 0.0;            // expected episode length
-  double success = 0.0;           // probability of entering the episode's goal
-  double master_key_rate = 0.0;   // probability of picking up the master key
-  std::vector<double> kl_bits;    // [g][s]: KL[pi_g || pi_0](s) in bits
+  double reward = 0.0;                   // expected undiscounted episode reward
+  double length = 0.0;                   // expected episode length
+  double success = 0.0;                  // probability of entering the episode's goal
+  double master_key_rate = 0.0;          // probability of picking up the master key
+  std::vector<double> kl_bits;           // [g][s]: KL[pi_g || pi_0](s) in bits
   std::vector<double> action_occupancy;  // [g][s]: o_g(s)
   std::vector<double> state_occupancy;   // [g][s]: q_g(s)
 };

@@ -5,7 +5,6 @@
 #include <cmath>
 #include <sstream>
 
-
 namespace tells {
 namespace {
 
@@ -28,11 +27,20 @@ bool ParseCell(std::string_view tok, Cell* cell) {
   if (tok.size() < 2) return false;
   Cell::Kind kind;
   switch (tok[0]) {
-    case 'G': kind = Cell::kGoal; break;
-    case 'D': kind = Cell::kDoor; break;
-    case 'a': kind = Cell::kAliceKey; break;
-    case 'b': kind = Cell::kBobKey; break;
-    default: return false;
+    case 'G':
+      kind = Cell::kGoal;
+      break;
+    case 'D':
+      kind = Cell::kDoor;
+      break;
+    case 'a':
+      kind = Cell::kAliceKey;
+      break;
+    case 'b':
+      kind = Cell::kBobKey;
+      break;
+    default:
+      return false;
   }
   int index = -1;
   auto digits = tok.substr(1);
@@ -44,16 +52,26 @@ bool ParseCell(std::string_view tok, Cell* cell) {
 
 std::string CellToken(const Cell& c) {
   switch (c.kind) {
-    case Cell::kFloor: return ".";
-    case Cell::kWall: return "X";
-    case Cell::kMaster: return "M";
-    case Cell::kSpawnA: return "A";
-    case Cell::kSpawnB: return "B";
-    case Cell::kSpawnBoth: return "S";
-    case Cell::kGoal: return Cat("G", c.index);
-    case Cell::kDoor: return Cat("D", c.index);
-    case Cell::kAliceKey: return Cat("a", c.index);
-    case Cell::kBobKey: return Cat("b", c.index);
+    case Cell::kFloor:
+      return ".";
+    case Cell::kWall:
+      return "X";
+    case Cell::kMaster:
+      return "M";
+    case Cell::kSpawnA:
+      return "A";
+    case Cell::kSpawnB:
+      return "B";
+    case Cell::kSpawnBoth:
+      return "S";
+    case Cell::kGoal:
+      return Cat("G", c.index);
+    case Cell::kDoor:
+      return Cat("D", c.index);
+    case Cell::kAliceKey:
+      return Cat("a", c.index);
+    case Cell::kBobKey:
+      return Cat("b", c.index);
   }
   return "?";
 }
@@ -107,8 +125,7 @@ absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view so
         }
         g->bump_cost_ = v;
       } else {
-        return fail(line_no, Cat("unknown header key '", key,
-                                          "' (known: name, max_steps, bump_cost, map)"));
+        return fail(line_no, Cat("unknown header key '", key, "' (known: name, max_steps, bump_cost, map)"));
       }
       continue;
     }
@@ -118,18 +135,18 @@ absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view so
       ++col;
       Cell c;
       if (!ParseCell(tok, &c)) {
-        return fail(line_no, Cat("column ", col, ": unknown cell '", tok,
-                                          "' (known: . X M A B S Gk Dk ak bk)"));
+        return fail(line_no,
+                    Cat("column ", col, ": unknown cell '", tok, "' (known: . X M A B S Gk Dk ak bk)"));
       }
       if (c.index >= kMaxGoals) {
-        return fail(line_no, Cat("column ", col, ": goal index ", c.index,
-                                          " out of range (at most ", kMaxGoals, " goals)"));
+        return fail(line_no, Cat("column ", col, ": goal index ", c.index, " out of range (at most ",
+                                 kMaxGoals, " goals)"));
       }
       row.push_back(c);
     }
     if (!rows.empty() && row.size() != rows[0].size()) {
-      return fail(line_no, Cat("row has ", row.size(), " cells, expected ", rows[0].size(),
-                                        " like the first row"));
+      return fail(line_no,
+                  Cat("row has ", row.size(), " cells, expected ", rows[0].size(), " like the first row"));
     }
     if (static_cast<int>(row.size()) > kMaxSide) {
       return fail(line_no, Cat("row has ", row.size(), " cells, at most ", kMaxSide));
@@ -162,14 +179,16 @@ absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view so
       const Cell& c = rows[y][x];
       const int l = y * g->width_ + x;
       switch (c.kind) {
-        case Cell::kFloor: break;
-        case Cell::kWall: g->wall_[l] = 1; break;
+        case Cell::kFloor:
+          break;
+        case Cell::kWall:
+          g->wall_[l] = 1;
+          break;
         case Cell::kGoal:
         case Cell::kDoor:
           if (goal_cell[c.index] >= 0) {
             return fail(row_lines[y], Cat("column ", x + 1, ": goal ", c.index,
-                                                   " appears twice (first on line ",
-                                                   goal_line[c.index], ")"));
+                                          " appears twice (first on line ", goal_line[c.index], ")"));
           }
           goal_cell[c.index] = l;
           goal_line[c.index] = row_lines[y];
@@ -184,10 +203,20 @@ absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view so
             max_key_line = row_lines[y];
           }
           break;
-        case Cell::kMaster: g->master_[l] = 1; any_master = true; break;
-        case Cell::kSpawnA: spawn_a.push_back(l); break;
-        case Cell::kSpawnB: spawn_b.push_back(l); break;
-        case Cell::kSpawnBoth: spawn_a.push_back(l); spawn_b.push_back(l); break;
+        case Cell::kMaster:
+          g->master_[l] = 1;
+          any_master = true;
+          break;
+        case Cell::kSpawnA:
+          spawn_a.push_back(l);
+          break;
+        case Cell::kSpawnB:
+          spawn_b.push_back(l);
+          break;
+        case Cell::kSpawnBoth:
+          spawn_a.push_back(l);
+          spawn_b.push_back(l);
+          break;
       }
     }
   }
@@ -195,14 +224,13 @@ absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view so
   while (num_goals < kMaxGoals && goal_cell[num_goals] >= 0) ++num_goals;
   for (int k = num_goals; k < kMaxGoals; ++k) {
     if (goal_cell[k] >= 0) {
-      return fail(goal_line[k], Cat("goal ", k, " given but goal ", num_goals,
-                                             " is missing (goals are numbered 0..K-1)"));
+      return fail(goal_line[k],
+                  Cat("goal ", k, " given but goal ", num_goals, " is missing (goals are numbered 0..K-1)"));
     }
   }
   if (num_goals < 2) return fail(map_line, Cat("map needs at least 2 goals, has ", num_goals));
   if (max_key >= num_goals) {
-    return fail(max_key_line, Cat("key for goal ", max_key, " but the map has only ",
-                                           num_goals, " goals"));
+    return fail(max_key_line, Cat("key for goal ", max_key, " but the map has only ", num_goals, " goals"));
   }
   g->goal_cells_.assign(goal_cell.begin(), goal_cell.begin() + num_goals);
   g->door_.assign(goal_door.begin(), goal_door.begin() + num_goals);

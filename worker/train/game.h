@@ -48,8 +48,7 @@ namespace tells {
 inline constexpr int kNumActions = 5;
 inline constexpr int kMaxGoals = 8;
 enum Action : int { kUp = 0, kRight = 1, kDown = 2, kLeft = 3, kStay = 4 };
-inline constexpr std::array<const char*, kNumActions> kActionNames = {"up", "right", "down",
-                                                                      "left", "stay"};
+inline constexpr std::array<const char*, kNumActions> kActionNames = {"up", "right", "down", "left", "stay"};
 
 enum class Role : int { kAlice = 0, kBob = 1 };
 
@@ -107,9 +106,7 @@ class Game {
     return t.bump ? -bump_cost_ : 0.0;
   }
   // States an agent spawns in, uniformly; all have holding none.
-  std::span<const int> spawn_states(Role role) const {
-    return spawns_[static_cast<int>(role)];
-  }
+  std::span<const int> spawn_states(Role role) const { return spawns_[static_cast<int>(role)]; }
   // The map in canonical form (what FromMap parsed), for embedding into jobs.
   const std::string& map_text() const { return map_text_; }
 
@@ -128,14 +125,14 @@ class Game {
   bool has_key_holdings_ = false;
   int first_key_holding_ = -1;
   std::vector<int> goal_cells_;
-  std::vector<int8_t> door_;          // per goal
-  std::vector<int> goal_of_cell_;     // per cell
-  std::vector<uint8_t> wall_;         // per cell
-  std::vector<int8_t> alice_key_;     // per cell: goal of Alice's key there, or -1
-  std::vector<int8_t> bob_key_;       // per cell: goal of Bob's key there, or -1
-  std::vector<uint8_t> master_;       // per cell
+  std::vector<int8_t> door_;       // per goal
+  std::vector<int> goal_of_cell_;  // per cell
+  std::vector<uint8_t> wall_;      // per cell
+  std::vector<int8_t> alice_key_;  // per cell: goal of Alice's key there, or -1
+  std::vector<int8_t> bob_key_;    // per cell: goal of Bob's key there, or -1
+  std::vector<uint8_t> master_;    // per cell
   std::array<std::vector<int>, 2> spawns_;
-  std::vector<Transition> table_;     // [role][state][action]
+  std::vector<Transition> table_;  // [role][state][action]
 };
 
 }  // namespace tells

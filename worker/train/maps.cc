@@ -2,11 +2,11 @@
 #include "worker/train/game.h"
 #include "worker/train/strings.h"
 
-
 namespace tells {
 namespace {
 
-constexpr std::string_view kNav5x5 = R"(# Strouse et al. 2018, spatial navigation: two goals in the top corners.
+constexpr std::string_view kNav5x5 =
+    R"(# Strouse et al. 2018, spatial navigation: two goals in the top corners.
 name: nav5x5
 max_steps: 100
 bump_cost: 0.1
@@ -18,7 +18,8 @@ G0 .  .  .  G1
 .  .  .  .  .
 )";
 
-constexpr std::string_view kKeyDoor = R"(# Strouse et al. 2018, key and door: doors need a key; Alice also has a master key M.
+constexpr std::string_view kKeyDoor =
+    R"(# Strouse et al. 2018, key and door: doors need a key; Alice also has a master key M.
 name: keydoor
 max_steps: 100
 bump_cost: 0.1
@@ -34,9 +35,7 @@ D1 b1 a1 .
 
 bool Game::IsBuiltin(std::string_view name) { return name == "nav5x5" || name == "keydoor"; }
 
-std::string_view Game::BuiltinMap(std::string_view name) {
-  return name == "nav5x5" ? kNav5x5 : kKeyDoor;
-}
+std::string_view Game::BuiltinMap(std::string_view name) { return name == "nav5x5" ? kNav5x5 : kKeyDoor; }
 
 absl::StatusOr<GamePtr> Game::Builtin(std::string_view name) {
   if (!IsBuiltin(name)) {
