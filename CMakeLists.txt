@@ -18,6 +18,11 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED CONFIG)
 find_package(nlohmann_json 3.11 REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
+find_package(Protobuf REQUIRED MODULE)
+find_package(gRPC REQUIRED CONFIG)
+find_package(SQLite3 REQUIRED)
+find_package(spdlog REQUIRED CONFIG)
+find_package(yaml-cpp REQUIRED CONFIG)
 
 add_library(tells_warnings INTERFACE)
 target_compile_options(tells_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
@@ -28,7 +33,10 @@ target_compile_options(tells_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshado
 add_library(tells_fp INTERFACE)
 target_compile_options(tells_fp INTERFACE -ffp-contract=off -fno-math-errno)
 
+add_subdirectory(proto)
 add_subdirectory(worker)
+add_subdirectory(server)
+add_subdirectory(client)
 
 if(TELLS_BUILD_TESTS)
   enable_testing()

@@ -26,6 +26,10 @@ add_library(tells_job job/job.cc job/result.cc)
 target_include_directories(tells_job PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_job PUBLIC tells_train nlohmann_json::nlohmann_json PRIVATE tells_warnings)
 
+# The daemon: leases jobs over gRPC and runs them with the training library.
+add_library(tells_daemon daemon.cc)
+target_link_libraries(tells_daemon PUBLIC tells_job tells_proto PRIVATE tells_warnings)
+
 add_executable(tells-worker main.cc)
-target_link_libraries(tells-worker PRIVATE tells_job CLI11::CLI11 tells_warnings)
+target_link_libraries(tells-worker PRIVATE tells_daemon CLI11::CLI11 tells_warnings)
 install(TARGETS tells-worker RUNTIME DESTINATION bin)

@@ -1,18 +1,30 @@
 // tells-worker: runs training jobs.
 //
+//   tells-worker --coordinator HOST:PORT [--slots N] [--auth-file F] [--name NAME]
 //   tells-worker once JOB.json [--out RESULT.json]   one job, no coordinator
 //
-// Exit codes: 0 ok, 1 the job failed, 2 bad usage or bad input.
+// Exit codes: 0 ok, 1 the job (or the daemon) failed, 2 bad usage or bad input.
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 #include <string>
+#include <thread>
 
 #include "CLI/CLI.hpp"
+#include "worker/daemon.h"
 #include "worker/job/job.h"
 
 namespace {
+
+std::atomic<bool> g_stop{false};
+void OnSignal(int /*sig*/) { g_stop.store(true); }
 
 int RunOnce(const std::string& job_path, const std::string& out_path) {
   auto job = tells::ParseJobFile(job_path);
@@ -50,21 +62,72 @@ int RunOnce(const std::string& job_path, const std::string& out_path) {
   return 0;
 }
 
+// The token: from the auth file (its first `TOKEN [ROLE ...]` line), else TELLS_TOKEN.
+bool ReadToken(const std::string& auth_file, std::string* token) {
+  if (auth_file.empty()) {
+    if (const char* env = std::getenv("TELLS_TOKEN")) *token = env;
+    return true;
+  }
+  std::ifstream in(auth_file);
+  if (!in) return false;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ss(line);
+    std::string first;
+    if (ss >> first && first[0] != '#') {
+      *token = first;
+      return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"tells-worker: trains Alice and Bob jobs"};
-  app.require_subcommand(1);
+  CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
+  tells::DaemonOptions d;
+  std::string auth_file;
+  d.slots = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (const char* env = std::getenv("TELLS_COORDINATOR")) d.coordinator = env;
+  app.add_option("--coordinator", d.coordinator, "coordinator address HOST:PORT (or TELLS_COORDINATOR)");
+  app.add_option("--slots", d.slots, "concurrent jobs (default: the number of cores)")->check(CLI::Range(1, 1024));
+  app.add_option("--auth-file", auth_file, "file whose first line starts with this worker's token (else TELLS_TOKEN)");
+  app.add_option("--name", d.name, "worker name shown by `tells workers` (default: the host name)");
+  app.add_option("--spool", d.spool_dir, "where finished results wait until delivered");
+  app.add_option("--tls-ca", d.tls_ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_flag("--drain", d.drain, "on SIGTERM finish running jobs instead of handing them back");
   std::string job_path;
   std::string out_path;
   auto* once = app.add_subcommand("once", "run one job JSON file with no coordinator");
   once->add_option("job", job_path, "job JSON file")->required();
   once->add_option("--out", out_path, "result file (default: standard output)");
+  app.require_subcommand(0, 1);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }
   if (once->parsed()) return RunOnce(job_path, out_path);
-  return 2;
+
+  if (d.coordinator.empty()) {
+    std::cerr << "tells-worker: --coordinator (or TELLS_COORDINATOR) is required\n";
+    return 2;
+  }
+  if (!ReadToken(auth_file, &d.token)) {
+    std::cerr << "tells-worker: cannot read a token from " << auth_file << "\n";
+    return 2;
+  }
+  if (d.name.empty()) {
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    d.name = host;
+  }
+  if (d.spool_dir.empty()) {
+    const char* home = std::getenv("HOME");
+    d.spool_dir = (std::filesystem::path(home ? home : ".") / ".cache" / "tells-worker" / d.name).string();
+  }
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  return tells::RunDaemon(d, &g_stop);
 }

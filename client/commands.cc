@@ -1,0 +1,301 @@
+#include "client/commands.h"
+
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <charconv>
+#include <set>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "client/results.h"
+#include "nlohmann/json.hpp"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+using json = nlohmann::json;
+
+bool ReadFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::stringstream ss;
+  ss << in.rdbuf();
+  *out = ss.str();
+  return true;
+}
+
+std::string Duration(double s) {
+  if (s < 0) return "?";
+  const auto t = static_cast<int64_t>(std::llround(s));
+  if (t >= 3600) return Cat(t / 3600, "h", (t % 3600) / 60, "m");
+  if (t >= 60) return Cat(t / 60, "m", t % 60, "s");
+  return Cat(t, "s");
+}
+
+std::string ProgressLine(const v1::SweepSummary& s) {
+  const auto& c = s.counts();
+  return Cat("sweep ", s.id(), " ", s.name(), ": ", s.state(), "  done ", c.done(), "/", c.total(), "  running ",
+             c.leased(), "  pending ", c.pending() + c.blocked(), c.failed() ? Cat("  failed ", c.failed()) : "",
+             c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "", s.reused() ? Cat("  reused ", s.reused()) : "",
+             "  ETA ", s.state() == "running" ? Duration(s.eta_seconds()) : "0s");
+}
+
+std::string Bar(double fraction, int width) {
+  const int filled = static_cast<int>(std::lround(std::clamp(fraction, 0.0, 1.0) * width));
+  return Cat("[", std::string(filled, '#'), std::string(width - filled, '.'), "] ",
+             static_cast<int>(std::lround(fraction * 100)), "%");
+}
+
+}  // namespace
+
+v1::SweepRef ParseSweepRef(const std::string& s) {
+  v1::SweepRef ref;
+  int64_t id = 0;
+  auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), id);
+  if (ec == std::errc() && end == s.data() + s.size() && id > 0) {
+    ref.set_sweep_id(id);
+  } else {
+    ref.set_name(s);
+  }
+  return ref;
+}
+
+int Submit(Connection& c, const SubmitOptions& o, int64_t* sweep_id) {
+  v1::SubmitRequest req;
+  if (!ReadFile(o.file, req.mutable_sweep_yaml())) {
+    std::cerr << "tells: " << o.file << ": cannot read the sweep file\n";
+    return 2;
+  }
+  req.set_source(o.file);
+  req.set_priority(o.priority);
+  // A map file named by `game:` travels with the sweep (paths are relative to the sweep file).
+  try {
+    const YAML::Node root = YAML::Load(req.sweep_yaml());
+    if (root.IsMap() && root["game"] && root["game"].IsScalar()) {
+      const std::string game = root["game"].Scalar();
+      if (game != "nav5x5" && game != "keydoor") {
+        std::filesystem::path p(game);
+        if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
+        std::string text;
+        if (ReadFile(p.string(), &text)) (*req.mutable_files())[game] = text;
+      }
+    }
+  } catch (const YAML::Exception&) {
+    // The coordinator reports syntax errors with their position.
+  }
+  v1::SubmitReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().Submit(ctx.get(), req, &reply);
+  if (!st.ok()) return ReportError("submit", st);
+  const auto& s = reply.sweep();
+  std::cout << "sweep " << s.id() << " '" << s.name() << "': " << s.counts().total() << " jobs";
+  if (s.reused()) std::cout << " (" << s.reused() << " reused from earlier results)";
+  std::cout << "\n";
+  if (sweep_id != nullptr) *sweep_id = s.id();
+  if (o.wait) return Watch(c, std::to_string(s.id()));
+  return 0;
+}
+
+int List(Connection& c) {
+  v1::ListReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().List(ctx.get(), v1::ListRequest(), &reply);
+  if (!st.ok()) return ReportError("list", st);
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& s : reply.sweeps()) {
+    rows.push_back({std::to_string(s.id()), s.name(), s.state(), std::to_string(s.counts().done()),
+                    std::to_string(s.counts().total()), std::to_string(s.priority()),
+                    Cat(static_cast<int>(std::lround(100 * s.progress())), "%")});
+  }
+  PrintTable({"id", "name", "state", "done", "jobs", "priority", "progress"}, rows, std::cout);
+  return 0;
+}
+
+int Status(Connection& c, const std::string& sweep) {
+  v1::StatusReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().Status(ctx.get(), ParseSweepRef(sweep), &reply);
+  if (!st.ok()) return ReportError("status", st);
+  std::cout << ProgressLine(reply.sweep()) << "\n";
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& j : reply.jobs()) {
+    if (j.state() == v1::JOB_STATE_DONE || j.state() == v1::JOB_STATE_BLOCKED) continue;  // the interesting ones
+    rows.push_back({std::to_string(j.id()), j.role(), v1::JobState_Name(j.state()).substr(10),
+                    std::to_string(j.attempts()), j.worker(),
+                    Cat(static_cast<int>(std::lround(100 * j.progress())), "%"), j.error()});
+  }
+  if (!rows.empty()) PrintTable({"job", "role", "state", "attempts", "worker", "progress", "error"}, rows, std::cout);
+  return 0;
+}
+
+int Watch(Connection& c, const std::string& sweep) {
+  v1::WatchRequest req;
+  *req.mutable_sweep() = ParseSweepRef(sweep);
+  req.set_interval_ms(500);
+  auto ctx = c.Context(7 * 24 * 3600);
+  auto reader = c.stub().Watch(ctx.get(), req);
+  const bool tty = isatty(STDOUT_FILENO) != 0;
+  v1::SweepSummary s;
+  std::string last;
+  bool any = false;
+  while (reader->Read(&s)) {
+    any = true;
+    const std::string line = ProgressLine(s);
+    if (tty) {
+      std::cout << "\r\033[K" << Bar(s.progress(), 30) << "  " << line << std::flush;
+    } else if (line.substr(0, line.find("ETA")) != last.substr(0, last.find("ETA"))) {
+      std::cout << line << "\n" << std::flush;  // plain lines, one per change
+    }
+    last = line;
+  }
+  if (tty && any) std::cout << "\n";
+  const grpc::Status st = reader->Finish();
+  if (!st.ok()) return ReportError("watch", st);
+  return s.state() == "done" ? 0 : 1;
+}
+
+int Cancel(Connection& c, const std::string& sweep) {
+  v1::CancelReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().Cancel(ctx.get(), ParseSweepRef(sweep), &reply);
+  if (!st.ok()) return ReportError("cancel", st);
+  std::cout << "sweep " << reply.sweep().id() << ": " << reply.cancelled() << " jobs cancelled\n";
+  return 0;
+}
+
+int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
+            const std::string& format) {
+  v1::ResultsReply reply;
+  auto ctx = c.Context(120);
+  const grpc::Status st = c.stub().Results(ctx.get(), ParseSweepRef(sweep), &reply);
+  if (!st.ok()) return ReportError("results", st);
+  const auto rows = BuildRows(reply);
+  if (group_by.empty()) {
+    PrintRows(rows, format, std::cout);
+  } else {
+    static const std::vector<std::string> known = {"role", "game", "regularizer", "beta", "seed", "info_in_return",
+                                                   "alice_job", "state"};
+    for (const auto& f : group_by) {
+      if (std::find(known.begin(), known.end(), f) == known.end()) {
+        std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ") << ")\n";
+        return 2;
+      }
+    }
+    PrintGroups(GroupRows(rows, group_by), group_by, format, std::cout);
+  }
+  return 0;
+}
+
+int Curves(Connection& c, int64_t job, const std::string& format) {
+  v1::JobRef ref;
+  ref.set_job_id(job);
+  v1::DocumentReply reply;
+  auto ctx = c.Context(60);
+  const grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
+  if (!st.ok()) return ReportError("curves", st);
+  if (format == "json") {
+    std::cout << reply.json() << "\n";
+    return 0;
+  }
+  const nlohmann::ordered_json curves = nlohmann::ordered_json::parse(reply.json());
+  std::vector<std::string> names;
+  size_t n = 0;
+  for (const auto& [k, v] : curves.items()) {
+    names.push_back(k);
+    n = std::max(n, v.size());
+  }
+  std::cout << Join(names, ",") << "\n";
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t k = 0; k < names.size(); ++k) {
+      const auto& v = curves[names[k]];
+      std::cout << (k ? "," : "") << (i < v.size() ? Cat(v[i].get<double>()) : "");
+    }
+    std::cout << "\n";
+  }
+  return 0;
+}
+
+int Policy(Connection& c, int64_t job, const std::string& format) {
+  v1::JobRef ref;
+  ref.set_job_id(job);
+  v1::DocumentReply reply;
+  auto ctx = c.Context(60);
+  const grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply);
+  if (!st.ok()) return ReportError("policy", st);
+  if (format == "json") {
+    std::cout << reply.json() << "\n";
+    return 0;
+  }
+  // Text: the most likely action per cell, one grid per goal (and holding).
+  const json p = json::parse(reply.json());
+  const int w = p["width"], h = p["height"], holdings = p["holdings"];
+  static const char* arrows[] = {"^", ">", "v", "<", "o"};
+  const auto& pi = p["pi"];
+  std::set<int> goals;
+  for (const auto& g : p["goals"]) goals.insert(g.get<int>());
+  for (size_t g = 0; g < pi.size(); ++g) {
+    for (int hold = 0; hold < holdings; ++hold) {
+      std::cout << "goal " << g << (holdings > 1 ? Cat(", holding ", hold) : "") << ":\n";
+      for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+          const int cell = y * w + x;
+          const auto& row = pi[g][hold * w * h + cell];
+          int best = 0;
+          for (int a = 1; a < 5; ++a) {
+            if (row[a].get<double>() > row[best].get<double>()) best = a;
+          }
+          std::cout << (goals.contains(cell) ? "G" : arrows[best]) << (x + 1 < w ? " " : "\n");
+        }
+      }
+    }
+  }
+  return 0;
+}
+
+int Workers(Connection& c) {
+  v1::WorkersReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().Workers(ctx.get(), v1::WorkersRequest(), &reply);
+  if (!st.ok()) return ReportError("workers", st);
+  std::vector<std::vector<std::string>> rows;
+  for (const auto& w : reply.workers()) {
+    rows.push_back({w.id(), w.state(), std::to_string(w.slots()), std::to_string(w.running()),
+                    std::to_string(w.completed())});
+  }
+  PrintTable({"worker", "state", "slots", "running", "completed"}, rows, std::cout);
+  return 0;
+}
+
+int Export(Connection& c, const std::string& out) {
+  auto ctx = c.Context(3600);
+  auto reader = c.stub().Export(ctx.get(), v1::ExportRequest());
+  const std::string tmp = out + ".tmp";
+  std::ofstream file(tmp, std::ios::binary | std::ios::trunc);
+  if (!file) {
+    std::cerr << "tells: export: cannot write " << tmp << "\n";
+    return 1;
+  }
+  v1::ExportChunk chunk;
+  int64_t bytes = 0;
+  while (reader->Read(&chunk)) {
+    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+    bytes += static_cast<int64_t>(chunk.data().size());
+  }
+  file.close();
+  const grpc::Status st = reader->Finish();
+  if (!st.ok() || !file) {
+    std::filesystem::remove(tmp);
+    return st.ok() ? 1 : ReportError("export", st);
+  }
+  std::filesystem::rename(tmp, out);
+  std::cout << "exported " << bytes << " bytes to " << out << "\n";
+  return 0;
+}
+
+}  // namespace tells

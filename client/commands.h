@@ -1,0 +1,42 @@
+// The `tells` commands. Each returns the process exit code: 0 ok, 1 failed, 2 bad input.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "client/connection.h"
+
+namespace tells {
+
+struct SubmitOptions {
+  std::string file;
+  int priority = 0;
+  bool wait = false;
+};
+int Submit(Connection& c, const SubmitOptions& o, int64_t* sweep_id = nullptr);
+int List(Connection& c);
+int Status(Connection& c, const std::string& sweep);
+// Streams progress until the sweep ends; exit 0 if it is done, 1 if failed or cancelled.
+int Watch(Connection& c, const std::string& sweep);
+int Cancel(Connection& c, const std::string& sweep);
+int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
+            const std::string& format);
+int Curves(Connection& c, int64_t job, const std::string& format);
+int Policy(Connection& c, int64_t job, const std::string& format);
+int Workers(Connection& c);
+int Export(Connection& c, const std::string& out);
+
+struct LocalOptions {
+  std::string file;
+  int workers = 0;           // 0: one per core
+  std::string db = "tells-local.db";
+  std::vector<std::string> group_by = {"role", "regularizer", "beta"};
+  std::string format = "table";
+  std::string report_dir;    // also write the report here, if set
+};
+int Local(const LocalOptions& o);
+
+// "12" -> id 12; anything else is a sweep name.
+v1::SweepRef ParseSweepRef(const std::string& s);
+
+}  // namespace tells

@@ -1,0 +1,40 @@
+#include "client/connection.h"
+
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+namespace tells {
+
+Connection::Connection(const ConnectionOptions& o) : o_(o) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(256 << 20);
+  args.SetMaxSendMessageSize(64 << 20);
+  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+  if (!o.tls_ca.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    std::ifstream in(o.tls_ca);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    ssl.pem_root_certs = ss.str();
+    creds = grpc::SslCredentials(ssl);
+  }
+  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));
+}
+
+std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {
+  auto ctx = std::make_unique<grpc::ClientContext>();
+  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(timeout_s > 0 ? timeout_s : o_.timeout_s));
+  if (!o_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + o_.token);
+  return ctx;
+}
+
+int ReportError(const std::string& what, const grpc::Status& st) {
+  std::string msg = st.error_message();
+  if (st.error_code() == grpc::StatusCode::UNAVAILABLE) msg = "coordinator unreachable (" + msg + ")";
+  if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) msg = "no answer before the deadline";
+  std::cerr << "tells: " << what << ": " << msg << "\n";
+  return st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ? 2 : 1;
+}
+
+}  // namespace tells

@@ -1,0 +1,37 @@
+// The client's connection to a coordinator: address, token and TLS from flags or the
+// environment (TELLS_COORDINATOR, TELLS_TOKEN), a deadline on every call.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <memory>
+#include <string>
+
+#include "tells/v1/tells.grpc.pb.h"
+
+namespace tells {
+
+struct ConnectionOptions {
+  std::string coordinator = "127.0.0.1:7070";
+  std::string token;
+  std::string tls_ca;
+  int timeout_s = 30;
+};
+
+class Connection {
+ public:
+  explicit Connection(const ConnectionOptions& o);
+  v1::Tells::Stub& stub() { return *stub_; }
+  // A context with the deadline and the token.
+  std::unique_ptr<grpc::ClientContext> Context(int timeout_s = 0) const;
+
+ private:
+  ConnectionOptions o_;
+  std::unique_ptr<v1::Tells::Stub> stub_;
+};
+
+// Prints "tells: <what>: <message>" and returns the exit code for a failed call:
+// 2 for bad input (INVALID_ARGUMENT), 1 otherwise.
+int ReportError(const std::string& what, const grpc::Status& st);
+
+}  // namespace tells

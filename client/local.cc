@@ -1,0 +1,128 @@
+// `tells local`: a whole stack on one machine. Starts tells-coordinator on a free
+// loopback port with an SQLite file, N tells-worker processes, submits the sweep,
+// watches it, prints the results, and stops everything (also on Ctrl-C).
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <thread>
+
+#include "client/commands.h"
+#include "client/process.h"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string FindProgram(const std::string& name) {
+  const std::string dir = SelfDir();
+  for (const auto& p : {fs::path(dir) / name, fs::path(dir) / ".." / "server" / name,
+                        fs::path(dir) / ".." / "worker" / name}) {
+    if (fs::exists(p)) return fs::canonical(p).string();
+  }
+  if (const char* path = std::getenv("PATH")) {
+    for (auto d : Split(path, ":", true)) {
+      const fs::path p = fs::path(std::string(d)) / name;
+      if (fs::exists(p)) return p.string();
+    }
+  }
+  return "";
+}
+
+std::atomic<bool> g_interrupted{false};
+void OnInterrupt(int /*sig*/) { g_interrupted.store(true); }
+
+}  // namespace
+
+int Local(const LocalOptions& o) {
+  const std::string coordinator = FindProgram("tells-coordinator");
+  const std::string worker = FindProgram("tells-worker");
+  if (coordinator.empty() || worker.empty()) {
+    std::cerr << "tells: local: cannot find tells-coordinator and tells-worker next to tells or on PATH\n";
+    return 1;
+  }
+  if (!fs::exists(o.file)) {
+    std::cerr << "tells: local: " << o.file << ": no such file\n";
+    return 2;
+  }
+  const int n = o.workers > 0 ? o.workers : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const fs::path db = fs::absolute(o.db);
+  const fs::path logs = db.string() + ".logs";
+  fs::create_directories(logs);
+  const fs::path port_file = logs / "port";
+  fs::remove(port_file);
+
+  signal(SIGINT, OnInterrupt);
+  signal(SIGTERM, OnInterrupt);
+  const pid_t coord = Spawn({coordinator, "--listen", "127.0.0.1:0", "--db", db.string(), "--port-file",
+                             port_file.string(), "--heartbeat-ms", "1000", "--lease-ms", "10000"},
+                            (logs / "coordinator.log").string());
+  if (coord < 0) {
+    std::cerr << "tells: local: cannot start " << coordinator << "\n";
+    return 1;
+  }
+  std::string port;
+  for (int i = 0; i < 200 && port.empty(); ++i) {
+    int status = 0;
+    if (Exited(coord, &status)) {
+      std::cerr << "tells: local: the coordinator exited; see " << (logs / "coordinator.log").string() << "\n";
+      return 1;
+    }
+    std::ifstream in(port_file);
+    if (in) in >> port;
+    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (port.empty()) {
+    Stop(coord, 2000);
+    std::cerr << "tells: local: the coordinator did not start listening\n";
+    return 1;
+  }
+  const std::string address = "127.0.0.1:" + port;
+  std::vector<pid_t> workers;
+  for (int i = 0; i < n; ++i) {
+    workers.push_back(Spawn({worker, "--coordinator", address, "--slots", "1", "--name", Cat("local", i),
+                             "--spool", (logs / Cat("spool", i)).string()},
+                            (logs / Cat("worker", i, ".log")).string()));
+  }
+  std::cout << "tells local: coordinator on " << address << ", " << n << " workers, database " << db.string()
+            << " (logs in " << logs.string() << ")\n";
+
+  ConnectionOptions co;
+  co.coordinator = address;
+  Connection c(co);
+  int64_t sweep_id = 0;
+  int rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_id);
+  if (rc == 0) {
+    // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
+    std::atomic<bool> finished{false};
+    std::atomic<int> watch_rc{0};
+    std::thread watcher([&] {
+      watch_rc = Watch(c, std::to_string(sweep_id));
+      finished = true;
+    });
+    while (!finished && !g_interrupted) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (g_interrupted && !finished) {
+      std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
+      Cancel(c, std::to_string(sweep_id));
+    }
+    watcher.join();
+    rc = watch_rc;
+    if (!g_interrupted) {
+      const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
+      if (rc == 0) rc = rr;
+    }
+  }
+  for (pid_t w : workers) kill(w, SIGTERM);
+  for (pid_t w : workers) Stop(w, 10000);
+  Stop(coord, 10000);
+  return g_interrupted ? 1 : rc;
+}
+
+}  // namespace tells

@@ -1,0 +1,95 @@
+// tells: the command-line client of a tells coordinator.
+//
+// Exit codes: 0 ok, 1 the operation failed, 2 bad usage or bad input.
+#include <cstdlib>
+#include <iostream>
+
+#include "CLI/CLI.hpp"
+#include "client/commands.h"
+#include "worker/train/strings.h"
+
+int main(int argc, char** argv) {
+  using namespace tells;
+  CLI::App app{"tells: submit, watch and query information-regularisation sweeps"};
+  app.require_subcommand(1);
+  ConnectionOptions co;
+  if (const char* env = std::getenv("TELLS_COORDINATOR")) co.coordinator = env;
+  if (const char* env = std::getenv("TELLS_TOKEN")) co.token = env;
+  app.add_option("--coordinator", co.coordinator, "coordinator HOST:PORT (or TELLS_COORDINATOR)");
+  app.add_option("--token", co.token, "bearer token (or TELLS_TOKEN)");
+  app.add_option("--tls-ca", co.tls_ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--timeout", co.timeout_s, "deadline of each call, in seconds")->check(CLI::Range(1, 3600));
+
+  SubmitOptions submit;
+  auto* c_submit = app.add_subcommand("submit", "submit a sweep file");
+  c_submit->add_option("sweep", submit.file, "sweep YAML file")->required();
+  c_submit->add_option("--priority", submit.priority, "higher runs first")->check(CLI::Range(-1000, 1000));
+  c_submit->add_flag("--wait", submit.wait, "watch until the sweep ends");
+
+  auto* c_list = app.add_subcommand("list", "list sweeps");
+  std::string sweep;
+  auto* c_status = app.add_subcommand("status", "a sweep's counts and its unfinished jobs");
+  c_status->add_option("sweep", sweep, "sweep id or name")->required();
+  auto* c_watch = app.add_subcommand("watch", "live progress until the sweep ends");
+  c_watch->add_option("sweep", sweep, "sweep id or name")->required();
+  auto* c_cancel = app.add_subcommand("cancel", "cancel a sweep (running jobs are stopped)");
+  c_cancel->add_option("sweep", sweep, "sweep id or name")->required();
+
+  std::string format = "table";
+  std::string group_by;
+  auto* c_results = app.add_subcommand("results", "metrics of a sweep's jobs");
+  c_results->add_option("sweep", sweep, "sweep id or name")->required();
+  c_results->add_option("--group-by", group_by, "aggregate over seeds, e.g. role,regularizer,beta");
+  c_results->add_option("--format", format, "table, csv or json")->check(CLI::IsMember({"table", "csv", "json"}));
+
+  int64_t job = 0;
+  std::string doc_format = "json";
+  auto* c_curves = app.add_subcommand("curves", "a job's learning curves");
+  c_curves->add_option("job", job, "job id")->required()->check(CLI::PositiveNumber);
+  c_curves->add_option("--format", doc_format, "csv or json")->check(CLI::IsMember({"csv", "json"}));
+  auto* c_policy = app.add_subcommand("policy", "an Alice job's frozen policy");
+  c_policy->add_option("job", job, "job id")->required()->check(CLI::PositiveNumber);
+  c_policy->add_option("--format", doc_format, "json or text")->check(CLI::IsMember({"json", "text"}));
+
+  auto* c_workers = app.add_subcommand("workers", "workers known to the coordinator");
+  std::string out;
+  auto* c_export = app.add_subcommand("export", "online backup of the coordinator's database");
+  c_export->add_option("--out", out, "SQLite file to write")->required();
+
+  LocalOptions local;
+  std::string local_group_by = "role,regularizer,beta";
+  auto* c_local = app.add_subcommand("local", "run a sweep on this machine: coordinator and workers as children");
+  c_local->add_option("sweep", local.file, "sweep YAML file")->required();
+  c_local->add_option("--workers", local.workers, "worker processes (default: one per core)")
+      ->check(CLI::Range(1, 256));
+  c_local->add_option("--db", local.db, "SQLite file (kept: rerunning reuses finished jobs)");
+  c_local->add_option("--group-by", local_group_by, "how to aggregate the printed results ('' for none)");
+  c_local->add_option("--format", local.format, "table, csv or json")->check(CLI::IsMember({"table", "csv", "json"}));
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  auto split = [](const std::string& s) {
+    std::vector<std::string> v;
+    for (auto p : Split(s, ",", true)) v.emplace_back(StripWhitespace(p));
+    return v;
+  };
+  if (c_local->parsed()) {
+    local.group_by = split(local_group_by);
+    return Local(local);
+  }
+  Connection c(co);
+  if (c_submit->parsed()) return Submit(c, submit);
+  if (c_list->parsed()) return List(c);
+  if (c_status->parsed()) return Status(c, sweep);
+  if (c_watch->parsed()) return Watch(c, sweep);
+  if (c_cancel->parsed()) return Cancel(c, sweep);
+  if (c_results->parsed()) return Results(c, sweep, split(group_by), format);
+  if (c_curves->parsed()) return Curves(c, job, doc_format);
+  if (c_policy->parsed()) return Policy(c, job, doc_format);
+  if (c_workers->parsed()) return Workers(c);
+  if (c_export->parsed()) return Export(c, out);
+  return 2;
+}

@@ -1,0 +1,297 @@
+#include "client/results.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "nlohmann/json.hpp"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+using json = nlohmann::json;
+using ojson = nlohmann::ordered_json;
+
+const char* StateName(v1::JobState s) {
+  switch (s) {
+    case v1::JOB_STATE_BLOCKED: return "blocked";
+    case v1::JOB_STATE_PENDING: return "pending";
+    case v1::JOB_STATE_LEASED: return "running";
+    case v1::JOB_STATE_DONE: return "done";
+    case v1::JOB_STATE_FAILED: return "failed";
+    case v1::JOB_STATE_CANCELLED: return "cancelled";
+    default: return "?";
+  }
+}
+
+std::string JsonScalar(const json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); }
+
+// Metrics first in this order, then any others alphabetically.
+const std::vector<std::string>& PreferredMetrics() {
+  static const std::vector<std::string> m = {
+      "i_action_bits", "i_state_bits", "exact_reward", "exact_length", "master_key_rate", "normalized_length",
+      "bob_beats_or_ties", "alice_beats_bob", "bob_best_normalized_length", "bob_best_bob_beats_or_ties",
+      "bob_mean_normalized_length", "bob_mean_bob_beats_or_ties"};
+  return m;
+}
+
+// Tables show the preferred metrics only (they are already wide); csv and json show all.
+std::vector<std::string> MetricColumns(const std::set<std::string>& present, bool all) {
+  std::vector<std::string> cols;
+  for (const auto& m : PreferredMetrics()) {
+    if (present.contains(m)) cols.push_back(m);
+  }
+  if (!all) return cols;
+  for (const auto& m : present) {
+    if (std::find(cols.begin(), cols.end(), m) == cols.end()) cols.push_back(m);
+  }
+  return cols;
+}
+
+std::string CsvEscape(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+}  // namespace
+
+std::string FormatNumber(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply) {
+  std::map<int64_t, const v1::JobSummary*> by_id;
+  for (const auto& j : reply.jobs()) by_id[j.id()] = &j;
+  std::vector<ResultRow2> rows;
+  std::map<int64_t, size_t> alice_row;
+  std::map<int64_t, std::vector<const v1::JobSummary*>> bobs;
+  for (const auto& j : reply.jobs()) {
+    ResultRow2 r;
+    const json config = json::parse(j.config_json(), nullptr, false);
+    const json* source = &config;
+    json alice_config;
+    if (j.role() == "bob") {
+      auto it = by_id.find(j.alice_job());
+      if (it != by_id.end()) alice_config = json::parse(it->second->config_json(), nullptr, false);
+      source = &alice_config;
+      bobs[j.alice_job()].push_back(&j);
+    }
+    r.fields["job"] = std::to_string(j.id());
+    r.fields["role"] = j.role();
+    r.fields["game"] = config.is_object() ? JsonScalar(config.value("game", json(""))) : "";
+    for (const char* f : {"regularizer", "beta", "info_in_return"}) {
+      r.fields[f] = source->is_object() && source->contains(f) ? JsonScalar((*source)[f]) : "";
+    }
+    r.fields["seed"] = config.is_object() && config.contains("seed") ? JsonScalar(config["seed"]) : "";
+    r.fields["alice_job"] = j.role() == "bob" ? std::to_string(j.alice_job()) : "";
+    r.fields["state"] = StateName(j.state());
+    r.metrics.insert(j.metrics().begin(), j.metrics().end());
+    if (j.role() == "alice") alice_row[j.id()] = rows.size();
+    rows.push_back(std::move(r));
+  }
+  // Best-of-N (lowest normalized_length) and mean over Bobs, per Alice.
+  for (const auto& [alice, list] : bobs) {
+    auto it = alice_row.find(alice);
+    if (it == alice_row.end()) continue;
+    std::vector<const v1::JobSummary*> done;
+    for (const auto* b : list) {
+      if (b->state() == v1::JOB_STATE_DONE && b->metrics().contains("normalized_length")) done.push_back(b);
+    }
+    if (done.empty()) continue;
+    const auto* best = *std::min_element(done.begin(), done.end(), [](const auto* a, const auto* b) {
+      return a->metrics().at("normalized_length") < b->metrics().at("normalized_length");
+    });
+    ResultRow2& r = rows[it->second];
+    r.metrics["bobs"] = static_cast<double>(done.size());
+    for (const char* m : {"normalized_length", "bob_beats_or_ties", "alice_beats_bob"}) {
+      double sum = 0.0;
+      for (const auto* b : done) sum += b->metrics().contains(m) ? b->metrics().at(m) : 0.0;
+      r.metrics[Cat("bob_mean_", m)] = sum / static_cast<double>(done.size());
+      if (best->metrics().contains(m)) r.metrics[Cat("bob_best_", m)] = best->metrics().at(m);
+    }
+  }
+  return rows;
+}
+
+std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by) {
+  std::map<std::vector<std::string>, std::vector<const ResultRow2*>> groups;
+  for (const auto& r : rows) {
+    if (r.fields.at("state") != "done") continue;
+    std::vector<std::string> key;
+    for (const auto& f : by) {
+      auto it = r.fields.find(f);
+      key.push_back(it == r.fields.end() ? "" : it->second);
+    }
+    groups[key].push_back(&r);
+  }
+  std::vector<GroupRow> out;
+  for (const auto& [key, members] : groups) {
+    GroupRow g;
+    for (size_t i = 0; i < by.size(); ++i) g.keys[by[i]] = key[i];
+    g.n = static_cast<int>(members.size());
+    std::map<std::string, std::vector<double>> values;
+    for (const auto* r : members) {
+      for (const auto& [m, v] : r->metrics) values[m].push_back(v);
+    }
+    for (const auto& [m, vs] : values) {
+      double mean = 0.0;
+      for (double v : vs) mean += v;
+      mean /= static_cast<double>(vs.size());
+      double var = 0.0;
+      for (double v : vs) var += (v - mean) * (v - mean);
+      const double sd = vs.size() > 1 ? std::sqrt(var / static_cast<double>(vs.size() - 1)) : 0.0;
+      g.stats[m] = {mean, sd};
+    }
+    out.push_back(std::move(g));
+  }
+  return out;
+}
+
+// Display width of UTF-8 text (code points; the table has no wide characters).
+static size_t Width(const std::string& s) {
+  size_t n = 0;
+  for (unsigned char c : s) n += (c & 0xc0) != 0x80;
+  return n;
+}
+
+void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
+                std::ostream& out) {
+  std::vector<size_t> width(header.size());
+  for (size_t c = 0; c < header.size(); ++c) width[c] = Width(header[c]);
+  for (const auto& r : rows) {
+    for (size_t c = 0; c < r.size() && c < width.size(); ++c) width[c] = std::max(width[c], Width(r[c]));
+  }
+  auto line = [&](const std::vector<std::string>& cells) {
+    for (size_t c = 0; c < header.size(); ++c) {
+      const std::string& s = c < cells.size() ? cells[c] : "";
+      out << s << std::string(width[c] - Width(s) + (c + 1 < header.size() ? 2 : 0), ' ');
+    }
+    out << "\n";
+  };
+  line(header);
+  for (const auto& r : rows) line(r);
+}
+
+void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out) {
+  static const std::vector<std::string> fields = {"job", "role", "regularizer", "beta", "seed", "alice_job", "state"};
+  std::set<std::string> present;
+  for (const auto& r : rows) {
+    for (const auto& [m, v] : r.metrics) present.insert(m);
+  }
+  const auto metrics = MetricColumns(present, format != "table");
+  if (format == "json") {
+    ojson arr = ojson::array();
+    for (const auto& r : rows) {
+      ojson o;
+      o["job"] = std::stoll(r.fields.at("job"));
+      o["role"] = r.fields.at("role");
+      o["game"] = r.fields.at("game");
+      o["regularizer"] = r.fields.at("regularizer");
+      const json beta = json::parse(r.fields.at("beta"), nullptr, false);
+      o["beta"] = beta.is_discarded() ? json(nullptr) : beta;
+      const json seed = json::parse(r.fields.at("seed"), nullptr, false);
+      o["seed"] = seed.is_discarded() ? json(nullptr) : seed;
+      if (r.fields.at("role") == "bob") o["alice_job"] = std::stoll(r.fields.at("alice_job"));
+      o["state"] = r.fields.at("state");
+      ojson m = ojson::object();
+      for (const auto& [k, v] : r.metrics) m[k] = v;
+      o["metrics"] = m;
+      arr.push_back(std::move(o));
+    }
+    out << arr.dump(2) << "\n";
+    return;
+  }
+  std::vector<std::string> header = fields;
+  header.insert(header.end(), metrics.begin(), metrics.end());
+  std::vector<std::vector<std::string>> table;
+  for (const auto& r : rows) {
+    std::vector<std::string> cells;
+    for (const auto& f : fields) cells.push_back(r.fields.at(f));
+    for (const auto& m : metrics) {
+      auto it = r.metrics.find(m);
+      cells.push_back(it == r.metrics.end() ? "" : (format == "csv" ? Cat(it->second) : FormatNumber(it->second)));
+    }
+    table.push_back(std::move(cells));
+  }
+  if (format == "csv") {
+    for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << CsvEscape(header[i]);
+    out << "\n";
+    for (const auto& r : table) {
+      for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
+      out << "\n";
+    }
+    return;
+  }
+  PrintTable(header, table, out);
+}
+
+void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by, const std::string& format,
+                 std::ostream& out) {
+  std::set<std::string> present;
+  for (const auto& g : groups) {
+    for (const auto& [m, s] : g.stats) present.insert(m);
+  }
+  const auto metrics = MetricColumns(present, format != "table");
+  if (format == "json") {
+    ojson arr = ojson::array();
+    for (const auto& g : groups) {
+      ojson o;
+      for (const auto& f : by) o[f] = g.keys.at(f);
+      o["n"] = g.n;
+      for (const auto& m : metrics) {
+        auto it = g.stats.find(m);
+        if (it != g.stats.end()) o[m] = {{"mean", it->second.first}, {"std", it->second.second}};
+      }
+      arr.push_back(std::move(o));
+    }
+    out << arr.dump(2) << "\n";
+    return;
+  }
+  std::vector<std::string> header = by;
+  header.emplace_back("n");
+  for (const auto& m : metrics) {
+    if (format == "csv") {
+      header.push_back(m + "_mean");
+      header.push_back(m + "_std");
+    } else {
+      header.push_back(m);
+    }
+  }
+  std::vector<std::vector<std::string>> table;
+  for (const auto& g : groups) {
+    std::vector<std::string> cells;
+    for (const auto& f : by) cells.push_back(g.keys.at(f));
+    cells.push_back(std::to_string(g.n));
+    for (const auto& m : metrics) {
+      auto it = g.stats.find(m);
+      if (format == "csv") {
+        cells.push_back(it == g.stats.end() ? "" : Cat(it->second.first));
+        cells.push_back(it == g.stats.end() ? "" : Cat(it->second.second));
+      } else {
+        cells.push_back(it == g.stats.end() ? ""
+                                            : Cat(FormatNumber(it->second.first), "±", FormatNumber(it->second.second)));
+      }
+    }
+    table.push_back(std::move(cells));
+  }
+  if (format == "csv") {
+    for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
+    out << "\n";
+    for (const auto& r : table) {
+      for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
+      out << "\n";
+    }
+    return;
+  }
+  PrintTable(header, table, out);
+}
+
+}  // namespace tells

@@ -1,0 +1,42 @@
+// Turning a sweep's jobs into result rows, aggregates and printed tables.
+//
+// Every Alice row also carries her Bobs' summary (SPEC.md, "Best-of-N Bob per Alice"):
+// bob_best_<metric> from the Bob with the lowest final normalized_length, and
+// bob_mean_<metric> over all her finished Bobs.
+#pragma once
+
+#include <map>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "tells/v1/tells.pb.h"
+
+namespace tells {
+
+struct ResultRow2 {
+  std::map<std::string, std::string> fields;  // job, role, regularizer, beta, seed, alice_job, state, ...
+  std::map<std::string, double> metrics;
+};
+
+std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply);
+
+struct GroupRow {
+  std::map<std::string, std::string> keys;
+  int n = 0;
+  std::map<std::string, std::pair<double, double>> stats;  // metric -> (mean, sample std)
+};
+
+// Groups rows by the named fields (finished jobs only) and aggregates every metric.
+std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by);
+
+void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out);
+void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by, const std::string& format,
+                 std::ostream& out);
+
+// Fixed-width table printing shared by the commands.
+void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
+                std::ostream& out);
+std::string FormatNumber(double v);
+
+}  // namespace tells

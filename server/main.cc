@@ -1,0 +1,164 @@
+// tells-coordinator: owns the SQLite database and schedules jobs for workers.
+//
+//   tells-coordinator --listen 127.0.0.1:7070 --db tells.db [--auth-file F]
+//                     [--tls-cert C --tls-key K [--tls-client-ca CA]]
+//
+// Exit codes: 0 after a clean shutdown (SIGTERM/SIGINT), 1 when it cannot start, 2 bad usage.
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/sinks/stdout_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <csignal>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "CLI/CLI.hpp"
+#include "server/auth.h"
+#include "server/rpc.h"
+#include "server/scheduler.h"
+#include "server/store.h"
+
+namespace {
+
+std::atomic<int> g_signal{0};
+void OnSignal(int sig) { g_signal.store(sig); }
+
+bool ReadFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::stringstream ss;
+  ss << in.rdbuf();
+  *out = ss.str();
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"tells-coordinator: schedules Alice and Bob jobs and keeps their results in SQLite"};
+  std::string listen = "127.0.0.1:7070";
+  std::string db = "tells.db";
+  std::string auth_file, tls_cert, tls_key, tls_client_ca, port_file;
+  std::string log_format = "text";
+  std::string log_level = "info";
+  int64_t lease_ms = 30000;
+  int64_t heartbeat_ms = 5000;
+  int max_attempts = 3;
+  size_t max_sweep_jobs = 100000;
+  int max_message_mb = 16;
+  app.add_option("--listen", listen, "address to listen on (binds loopback unless told otherwise)");
+  app.add_option("--db", db, "SQLite database file (created if missing)");
+  app.add_option("--auth-file", auth_file, "tokens and roles, one `TOKEN ROLE [NAME]` per line");
+  app.add_option("--tls-cert", tls_cert, "server certificate (PEM)");
+  app.add_option("--tls-key", tls_key, "server private key (PEM)");
+  app.add_option("--tls-client-ca", tls_client_ca, "require client certificates signed by this CA (PEM)");
+  app.add_option("--port-file", port_file, "write the bound port here once listening (for port 0)");
+  app.add_option("--lease-ms", lease_ms, "lease length told to workers")->check(CLI::Range(500, 3600000));
+  app.add_option("--heartbeat-ms", heartbeat_ms, "heartbeat interval told to workers")->check(CLI::Range(100, 600000));
+  app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")->check(CLI::Range(1, 100));
+  app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")->check(CLI::Range(1, 10000000));
+  app.add_option("--max-message-mb", max_message_mb, "largest request accepted")->check(CLI::Range(1, 512));
+  app.add_option("--log-format", log_format, "text or json")->check(CLI::IsMember({"text", "json"}));
+  app.add_option("--log-level", log_level, "debug, info, warn or error")
+      ->check(CLI::IsMember({"debug", "info", "warn", "error"}));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  if (tls_cert.empty() != tls_key.empty()) {
+    std::cerr << "tells-coordinator: --tls-cert and --tls-key go together\n";
+    return 2;
+  }
+
+  auto logger = spdlog::stderr_logger_mt("tells");
+  spdlog::set_default_logger(logger);
+  spdlog::set_level(spdlog::level::from_str(log_level));
+  if (log_format == "json") {
+    spdlog::set_pattern(R"({"time":"%Y-%m-%dT%H:%M:%S.%e%z","level":"%l","msg":"%v"})");
+  } else {
+    spdlog::set_pattern("%Y-%m-%d %H:%M:%S.%e %l %v");
+  }
+
+  tells::Auth auth;
+  if (!auth_file.empty()) {
+    auto a = tells::Auth::FromFile(auth_file);
+    if (!a.ok()) {
+      std::cerr << "tells-coordinator: " << a.status().message() << "\n";
+      return 2;
+    }
+    auth = *a;
+  }
+  auto store = tells::OpenSqliteStore(db);
+  if (!store.ok()) {
+    std::cerr << "tells-coordinator: " << store.status().message() << "\n";
+    return 1;
+  }
+  tells::SchedulerOptions options;
+  options.lease_ms = lease_ms;
+  options.heartbeat_ms = heartbeat_ms;
+  options.max_attempts = max_attempts;
+  options.limits.max_jobs = max_sweep_jobs;
+  auto scheduler = tells::Scheduler::Create(store->get(), options);
+  if (!scheduler.ok()) {
+    std::cerr << "tells-coordinator: " << db << ": " << scheduler.status().message() << "\n";
+    return 1;
+  }
+  tells::ServiceHub hub(scheduler->get());
+  (*scheduler)->SetOnPending([&hub] { hub.Wake(); });
+  tells::TellsService client_service(scheduler->get(), &auth, &hub);
+  tells::WorkerService worker_service(scheduler->get(), &auth, &hub);
+
+  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
+  if (!tls_cert.empty()) {
+    grpc::SslServerCredentialsOptions ssl;
+    grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+    if (!ReadFile(tls_key, &pair.private_key) || !ReadFile(tls_cert, &pair.cert_chain)) {
+      std::cerr << "tells-coordinator: cannot read " << tls_cert << " or " << tls_key << "\n";
+      return 1;
+    }
+    ssl.pem_key_cert_pairs.push_back(pair);
+    if (!tls_client_ca.empty()) {
+      if (!ReadFile(tls_client_ca, &ssl.pem_root_certs)) {
+        std::cerr << "tells-coordinator: cannot read " << tls_client_ca << "\n";
+        return 1;
+      }
+      ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+    }
+    creds = grpc::SslServerCredentials(ssl);
+  }
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(listen, creds, &port);
+  builder.SetMaxReceiveMessageSize(max_message_mb << 20);
+  builder.SetMaxSendMessageSize(64 << 20);
+  builder.RegisterService(&client_service);
+  builder.RegisterService(&worker_service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    std::cerr << "tells-coordinator: cannot listen on " << listen << "\n";
+    return 1;
+  }
+  if (!port_file.empty()) {
+    const std::string tmp = port_file + ".tmp";
+    std::ofstream(tmp) << port << "\n";
+    std::rename(tmp.c_str(), port_file.c_str());
+  }
+  spdlog::info("listening on {} (port {}), database {}, auth {}, tls {}", listen, port, db,
+               auth.enabled() ? "on" : "off", tls_cert.empty() ? "off" : "on");
+
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  spdlog::info("signal {}: shutting down", g_signal.load());
+  hub.Stop();
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  spdlog::info("stopped");
+  return 0;
+}

@@ -1,0 +1,560 @@
+#include "server/rpc.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "worker/job/job.h"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::optional<std::string> BearerToken(const grpc::CallbackServerContext* ctx) {
+  const auto& md = ctx->client_metadata();
+  auto it = md.find("authorization");
+  if (it == md.end()) return std::nullopt;
+  std::string v(it->second.data(), it->second.size());
+  constexpr std::string_view kBearer = "Bearer ";
+  if (v.rfind(kBearer, 0) == 0) v = v.substr(kBearer.size());
+  return v;
+}
+
+grpc::Status Authorize(const Auth* auth, const grpc::CallbackServerContext* ctx, AuthRole role) {
+  return ToGrpc(auth->Check(BearerToken(ctx), role));
+}
+
+grpc::Status Invalid(std::string_view field, std::string_view why) {
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, Cat(field, ": ", why));
+}
+
+v1::JobState ToProto(JobState s) { return static_cast<v1::JobState>(static_cast<int>(s)); }
+
+void Fill(const SweepInfo& in, v1::SweepSummary* out) {
+  out->set_id(in.row.id);
+  out->set_name(in.row.name);
+  out->set_state(in.state);
+  out->set_priority(in.row.priority);
+  out->set_created_unix_ms(in.row.created_ms);
+  out->set_progress(in.progress);
+  out->set_eta_seconds(in.eta_seconds);
+  out->set_reused(in.reused);
+  auto* c = out->mutable_counts();
+  auto get = [&](JobState s) {
+    auto it = in.counts.find(s);
+    return it == in.counts.end() ? 0 : it->second;
+  };
+  c->set_blocked(get(JobState::kBlocked));
+  c->set_pending(get(JobState::kPending));
+  c->set_leased(get(JobState::kLeased));
+  c->set_done(get(JobState::kDone));
+  c->set_failed(get(JobState::kFailed));
+  c->set_cancelled(get(JobState::kCancelled));
+  c->set_total(in.total);
+}
+
+void Fill(const JobInfo& in, v1::JobSummary* out) {
+  out->set_id(in.row.id);
+  out->set_sweep_id(in.row.sweep_id);
+  out->set_role(in.row.role);
+  out->set_state(ToProto(in.row.state));
+  out->set_key(in.row.key);
+  out->set_config_json(in.row.config_json);
+  out->set_alice_job(in.row.alice_job);
+  out->set_attempts(in.row.attempts);
+  out->set_worker(in.row.worker);
+  out->set_progress(in.progress);
+  out->set_error(in.row.error);
+  for (const auto& [k, v] : in.metrics) (*out->mutable_metrics())[k] = v;
+}
+
+absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
+  if (ref.sweep_id() < 0) return absl::InvalidArgumentError("sweep_id: must be positive");
+  if (ref.sweep_id() == 0 && ref.name().empty()) return absl::InvalidArgumentError("sweep: give an id or a name");
+  return s->GetSweep(ref.sweep_id(), ref.name());
+}
+
+// A unary call answered at once.
+template <class F>
+grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* ctx, const Auth* auth, AuthRole role, F body) {
+  auto* reactor = ctx->DefaultReactor();
+  grpc::Status st = Authorize(auth, ctx, role);
+  if (st.ok()) {
+    try {
+      st = body();
+    } catch (const std::exception& e) {
+      // A bug must not take the coordinator down; the call fails and the state is unchanged.
+      spdlog::error("internal error: {}", e.what());
+      st = grpc::Status(grpc::StatusCode::INTERNAL, Cat("internal error: ", e.what()));
+    }
+  }
+  reactor->Finish(st);
+  return reactor;
+}
+
+}  // namespace
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(s.code())), std::string(s.message()));
+}
+
+// ------------------------------------------------------------------ parked calls
+
+class LeaseCall final : public grpc::ServerUnaryReactor {
+ public:
+  LeaseCall(grpc::CallbackServerContext* ctx, Scheduler* s, const v1::LeaseRequest& req, v1::LeaseReply* reply)
+      : ctx_(ctx), scheduler_(s), req_(req), reply_(reply),
+        deadline_(Clock::now() + std::chrono::milliseconds(req.wait_ms())) {}
+
+  // Tries to lease now; finishes and returns true if the call is over.
+  bool TryFill(bool final_try) {
+    if (ctx_->IsCancelled()) {
+      Finish(grpc::Status::CANCELLED);
+      return true;
+    }
+    auto leases = scheduler_->TryLease(req_.worker_id(), req_.max_jobs());
+    if (!leases.ok()) {
+      Finish(ToGrpc(leases.status()));
+      return true;
+    }
+    if (leases->empty() && !final_try) return false;
+    for (const auto& l : *leases) {
+      auto* j = reply_->add_jobs();
+      j->set_job_id(l.job_id);
+      j->set_lease_id(l.lease_id);
+      j->set_job_json(l.job_json);
+      j->set_key(l.key);
+      spdlog::info("job {} leased to {} (lease {})", l.job_id, req_.worker_id(), l.lease_id);
+    }
+    Finish(grpc::Status::OK);
+    return true;
+  }
+  bool Expired(Clock::time_point now) const { return now >= deadline_; }
+  void OnDone() override { delete this; }
+
+ private:
+  grpc::CallbackServerContext* ctx_;
+  Scheduler* scheduler_;
+  v1::LeaseRequest req_;
+  v1::LeaseReply* reply_;
+  Clock::time_point deadline_;
+};
+
+class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
+ public:
+  WatchCall(grpc::CallbackServerContext* ctx, Scheduler* s, ServiceHub* hub, int64_t sweep_id, int interval_ms)
+      : ctx_(ctx), scheduler_(s), hub_(hub), sweep_id_(sweep_id), interval_(interval_ms) {}
+
+  // Under the hub's lock. Returns true when the call is over (and must be forgotten).
+  bool Poll(Clock::time_point now) {
+    if (writing_) return false;
+    if (ctx_->IsCancelled()) {
+      Finish(grpc::Status::CANCELLED);
+      return true;
+    }
+    if (last_written_) {
+      Finish(grpc::Status::OK);
+      return true;
+    }
+    if (now < next_) return false;
+    auto info = scheduler_->GetSweep(sweep_id_, "");
+    if (!info.ok()) {
+      Finish(ToGrpc(info.status()));
+      return true;
+    }
+    msg_.Clear();
+    Fill(*info, &msg_);
+    last_written_ = info->state == "done" || info->state == "failed" || info->state == "cancelled";
+    writing_ = true;
+    next_ = now + std::chrono::milliseconds(interval_);
+    StartWrite(&msg_);
+    return false;
+  }
+  // Under the hub's lock.
+  void WriteDone(bool ok) {
+    writing_ = false;
+    if (!ok) last_written_ = true;
+  }
+  void OnWriteDone(bool ok) override { hub_->WatchWriteDone(this, ok); }
+  void OnDone() override { delete this; }
+
+ private:
+  grpc::CallbackServerContext* ctx_;
+  Scheduler* scheduler_;
+  ServiceHub* hub_;
+  int64_t sweep_id_;
+  int interval_;
+  v1::SweepSummary msg_;
+  bool writing_ = false;
+  bool last_written_ = false;
+  Clock::time_point next_ = Clock::now();
+};
+
+class ExportCall final : public grpc::ServerWriteReactor<v1::ExportChunk> {
+ public:
+  ExportCall(Scheduler* s) {
+    path_ = (std::filesystem::temp_directory_path() /
+             Cat("tells-export-", ::getpid(), "-", reinterpret_cast<uintptr_t>(this), ".db"))
+                .string();
+    if (auto st = s->Backup(path_); !st.ok()) {
+      Finish(ToGrpc(st));
+      return;
+    }
+    in_.open(path_, std::ios::binary);
+    Next();
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status::CANCELLED);
+      return;
+    }
+    Next();
+  }
+  void OnDone() override {
+    in_.close();
+    std::error_code ec;
+    std::filesystem::remove(path_, ec);
+    delete this;
+  }
+
+ private:
+  void Next() {
+    buf_.resize(1 << 20);
+    in_.read(buf_.data(), static_cast<std::streamsize>(buf_.size()));
+    const auto n = in_.gcount();
+    if (n <= 0) {
+      Finish(grpc::Status::OK);
+      return;
+    }
+    chunk_.set_data(buf_.data(), static_cast<size_t>(n));
+    StartWrite(&chunk_);
+  }
+  std::string path_;
+  std::ifstream in_;
+  std::string buf_;
+  v1::ExportChunk chunk_;
+};
+
+ServiceHub::ServiceHub(Scheduler* scheduler) : scheduler_(scheduler), thread_([this] { Loop(); }) {}
+
+ServiceHub::~ServiceHub() { Stop(); }
+
+void ServiceHub::Stop() {
+  {
+    std::lock_guard lock(mu_);
+    if (stop_) return;
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void ServiceHub::Wake() {
+  {
+    std::lock_guard lock(mu_);
+    wake_ = true;
+  }
+  cv_.notify_all();
+}
+
+void ServiceHub::Park(LeaseCall* call) {
+  {
+    std::lock_guard lock(mu_);
+    if (!stop_) {
+      leases_.push_back(call);
+      wake_ = true;  // a job may have become pending between its first try and now
+      return;
+    }
+  }
+  call->TryFill(true);
+}
+
+void ServiceHub::Add(WatchCall* call) {
+  std::lock_guard lock(mu_);
+  watches_.push_back(call);
+}
+
+void ServiceHub::WatchWriteDone(WatchCall* call, bool ok) {
+  {
+    std::lock_guard lock(mu_);
+    call->WriteDone(ok);
+  }
+  cv_.notify_all();
+}
+
+void ServiceHub::Loop() {
+  auto last_tick = Clock::now();
+  std::unique_lock lock(mu_);
+  while (true) {
+    cv_.wait_for(lock, std::chrono::milliseconds(50), [&] { return stop_ || wake_; });
+    const bool stopping = stop_;
+    const bool woken = wake_;
+    wake_ = false;
+    const auto now = Clock::now();
+    for (auto it = leases_.begin(); it != leases_.end();) {
+      LeaseCall* call = *it;
+      const bool final_try = stopping || call->Expired(now);
+      // After a wake-up every parked call tries the scheduler; otherwise only deadlines matter.
+      if ((woken || final_try) && call->TryFill(final_try)) {
+        it = leases_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    for (auto it = watches_.begin(); it != watches_.end();) {
+      if (stopping) {
+        (*it)->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator shutting down"));
+        it = watches_.erase(it);
+      } else if ((*it)->Poll(now)) {
+        it = watches_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    if (stopping) return;
+    if (now - last_tick >= std::chrono::milliseconds(100)) {
+      last_tick = now;
+      lock.unlock();
+      if (auto st = scheduler_->Tick(); !st.ok()) spdlog::error("lease expiry failed: {}", std::string(st.message()));
+      lock.lock();
+    }
+  }
+}
+
+// ------------------------------------------------------------------ client service
+
+grpc::ServerUnaryReactor* TellsService::Submit(grpc::CallbackServerContext* ctx, const v1::SubmitRequest* req,
+                                               v1::SubmitReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->sweep_yaml().empty()) return Invalid("sweep_yaml", "empty");
+    if (req->priority() < -1000 || req->priority() > 1000) return Invalid("priority", "must be in [-1000, 1000]");
+    std::map<std::string, std::string> files(req->files().begin(), req->files().end());
+    const std::string source = req->source().empty() ? "sweep.yaml" : req->source();
+    auto info = scheduler_->Submit(req->sweep_yaml(), source, req->priority(), files);
+    if (!info.ok()) {
+      spdlog::warn("submit of {} refused: {}", source, std::string(info.status().message()));
+      return ToGrpc(info.status());
+    }
+    spdlog::info("sweep {} '{}' submitted: {} jobs, {} reused", info->row.id, info->row.name, info->total,
+                 info->reused);
+    Fill(*info, reply->mutable_sweep());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::List(grpc::CallbackServerContext* ctx, const v1::ListRequest* /*req*/,
+                                             v1::ListReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    for (const auto& s : scheduler_->List()) Fill(s, reply->add_sweeps());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Status(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                               v1::StatusReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    auto info = Resolve(scheduler_, *req);
+    if (!info.ok()) return ToGrpc(info.status());
+    Fill(*info, reply->mutable_sweep());
+    auto jobs = scheduler_->Jobs(info->row.id, false);
+    if (!jobs.ok()) return ToGrpc(jobs.status());
+    for (const auto& j : *jobs) Fill(j, reply->add_jobs());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerWriteReactor<v1::SweepSummary>* TellsService::Watch(grpc::CallbackServerContext* ctx,
+                                                                const v1::WatchRequest* req) {
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kClient);
+  absl::StatusOr<SweepInfo> info = absl::UnknownError("");
+  if (st.ok()) {
+    info = Resolve(scheduler_, req->sweep());
+    st = ToGrpc(info.status());
+  }
+  if (st.ok() && (req->interval_ms() < 0 || req->interval_ms() > 60000)) {
+    st = Invalid("interval_ms", "must be in [0, 60000]");
+  }
+  const int interval = req->interval_ms() == 0 ? 500 : std::max(req->interval_ms(), 50);
+  auto* call = new WatchCall(ctx, scheduler_, hub_, st.ok() ? info->row.id : 0, interval);
+  if (!st.ok()) {
+    call->Finish(st);
+    return call;
+  }
+  hub_->Add(call);
+  return call;
+}
+
+grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                               v1::CancelReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    auto info = Resolve(scheduler_, *req);
+    if (!info.ok()) return ToGrpc(info.status());
+    auto n = scheduler_->Cancel(info->row.id);
+    if (!n.ok()) return ToGrpc(n.status());
+    spdlog::info("sweep {} cancelled: {} jobs stopped", info->row.id, *n);
+    reply->set_cancelled(*n);
+    auto after = scheduler_->GetSweep(info->row.id, "");
+    if (after.ok()) Fill(*after, reply->mutable_sweep());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                                v1::ResultsReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    auto info = Resolve(scheduler_, *req);
+    if (!info.ok()) return ToGrpc(info.status());
+    Fill(*info, reply->mutable_sweep());
+    auto jobs = scheduler_->Jobs(info->row.id, true);
+    if (!jobs.ok()) return ToGrpc(jobs.status());
+    for (const auto& j : *jobs) Fill(j, reply->add_jobs());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                               v1::DocumentReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto doc = scheduler_->Curves(req->job_id());
+    if (!doc.ok()) return ToGrpc(doc.status());
+    reply->set_json(*doc);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                               v1::DocumentReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto doc = scheduler_->Policy(req->job_id());
+    if (!doc.ok()) return ToGrpc(doc.status());
+    reply->set_json(*doc);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx, const v1::WorkersRequest* /*req*/,
+                                                v1::WorkersReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    for (const auto& w : scheduler_->Workers()) {
+      auto* out = reply->add_workers();
+      out->set_id(w.row.id);
+      out->set_name(w.row.name);
+      out->set_slots(w.row.slots);
+      out->set_running(w.running);
+      out->set_last_seen_unix_ms(w.row.last_seen_ms);
+      out->set_state(w.state);
+      out->set_completed(w.row.completed);
+    }
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerWriteReactor<v1::ExportChunk>* TellsService::Export(grpc::CallbackServerContext* ctx,
+                                                                const v1::ExportRequest* /*req*/) {
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kClient);
+  if (!st.ok()) {
+    struct Refused final : grpc::ServerWriteReactor<v1::ExportChunk> {
+      void OnDone() override { delete this; }
+    };
+    auto* r = new Refused();
+    r->Finish(st);
+    return r;
+  }
+  spdlog::info("export started");
+  return new ExportCall(scheduler_);
+}
+
+// ------------------------------------------------------------------ worker service
+
+grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* req,
+                                                  v1::RegisterReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
+    if (req->slots() < 1 || req->slots() > 1024) return Invalid("slots", "must be in [1, 1024]");
+    if (req->name().size() > 200) return Invalid("name", "longer than 200 characters");
+    if (!req->version().empty() && req->version() != kTrainingVersion) {
+      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                          Cat("worker runs training version ", req->version(), ", coordinator expects ",
+                              kTrainingVersion));
+    }
+    auto r = scheduler_->Register(req->name(), req->slots());
+    if (!r.ok()) return ToGrpc(r.status());
+    spdlog::info("worker {} registered with {} slots", r->worker_id, req->slots());
+    reply->set_worker_id(r->worker_id);
+    reply->set_heartbeat_ms(static_cast<int32_t>(r->heartbeat_ms));
+    reply->set_lease_ms(static_cast<int32_t>(r->lease_ms));
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx, const v1::LeaseRequest* req,
+                                               v1::LeaseReply* reply) {
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
+  if (st.ok() && (req->max_jobs() < 1 || req->max_jobs() > 64)) st = Invalid("max_jobs", "must be in [1, 64]");
+  if (st.ok() && (req->wait_ms() < 0 || req->wait_ms() > 60000)) st = Invalid("wait_ms", "must be in [0, 60000]");
+  if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
+  if (!st.ok()) {
+    auto* r = ctx->DefaultReactor();
+    r->Finish(st);
+    return r;
+  }
+  auto* call = new LeaseCall(ctx, scheduler_, *req, reply);
+  if (!call->TryFill(req->wait_ms() == 0)) hub_->Park(call);
+  return call;
+}
+
+grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* ctx, const v1::HeartbeatRequest* req,
+                                                   v1::HeartbeatReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
+    if (req->worker_id().empty()) return Invalid("worker_id", "required");
+    std::vector<RunningJob> running;
+    for (const auto& p : req->running()) running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
+    const HeartbeatResult r = scheduler_->Heartbeat(req->worker_id(), running);
+    for (int64_t id : r.cancel) reply->add_cancel(id);
+    reply->set_reregister(r.reregister);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* ctx, const v1::CompleteRequest* req,
+                                                  v1::CompleteReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto accepted = scheduler_->Complete(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
+                                         req->result_json());
+    if (!accepted.ok()) {
+      spdlog::warn("completion of job {} from {} refused: {}", req->job_id(), req->worker_id(),
+                   std::string(accepted.status().message()));
+      return ToGrpc(accepted.status());
+    }
+    if (*accepted) {
+      spdlog::info("job {} done by {}", req->job_id(), req->worker_id());
+    } else {
+      spdlog::info("job {}: duplicate completion from {} dropped", req->job_id(), req->worker_id());
+    }
+    reply->set_accepted(*accepted);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,
+                                              v1::FailReply* /*reply*/) {
+  return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto st = scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
+    if (st.ok()) {
+      spdlog::info("job {} {} by {}{}", req->job_id(), req->hand_back() ? "handed back" : "failed", req->worker_id(),
+                   req->hand_back() ? "" : Cat(": ", req->error()));
+    }
+    return ToGrpc(st);
+  });
+}
+
+}  // namespace tells

@@ -1,0 +1,106 @@
+// The gRPC layer: converts protos to domain types and calls the Scheduler (STYLE.md:
+// the RPC class holds no scheduling logic). Callback API throughout; no handler blocks:
+// long-polling leases and Watch streams are parked and served by one timer thread.
+//
+// Every call is authorised first (auth.h), then validated (ids, sizes, enum values);
+// a bad request gets INVALID_ARGUMENT with a message naming the field.
+#pragma once
+
+#include <condition_variable>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "server/auth.h"
+#include "server/scheduler.h"
+#include "tells/v1/tells.grpc.pb.h"
+
+namespace tells {
+
+class LeaseCall;
+class WatchCall;
+
+// Owns the parked calls (long-poll leases, Watch streams) and one thread that serves
+// them and ticks the scheduler (lease expiry) every 50 ms.
+class ServiceHub {
+ public:
+  explicit ServiceHub(Scheduler* scheduler);
+  ~ServiceHub();
+  // Finishes every parked call and stops the thread. Idempotent.
+  void Stop();
+  // Jobs may be available: serve parked leases now.
+  void Wake();
+  void Park(LeaseCall* call);
+  void Add(WatchCall* call);
+  void WatchWriteDone(WatchCall* call, bool ok);
+
+ private:
+  void Loop();
+  Scheduler* scheduler_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::list<LeaseCall*> leases_;
+  std::list<WatchCall*> watches_;
+  bool stop_ = false;
+  bool wake_ = false;
+  std::thread thread_;
+};
+
+class TellsService final : public tells::v1::Tells::CallbackService {
+ public:
+  TellsService(Scheduler* scheduler, const Auth* auth, ServiceHub* hub)
+      : scheduler_(scheduler), auth_(auth), hub_(hub) {}
+
+  grpc::ServerUnaryReactor* Submit(grpc::CallbackServerContext* ctx, const v1::SubmitRequest* req,
+                                   v1::SubmitReply* reply) override;
+  grpc::ServerUnaryReactor* List(grpc::CallbackServerContext* ctx, const v1::ListRequest* req,
+                                 v1::ListReply* reply) override;
+  grpc::ServerUnaryReactor* Status(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                   v1::StatusReply* reply) override;
+  grpc::ServerWriteReactor<v1::SweepSummary>* Watch(grpc::CallbackServerContext* ctx,
+                                                    const v1::WatchRequest* req) override;
+  grpc::ServerUnaryReactor* Cancel(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                   v1::CancelReply* reply) override;
+  grpc::ServerUnaryReactor* Results(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                    v1::ResultsReply* reply) override;
+  grpc::ServerUnaryReactor* Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                   v1::DocumentReply* reply) override;
+  grpc::ServerUnaryReactor* Policy(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                   v1::DocumentReply* reply) override;
+  grpc::ServerUnaryReactor* Workers(grpc::CallbackServerContext* ctx, const v1::WorkersRequest* req,
+                                    v1::WorkersReply* reply) override;
+  grpc::ServerWriteReactor<v1::ExportChunk>* Export(grpc::CallbackServerContext* ctx,
+                                                    const v1::ExportRequest* req) override;
+
+ private:
+  Scheduler* scheduler_;
+  const Auth* auth_;
+  ServiceHub* hub_;
+};
+
+class WorkerService final : public tells::v1::Workers::CallbackService {
+ public:
+  WorkerService(Scheduler* scheduler, const Auth* auth, ServiceHub* hub)
+      : scheduler_(scheduler), auth_(auth), hub_(hub) {}
+
+  grpc::ServerUnaryReactor* Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* req,
+                                     v1::RegisterReply* reply) override;
+  grpc::ServerUnaryReactor* Lease(grpc::CallbackServerContext* ctx, const v1::LeaseRequest* req,
+                                  v1::LeaseReply* reply) override;
+  grpc::ServerUnaryReactor* Heartbeat(grpc::CallbackServerContext* ctx, const v1::HeartbeatRequest* req,
+                                      v1::HeartbeatReply* reply) override;
+  grpc::ServerUnaryReactor* Complete(grpc::CallbackServerContext* ctx, const v1::CompleteRequest* req,
+                                     v1::CompleteReply* reply) override;
+  grpc::ServerUnaryReactor* Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,
+                                 v1::FailReply* reply) override;
+
+ private:
+  Scheduler* scheduler_;
+  const Auth* auth_;
+  ServiceHub* hub_;
+};
+
+grpc::Status ToGrpc(const absl::Status& s);
+
+}  // namespace tells

@@ -1,0 +1,670 @@
+#include "server/scheduler.h"
+
+#include <algorithm>
+#include <chrono>
+#include <random>
+
+#include "nlohmann/json.hpp"
+#include "worker/job/job.h"
+#include "worker/train/sha256.h"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+using json = nlohmann::json;
+using ojson = nlohmann::ordered_json;
+
+int64_t SystemNowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+absl::Status NotFound(const char* what, int64_t id) { return absl::NotFoundError(Cat("no ", what, " ", id)); }
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Scheduler>> Scheduler::Create(Store* store, SchedulerOptions options) {
+  if (!options.now_ms) options.now_ms = SystemNowMs;
+  std::unique_ptr<Scheduler> s(new Scheduler(store, std::move(options)));
+  if (auto st = s->Load(); !st.ok()) return st;
+  return s;
+}
+
+absl::Status Scheduler::Load() {
+  auto snap = store_->Load();
+  if (!snap.ok()) return snap.status();
+  const int64_t now = Now();
+  for (auto& r : snap->sweeps) {
+    next_sweep_id_ = std::max(next_sweep_id_, r.id + 1);
+    Sweep s;
+    s.row = std::move(r);
+    sweeps_.emplace(s.row.id, std::move(s));
+  }
+  for (auto& r : snap->jobs) {
+    next_job_id_ = std::max(next_job_id_, r.id + 1);
+    next_lease_id_ = std::max(next_lease_id_, r.lease_id + 1);
+    if (r.state == JobState::kLeased) {
+      // Give the holder one lease period to heartbeat or complete before requeueing.
+      r.lease_expiry_ms = now + options_.lease_ms;
+    }
+    Sweep& s = sweeps_.at(r.sweep_id);
+    s.jobs.push_back(r.id);
+    s.counts[r.state]++;
+    if (r.reused) s.reused++;
+    if (r.state == JobState::kPending) s.pending.insert(r.id);
+    if (r.state == JobState::kLeased) s.leased++;
+    if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
+    jobs_.emplace(r.id, Job{std::move(r), 0.0});
+  }
+  for (auto& r : snap->workers) {
+    const auto n = r.id.rfind('-');
+    if (n != std::string::npos) {
+      try {
+        next_worker_ = std::max<int64_t>(next_worker_, std::stoll(r.id.substr(n + 1)) + 1);
+      } catch (...) {
+      }
+    }
+    workers_[r.id].row = std::move(r);
+  }
+  for (auto& [id, job] : jobs_) {
+    if (job.row.state == JobState::kLeased) {
+      auto it = workers_.find(job.row.worker);
+      if (it != workers_.end()) it->second.running.insert(id);
+    }
+  }
+  // A crash between an Alice's completion and the unblocking of her Bobs leaves blocked
+  // Bobs of a done Alice: resolve them now, as Complete would have.
+  Batch unblock;
+  for (auto& [id, job] : jobs_) {
+    if (job.row.state != JobState::kBlocked || jobs_.at(job.row.alice_job).row.state != JobState::kDone) continue;
+    auto r = ResolveBobLocked(job, now);
+    if (!r.ok()) return r.status();
+    unblock.jobs.push_back(*std::move(r));
+  }
+  if (auto st = store_->Apply(unblock); !st.ok()) return st;
+  for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
+  return absl::OkStatus();
+}
+
+void Scheduler::SetOnPending(std::function<void()> f) {
+  std::lock_guard lock(mu_);
+  on_pending_ = std::move(f);
+}
+
+void Scheduler::Notify() {
+  std::function<void()> f;
+  {
+    std::lock_guard lock(mu_);
+    f = on_pending_;
+  }
+  if (f) f();
+}
+
+void Scheduler::SetJobLocked(Job& job, const JobRow& row) {
+  Sweep& s = sweeps_.at(row.sweep_id);
+  const JobState old = job.row.state;
+  if (old != row.state || job.row.id == 0) {
+    if (job.row.id != 0) s.counts[old]--;
+    s.counts[row.state]++;
+  }
+  if (old == JobState::kPending) s.pending.erase(row.id);
+  if (row.state == JobState::kPending) s.pending.insert(row.id);
+  if (old == JobState::kLeased && job.row.id != 0) {
+    s.leased--;
+    auto w = workers_.find(job.row.worker);
+    if (w != workers_.end()) w->second.running.erase(row.id);
+  }
+  if (row.state == JobState::kLeased) {
+    s.leased++;
+    workers_[row.worker].running.insert(row.id);
+  }
+  if (row.reused && !job.row.reused) s.reused++;
+  if (row.state != JobState::kLeased) job.progress = IsTerminal(row.state) ? 1.0 : 0.0;
+  job.row = row;
+}
+
+SweepInfo Scheduler::InfoLocked(const Sweep& s) const {
+  SweepInfo info;
+  info.row = s.row;
+  info.counts = s.counts;
+  info.total = static_cast<int64_t>(s.jobs.size());
+  info.reused = s.reused;
+  auto count = [&](JobState st) {
+    auto it = s.counts.find(st);
+    return it == s.counts.end() ? 0 : it->second;
+  };
+  const int64_t finished = count(JobState::kDone) + count(JobState::kFailed) + count(JobState::kCancelled);
+  double progress = static_cast<double>(finished);
+  for (int64_t id : s.jobs) {
+    const Job& j = jobs_.at(id);
+    if (j.row.state == JobState::kLeased) progress += j.progress;
+  }
+  info.progress = info.total ? progress / static_cast<double>(info.total) : 1.0;
+  if (s.row.cancelled) {
+    info.state = finished == info.total ? "cancelled" : "cancelling";
+  } else if (finished == info.total) {
+    info.state = count(JobState::kFailed) ? "failed" : "done";
+  } else {
+    info.state = "running";
+  }
+  const double elapsed = static_cast<double>(Now() - s.row.created_ms) / 1000.0;
+  const double work_done = info.progress - static_cast<double>(s.reused) / std::max<int64_t>(info.total, 1);
+  if (finished == info.total) {
+    info.eta_seconds = 0.0;
+  } else if (work_done > 0.01 && elapsed > 0.5) {
+    info.eta_seconds = elapsed * (1.0 - info.progress) / work_done;
+  }
+  return info;
+}
+
+Scheduler::Sweep* Scheduler::FindSweepLocked(int64_t id, const std::string& name) {
+  if (id != 0) {
+    auto it = sweeps_.find(id);
+    return it == sweeps_.end() ? nullptr : &it->second;
+  }
+  for (auto it = sweeps_.rbegin(); it != sweeps_.rend(); ++it) {
+    if (it->second.row.name == name) return &it->second;
+  }
+  return nullptr;
+}
+
+absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::string& source, int32_t priority,
+                                            const std::map<std::string, std::string>& files) {
+  auto plan = ExpandSweep(yaml, source, files, options_.limits);
+  if (!plan.ok()) return plan.status();
+  int64_t sweep_id = 0;
+  {
+    std::lock_guard lock(mu_);
+    const int64_t now = Now();
+    Batch batch;
+    SweepRow sweep{next_sweep_id_, plan->name, source, yaml, priority != 0 ? priority : plan->priority, false, now};
+    batch.sweeps.push_back(sweep);
+    int64_t next = next_job_id_;
+    std::vector<int64_t> alice_ids;
+    for (const auto& a : plan->alices) {
+      JobRow r;
+      r.id = next++;
+      r.sweep_id = sweep.id;
+      r.role = "alice";
+      r.config_json = a.config_json;
+      r.key = a.key;
+      r.updated_ms = now;
+      auto cached = store_->GetResult(a.key);
+      if (!cached.ok()) return cached.status();
+      if (cached->has_value()) {
+        r.state = JobState::kDone;
+        r.reused = true;
+      }
+      alice_ids.push_back(r.id);
+      batch.jobs.push_back(std::move(r));
+    }
+    std::vector<size_t> bob_rows;
+    for (const auto& b : plan->bobs) {
+      JobRow r;
+      r.id = next++;
+      r.sweep_id = sweep.id;
+      r.role = "bob";
+      r.alice_job = alice_ids[b.alice];
+      r.config_json = b.config_json;
+      r.state = JobState::kBlocked;
+      r.updated_ms = now;
+      bob_rows.push_back(batch.jobs.size());
+      batch.jobs.push_back(std::move(r));
+    }
+    // Commit the sweep before resolving Bobs of reused Alices: they need the Alices in memory.
+    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    next_sweep_id_ = sweep.id + 1;
+    next_job_id_ = next;
+    Sweep s;
+    s.row = sweep;
+    sweeps_.emplace(sweep.id, std::move(s));
+    for (auto& r : batch.jobs) {
+      sweeps_.at(sweep.id).jobs.push_back(r.id);
+      if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
+      Job& j = jobs_[r.id];
+      SetJobLocked(j, r);
+    }
+    // Bobs of Alices that were already done: key them now, reusing their results too.
+    Batch unblock;
+    for (size_t i : bob_rows) {
+      Job& bob = jobs_.at(batch.jobs[i].id);
+      if (jobs_.at(bob.row.alice_job).row.state != JobState::kDone) continue;
+      auto r = ResolveBobLocked(bob, now);
+      if (!r.ok()) return r.status();
+      unblock.jobs.push_back(*std::move(r));
+    }
+    if (auto st = store_->Apply(unblock); !st.ok()) return st;
+    for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
+    sweep_id = sweep.id;
+  }
+  Notify();
+  std::lock_guard lock(mu_);
+  return InfoLocked(sweeps_.at(sweep_id));
+}
+
+std::vector<SweepInfo> Scheduler::List() {
+  std::lock_guard lock(mu_);
+  std::vector<SweepInfo> out;
+  for (const auto& [id, s] : sweeps_) out.push_back(InfoLocked(s));
+  return out;
+}
+
+absl::StatusOr<SweepInfo> Scheduler::GetSweep(int64_t id, const std::string& name) {
+  std::lock_guard lock(mu_);
+  const Sweep* s = FindSweepLocked(id, name);
+  if (s == nullptr) {
+    return absl::NotFoundError(id ? Cat("no sweep ", id) : Cat("no sweep named '", name, "'"));
+  }
+  return InfoLocked(*s);
+}
+
+absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with_metrics) {
+  std::lock_guard lock(mu_);
+  auto it = sweeps_.find(sweep_id);
+  if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
+  std::vector<JobInfo> out;
+  out.reserve(it->second.jobs.size());
+  for (int64_t id : it->second.jobs) {
+    const Job& j = jobs_.at(id);
+    JobInfo info{j.row, j.progress, {}};
+    if (with_metrics && j.row.state == JobState::kDone) {
+      auto r = store_->GetResult(j.row.key);
+      if (!r.ok()) return r.status();
+      if (r->has_value()) info.metrics = (*r)->metrics;
+    }
+    out.push_back(std::move(info));
+  }
+  return out;
+}
+
+absl::StatusOr<int64_t> Scheduler::Cancel(int64_t sweep_id) {
+  int64_t n = 0;
+  {
+    std::lock_guard lock(mu_);
+    auto it = sweeps_.find(sweep_id);
+    if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
+    Sweep& s = it->second;
+    Batch batch;
+    SweepRow sr = s.row;
+    sr.cancelled = true;
+    batch.sweeps.push_back(sr);
+    const int64_t now = Now();
+    for (int64_t id : s.jobs) {
+      const Job& j = jobs_.at(id);
+      if (IsTerminal(j.row.state)) continue;
+      JobRow r = j.row;
+      r.state = JobState::kCancelled;
+      r.updated_ms = now;
+      batch.jobs.push_back(std::move(r));
+    }
+    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    s.row = sr;
+    for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
+    n = static_cast<int64_t>(batch.jobs.size());
+  }
+  return n;
+}
+
+absl::StatusOr<std::string> Scheduler::Curves(int64_t job_id) {
+  std::lock_guard lock(mu_);
+  auto it = jobs_.find(job_id);
+  if (it == jobs_.end()) return NotFound("job", job_id);
+  if (it->second.row.state != JobState::kDone) {
+    return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(it->second.row.state)));
+  }
+  auto r = store_->GetResult(it->second.row.key);
+  if (!r.ok()) return r.status();
+  if (!r->has_value()) return absl::DataLossError(Cat("job ", job_id, ": result missing"));
+  return (*r)->curves_json;
+}
+
+absl::StatusOr<std::string> Scheduler::AlicePolicyDigestLocked(const Job& alice) {
+  auto r = store_->GetResult(alice.row.key);
+  if (!r.ok()) return r.status();
+  if (!r->has_value() || (*r)->policy_digest.empty()) {
+    return absl::DataLossError(Cat("alice job ", alice.row.id, ": result or policy missing"));
+  }
+  return (*r)->policy_digest;
+}
+
+absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
+  std::lock_guard lock(mu_);
+  auto it = jobs_.find(job_id);
+  if (it == jobs_.end()) return NotFound("job", job_id);
+  const Job& j = it->second;
+  if (j.row.role != "alice") return absl::InvalidArgumentError(Cat("job ", job_id, " is a bob; policies are Alice's"));
+  if (j.row.state != JobState::kDone) {
+    return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(j.row.state)));
+  }
+  auto digest = AlicePolicyDigestLocked(j);
+  if (!digest.ok()) return digest.status();
+  auto p = store_->GetPolicy(*digest);
+  if (!p.ok()) return p.status();
+  if (!p->has_value()) return absl::DataLossError(Cat("policy ", *digest, " missing"));
+  ojson out = ojson::parse(**p);
+  out["job"] = job_id;
+  return out.dump();
+}
+
+std::vector<WorkerInfo> Scheduler::Workers() {
+  std::lock_guard lock(mu_);
+  const int64_t now = Now();
+  std::vector<WorkerInfo> out;
+  for (const auto& [id, w] : workers_) {
+    const bool alive = now - w.row.last_seen_ms <= 3 * options_.heartbeat_ms;
+    out.push_back(WorkerInfo{w.row, static_cast<int>(w.running.size()), alive ? "alive" : "lost"});
+  }
+  return out;
+}
+
+absl::Status Scheduler::Backup(const std::string& path) { return store_->Backup(path); }
+
+absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_t slots) {
+  std::lock_guard lock(mu_);
+  const int64_t now = Now();
+  WorkerRow w;
+  w.id = Cat(name.empty() ? "worker" : name, "-", next_worker_);
+  w.name = name;
+  w.slots = slots;
+  w.registered_ms = now;
+  w.last_seen_ms = now;
+  Batch batch;
+  batch.workers.push_back(w);
+  if (auto st = store_->Apply(batch); !st.ok()) return st;
+  ++next_worker_;
+  workers_[w.id].row = w;
+  return Registration{w.id, options_.heartbeat_ms, options_.lease_ms};
+}
+
+absl::StatusOr<std::pair<std::string, std::string>> Scheduler::BobDocumentLocked(const Job& bob) {
+  const Job& alice = jobs_.at(bob.row.alice_job);
+  auto digest = AlicePolicyDigestLocked(alice);
+  if (!digest.ok()) return digest.status();
+  auto policy = store_->GetPolicy(*digest);
+  if (!policy.ok()) return policy.status();
+  if (!policy->has_value()) return absl::DataLossError(Cat("policy ", *digest, " missing"));
+  json doc = json::parse(bob.row.config_json);
+  doc["alice_policy"] = json::parse(**policy);
+  auto spec = ParseJob(doc, Cat("job ", bob.row.id), ".");
+  if (!spec.ok()) return spec.status();
+  return std::make_pair(doc.dump(), spec->key);
+}
+
+absl::StatusOr<JobRow> Scheduler::ResolveBobLocked(const Job& bob, int64_t now) {
+  auto doc = BobDocumentLocked(bob);
+  if (!doc.ok()) return doc.status();
+  JobRow r = bob.row;
+  r.key = doc->second;
+  auto cached = store_->GetResult(r.key);
+  if (!cached.ok()) return cached.status();
+  r.state = cached->has_value() ? JobState::kDone : JobState::kPending;
+  r.reused = cached->has_value();
+  r.updated_ms = now;
+  return r;
+}
+
+absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker_id, int max_jobs) {
+  std::lock_guard lock(mu_);
+  auto wit = workers_.find(worker_id);
+  if (wit == workers_.end()) return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
+  const int64_t now = Now();
+  wit->second.row.last_seen_ms = now;
+  std::vector<Lease> out;
+  Batch batch;
+  std::vector<int64_t> taken;
+  std::map<int64_t, int64_t> extra_leased;  // sweep -> leases taken in this call
+  while (static_cast<int>(out.size()) < max_jobs) {
+    // Highest priority first; among equals, the sweep with the fewest running jobs, then the oldest.
+    Sweep* best = nullptr;
+    for (auto& [id, s] : sweeps_) {
+      if (s.pending.empty() || s.row.cancelled) continue;
+      bool any = false;
+      for (int64_t j : s.pending) {
+        if (std::find(taken.begin(), taken.end(), j) == taken.end()) {
+          any = true;
+          break;
+        }
+      }
+      if (!any) continue;
+      if (best == nullptr || s.row.priority > best->row.priority ||
+          (s.row.priority == best->row.priority &&
+           s.leased + extra_leased[id] < best->leased + extra_leased[best->row.id])) {
+        best = &s;
+      }
+    }
+    if (best == nullptr) break;
+    int64_t job_id = 0;
+    for (int64_t j : best->pending) {
+      if (std::find(taken.begin(), taken.end(), j) == taken.end()) {
+        job_id = j;
+        break;
+      }
+    }
+    taken.push_back(job_id);
+    extra_leased[best->row.id]++;
+    Job& job = jobs_.at(job_id);
+    Lease lease;
+    lease.job_id = job_id;
+    lease.lease_id = next_lease_id_++;
+    lease.key = job.row.key;
+    if (job.row.role == "bob") {
+      auto doc = BobDocumentLocked(job);
+      if (!doc.ok()) return doc.status();
+      lease.job_json = doc->first;
+    } else {
+      lease.job_json = job.row.config_json;
+    }
+    JobRow r = job.row;
+    r.state = JobState::kLeased;
+    r.lease_id = lease.lease_id;
+    r.worker = worker_id;
+    r.lease_expiry_ms = now + options_.lease_ms;
+    r.updated_ms = now;
+    batch.jobs.push_back(std::move(r));
+    out.push_back(std::move(lease));
+  }
+  if (out.empty()) return out;
+  batch.workers.push_back(wit->second.row);
+  if (auto st = store_->Apply(batch); !st.ok()) return st;
+  for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
+  return out;
+}
+
+HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running) {
+  HeartbeatResult out;
+  {
+    std::lock_guard lock(mu_);
+    auto wit = workers_.find(worker_id);
+    if (wit == workers_.end()) {
+      out.reregister = true;
+      for (const auto& r : running) out.cancel.push_back(r.job_id);
+      return out;
+    }
+    const int64_t now = Now();
+    wit->second.row.last_seen_ms = now;
+    for (const auto& r : running) {
+      auto it = jobs_.find(r.job_id);
+      if (it == jobs_.end()) {
+        out.cancel.push_back(r.job_id);
+        continue;
+      }
+      Job& job = it->second;
+      if (job.row.state == JobState::kLeased && job.row.lease_id == r.lease_id && job.row.worker == worker_id) {
+        job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
+        job.progress = std::clamp(r.fraction, 0.0, 1.0);
+      } else if (job.row.state == JobState::kPending && job.row.lease_id == r.lease_id) {
+        // Its lease expired while the worker was unreachable; it is still running it: re-attach.
+        JobRow row = job.row;
+        row.state = JobState::kLeased;
+        row.worker = worker_id;
+        row.lease_expiry_ms = now + options_.lease_ms;
+        Batch b;
+        b.jobs.push_back(row);
+        if (store_->Apply(b).ok()) {
+          SetJobLocked(job, row);
+          job.progress = r.fraction;
+        } else {
+          out.cancel.push_back(r.job_id);
+        }
+      } else if (job.row.state != JobState::kDone) {
+        out.cancel.push_back(r.job_id);  // cancelled, failed, or leased to someone else
+      }
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
+                                         const std::string& key, const std::string& result_json) {
+  bool unblocked_any = false;
+  {
+    std::lock_guard lock(mu_);
+    auto it = jobs_.find(job_id);
+    if (it == jobs_.end()) return NotFound("job", job_id);
+    Job& job = it->second;
+    auto wit = workers_.find(worker_id);
+    if (wit != workers_.end()) wit->second.row.last_seen_ms = Now();
+    // First valid completion wins: a job already finished (or cancelled) drops it.
+    if (IsTerminal(job.row.state)) return false;
+    if (job.row.state == JobState::kBlocked) {
+      return absl::FailedPreconditionError(Cat("job ", job_id, " was never leased"));
+    }
+    if (key != job.row.key) {
+      return absl::InvalidArgumentError(Cat("job ", job_id, ": result key ", key, " is not the job's key ", job.row.key));
+    }
+    json doc = json::parse(result_json, nullptr, false);
+    if (doc.is_discarded() || !doc.is_object() || !doc.contains("metrics") || !doc["metrics"].is_object()) {
+      return absl::InvalidArgumentError(Cat("job ", job_id, ": result is not a result document"));
+    }
+    if (doc.value("key", "") != job.row.key) {
+      return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
+    }
+    const std::string digest = doc.value("digest", "");
+    {
+      ojson check = ojson::parse(result_json);
+      check.erase("digest");
+      if (Sha256Hex(check.dump()) != digest) {
+        return absl::DataLossError(Cat("job ", job_id, ": result digest does not match its content"));
+      }
+    }
+    const int64_t now = Now();
+    Batch batch;
+    ResultRow result;
+    result.key = key;
+    result.digest = digest;
+    for (const auto& [name, v] : doc["metrics"].items()) {
+      if (v.is_number()) result.metrics[name] = v.get<double>();
+    }
+    result.curves_json = doc.contains("curves") ? doc["curves"].dump() : "{}";
+    result.created_ms = now;
+    if (doc.contains("policy")) {
+      result.policy_digest = doc["policy"].value("digest", "");
+      ojson policy = ojson::parse(result_json)["policy"];
+      batch.policies.emplace_back(result.policy_digest, policy.dump());
+    }
+    batch.results.push_back(result);
+    JobRow done = job.row;
+    done.state = JobState::kDone;
+    done.error.clear();
+    done.updated_ms = now;
+    if (done.lease_id != lease_id) done.worker = worker_id;  // a late but valid result
+    batch.jobs.push_back(done);
+    if (wit != workers_.end()) {
+      WorkerRow w = wit->second.row;
+      w.completed++;
+      batch.workers.push_back(w);
+    }
+    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (wit != workers_.end()) wit->second.row.completed++;
+    SetJobLocked(job, done);
+
+    // Unblock this Alice's Bobs (a second, separate batch: the result is safe already, and
+    // on a restart blocked Bobs of done Alices are resolved again by the same code).
+    auto bobs = bobs_of_.find(job_id);
+    if (bobs != bobs_of_.end()) {
+      Batch unblock;
+      for (int64_t b : bobs->second) {
+        Job& bob = jobs_.at(b);
+        if (bob.row.state != JobState::kBlocked) continue;
+        auto r = ResolveBobLocked(bob, now);
+        if (!r.ok()) return r.status();
+        unblock.jobs.push_back(*std::move(r));
+      }
+      if (auto st = store_->Apply(unblock); !st.ok()) return st;
+      for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
+      unblocked_any = !unblock.jobs.empty();
+    }
+  }
+  if (unblocked_any) Notify();
+  return true;
+}
+
+absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
+                             const std::string& error, bool hand_back) {
+  bool requeued = false;
+  {
+    std::lock_guard lock(mu_);
+    auto it = jobs_.find(job_id);
+    if (it == jobs_.end()) return NotFound("job", job_id);
+    Job& job = it->second;
+    if (job.row.state != JobState::kLeased || job.row.lease_id != lease_id || job.row.worker != worker_id) {
+      return absl::OkStatus();  // stale: the job moved on without this lease
+    }
+    const int64_t now = Now();
+    Batch batch;
+    JobRow r = job.row;
+    r.updated_ms = now;
+    r.worker.clear();
+    r.error = error.substr(0, 2000);
+    if (hand_back) {
+      r.state = JobState::kPending;
+    } else {
+      r.attempts++;
+      r.state = r.attempts >= options_.max_attempts ? JobState::kFailed : JobState::kPending;
+    }
+    batch.jobs.push_back(r);
+    if (r.state == JobState::kFailed) {
+      auto bobs = bobs_of_.find(job_id);
+      if (bobs != bobs_of_.end()) {
+        for (int64_t b : bobs->second) {
+          JobRow br = jobs_.at(b).row;
+          if (IsTerminal(br.state)) continue;
+          br.state = JobState::kFailed;
+          br.error = Cat("alice job ", job_id, " failed");
+          br.updated_ms = now;
+          batch.jobs.push_back(std::move(br));
+        }
+      }
+    }
+    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    for (const auto& row : batch.jobs) SetJobLocked(jobs_.at(row.id), row);
+    requeued = r.state == JobState::kPending;
+  }
+  if (requeued) Notify();
+  return absl::OkStatus();
+}
+
+absl::Status Scheduler::Tick() {
+  bool requeued = false;
+  {
+    std::lock_guard lock(mu_);
+    const int64_t now = Now();
+    Batch batch;
+    for (auto& [id, job] : jobs_) {
+      if (job.row.state != JobState::kLeased || job.row.lease_expiry_ms > now) continue;
+      JobRow r = job.row;
+      r.state = JobState::kPending;  // worker lost: not a failure; lease_id kept for re-attach
+      r.updated_ms = now;
+      batch.jobs.push_back(std::move(r));
+    }
+    if (batch.jobs.empty()) return absl::OkStatus();
+    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
+    requeued = true;
+  }
+  if (requeued) Notify();
+  return absl::OkStatus();
+}
+
+}  // namespace tells

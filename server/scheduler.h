@@ -1,0 +1,166 @@
+// The scheduler: sweeps, the job DAG (Bobs wait for their Alice), leases, retries,
+// cancellation, fair share and result reuse. A plain C++ class with no networking, so it
+// is tested directly (tests/unit/scheduler_test.cc); rpc.cc only converts protos.
+//
+// State lives in memory and is written through to the Store before any change is
+// acknowledged: every method that changes something builds one Batch, applies it, and
+// only then updates memory. A failed write (a full disk) changes nothing and returns the
+// error, so the caller (a worker) retries later and nothing is lost or recorded twice.
+// On construction the state is reloaded from the store; leased jobs get one lease
+// period to be heartbeated or completed by the worker that holds them.
+//
+// Thread-safety: all public methods are safe to call concurrently (one mutex).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "server/store.h"
+#include "server/sweep.h"
+
+namespace tells {
+
+struct SchedulerOptions {
+  int64_t lease_ms = 30000;
+  int64_t heartbeat_ms = 5000;
+  int max_attempts = 3;      // runs of a job that may fail before it is failed for good
+  SweepLimits limits;
+  std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
+};
+
+struct SweepInfo {
+  SweepRow row;
+  std::map<JobState, int64_t> counts;
+  int64_t total = 0;
+  int64_t reused = 0;
+  std::string state;         // running | done | failed | cancelled
+  double progress = 0.0;
+  double eta_seconds = -1.0;
+};
+
+struct JobInfo {
+  JobRow row;
+  double progress = 0.0;
+  std::map<std::string, double> metrics;  // finished jobs, when asked for
+};
+
+struct WorkerInfo {
+  WorkerRow row;
+  int running = 0;
+  std::string state;         // alive | lost
+};
+
+struct Lease {
+  int64_t job_id = 0;
+  int64_t lease_id = 0;
+  std::string job_json;
+  std::string key;
+};
+
+struct Registration {
+  std::string worker_id;
+  int64_t heartbeat_ms = 0;
+  int64_t lease_ms = 0;
+};
+
+struct RunningJob {
+  int64_t job_id = 0;
+  int64_t lease_id = 0;
+  double fraction = 0.0;
+};
+
+struct HeartbeatResult {
+  std::vector<int64_t> cancel;
+  bool reregister = false;
+};
+
+class Scheduler {
+ public:
+  static absl::StatusOr<std::unique_ptr<Scheduler>> Create(Store* store, SchedulerOptions options);
+
+  // Client side. A sweep is named by id, or by name (its latest submission) when id is 0.
+  absl::StatusOr<SweepInfo> Submit(const std::string& yaml, const std::string& source, int32_t priority,
+                                   const std::map<std::string, std::string>& files);
+  std::vector<SweepInfo> List();
+  absl::StatusOr<SweepInfo> GetSweep(int64_t id, const std::string& name);
+  absl::StatusOr<std::vector<JobInfo>> Jobs(int64_t sweep_id, bool with_metrics);
+  absl::StatusOr<int64_t> Cancel(int64_t sweep_id);
+  absl::StatusOr<std::string> Curves(int64_t job_id);
+  absl::StatusOr<std::string> Policy(int64_t job_id);
+  std::vector<WorkerInfo> Workers();
+  absl::Status Backup(const std::string& path);
+
+  // Worker side.
+  absl::StatusOr<Registration> Register(const std::string& name, int32_t slots);
+  // Non-blocking: the jobs available now, at most max_jobs.
+  absl::StatusOr<std::vector<Lease>> TryLease(const std::string& worker_id, int max_jobs);
+  HeartbeatResult Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running);
+  // Returns true if this completion was recorded, false for a duplicate or late one.
+  absl::StatusOr<bool> Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
+                                const std::string& key, const std::string& result_json);
+  absl::Status Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id, const std::string& error,
+                    bool hand_back);
+
+  // Requeues expired leases. Call periodically.
+  absl::Status Tick();
+  // Called (outside the lock) whenever jobs may have become available to lease.
+  void SetOnPending(std::function<void()> f);
+
+  const SchedulerOptions& options() const { return options_; }
+
+ private:
+  struct Job {
+    JobRow row;
+    double progress = 0.0;
+  };
+  struct Sweep {
+    SweepRow row;
+    std::vector<int64_t> jobs;
+    std::set<int64_t> pending;  // ordered by id: Alices before their Bobs
+    int64_t leased = 0;
+    std::map<JobState, int64_t> counts;
+    int64_t reused = 0;
+  };
+  struct Worker {
+    WorkerRow row;
+    std::set<int64_t> running;
+  };
+
+  Scheduler(Store* store, SchedulerOptions options) : store_(store), options_(std::move(options)) {}
+  absl::Status Load();
+  int64_t Now() const { return options_.now_ms(); }
+  SweepInfo InfoLocked(const Sweep& s) const;
+  Sweep* FindSweepLocked(int64_t id, const std::string& name);
+  // Moves a job (in memory) to a new row, keeping the sweep's indexes in step.
+  void SetJobLocked(Job& job, const JobRow& row);
+  // For a Bob whose Alice is done: the job document with the policy, and its key.
+  absl::StatusOr<std::pair<std::string, std::string>> BobDocumentLocked(const Job& bob);
+  absl::StatusOr<std::string> AlicePolicyDigestLocked(const Job& alice);
+  // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
+  absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
+  void Notify();
+
+  Store* store_;
+  SchedulerOptions options_;
+  std::mutex mu_;
+  std::map<int64_t, Sweep> sweeps_;
+  std::unordered_map<int64_t, Job> jobs_;
+  std::unordered_map<int64_t, std::vector<int64_t>> bobs_of_;
+  std::map<std::string, Worker> workers_;
+  int64_t next_sweep_id_ = 1;
+  int64_t next_job_id_ = 1;
+  int64_t next_lease_id_ = 1;
+  int64_t next_worker_ = 1;
+  std::function<void()> on_pending_;
+};
+
+}  // namespace tells

@@ -1,0 +1,372 @@
+// SqliteStore: the coordinator's database. WAL mode, one connection (the coordinator is
+// the only writer), foreign keys on, schema version in PRAGMA user_version with ordered
+// migrations, prepared statements reused, one transaction per Batch.
+#include <sqlite3.h>
+
+#include <mutex>
+
+#include "server/store.h"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+// Migration i takes the schema from version i to i + 1. Never edit one that has shipped;
+// append a new one.
+const char* const kMigrations[] = {
+    R"sql(
+CREATE TABLE sweeps(
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL,
+  source TEXT NOT NULL,
+  yaml TEXT NOT NULL,
+  priority INTEGER NOT NULL,
+  cancelled INTEGER NOT NULL CHECK (cancelled IN (0, 1)),
+  created_ms INTEGER NOT NULL);
+CREATE TABLE policies(
+  digest TEXT PRIMARY KEY,
+  json TEXT NOT NULL);
+CREATE TABLE results(
+  key TEXT PRIMARY KEY,
+  digest TEXT NOT NULL,
+  curves_json TEXT NOT NULL,
+  policy_digest TEXT REFERENCES policies(digest),
+  created_ms INTEGER NOT NULL);
+CREATE TABLE metrics(
+  key TEXT NOT NULL REFERENCES results(key),
+  name TEXT NOT NULL,
+  value REAL NOT NULL,
+  PRIMARY KEY (key, name)) WITHOUT ROWID;
+CREATE TABLE jobs(
+  id INTEGER PRIMARY KEY,
+  sweep_id INTEGER NOT NULL REFERENCES sweeps(id),
+  role TEXT NOT NULL CHECK (role IN ('alice', 'bob')),
+  alice_job INTEGER REFERENCES jobs(id),
+  config_json TEXT NOT NULL,
+  key TEXT NOT NULL,
+  state INTEGER NOT NULL CHECK (state BETWEEN 1 AND 6),
+  attempts INTEGER NOT NULL,
+  lease_id INTEGER NOT NULL,
+  worker TEXT NOT NULL,
+  lease_expiry_ms INTEGER NOT NULL,
+  reused INTEGER NOT NULL,
+  error TEXT NOT NULL,
+  updated_ms INTEGER NOT NULL);
+CREATE INDEX jobs_by_sweep ON jobs(sweep_id);
+CREATE INDEX jobs_by_key ON jobs(key);
+CREATE TABLE workers(
+  id TEXT PRIMARY KEY,
+  name TEXT NOT NULL,
+  slots INTEGER NOT NULL,
+  registered_ms INTEGER NOT NULL,
+  last_seen_ms INTEGER NOT NULL,
+  completed INTEGER NOT NULL);
+)sql",
+};
+constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
+
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const char* sql) { sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &s_, nullptr); }
+  ~Stmt() { sqlite3_finalize(s_); }
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  sqlite3_stmt* get() const { return s_; }
+  bool ok() const { return s_ != nullptr; }
+
+ private:
+  sqlite3_stmt* s_ = nullptr;
+};
+
+class SqliteStore final : public Store {
+ public:
+  ~SqliteStore() override {
+    stmts_.clear();
+    if (db_ != nullptr) sqlite3_close_v2(db_);
+  }
+
+  absl::Status Open(const std::string& path) {
+    if (sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+                        nullptr) != SQLITE_OK) {
+      return absl::UnavailableError(Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
+    }
+    sqlite3_busy_timeout(db_, 5000);
+    for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
+      if (auto st = Exec(pragma); !st.ok()) return st;
+    }
+    int version = 0;
+    {
+      Stmt v(db_, "PRAGMA user_version");
+      if (sqlite3_step(v.get()) == SQLITE_ROW) version = sqlite3_column_int(v.get(), 0);
+    }
+    if (version > kSchemaVersion) {
+      return absl::FailedPreconditionError(Cat(path, ": database schema version ", version,
+                                               " is newer than this coordinator's (", kSchemaVersion, ")"));
+    }
+    for (int v = version; v < kSchemaVersion; ++v) {
+      if (auto st = Exec("BEGIN IMMEDIATE"); !st.ok()) return st;
+      auto st = Exec(kMigrations[v]);
+      if (st.ok()) st = Exec(Cat("PRAGMA user_version=", v + 1).c_str());
+      if (!st.ok()) {
+        Exec("ROLLBACK").IgnoreError();
+        return absl::InternalError(Cat(path, ": migration to schema version ", v + 1, " failed: ", st.message()));
+      }
+      if (auto c = Exec("COMMIT"); !c.ok()) return c;
+    }
+    return Prepare();
+  }
+
+  absl::Status Apply(const Batch& b) override {
+    std::lock_guard lock(mu_);
+    if (b.empty()) return absl::OkStatus();
+    if (auto st = Exec("BEGIN IMMEDIATE"); !st.ok()) return st;
+    absl::Status st = ApplyLocked(b);
+    if (st.ok()) st = Exec("COMMIT");
+    if (!st.ok()) Exec("ROLLBACK").IgnoreError();
+    return st;
+  }
+
+  absl::StatusOr<Snapshot> Load() override {
+    std::lock_guard lock(mu_);
+    Snapshot snap;
+    {
+      Stmt q(db_, "SELECT id, name, source, yaml, priority, cancelled, created_ms FROM sweeps ORDER BY id");
+      while (sqlite3_step(q.get()) == SQLITE_ROW) {
+        SweepRow r;
+        r.id = sqlite3_column_int64(q.get(), 0);
+        r.name = Text(q.get(), 1);
+        r.source = Text(q.get(), 2);
+        r.yaml = Text(q.get(), 3);
+        r.priority = sqlite3_column_int(q.get(), 4);
+        r.cancelled = sqlite3_column_int(q.get(), 5) != 0;
+        r.created_ms = sqlite3_column_int64(q.get(), 6);
+        snap.sweeps.push_back(std::move(r));
+      }
+    }
+    {
+      Stmt q(db_,
+             "SELECT id, sweep_id, role, IFNULL(alice_job, 0), config_json, key, state, attempts, lease_id, worker, "
+             "lease_expiry_ms, reused, error, updated_ms FROM jobs ORDER BY id");
+      while (sqlite3_step(q.get()) == SQLITE_ROW) {
+        JobRow r;
+        r.id = sqlite3_column_int64(q.get(), 0);
+        r.sweep_id = sqlite3_column_int64(q.get(), 1);
+        r.role = Text(q.get(), 2);
+        r.alice_job = sqlite3_column_int64(q.get(), 3);
+        r.config_json = Text(q.get(), 4);
+        r.key = Text(q.get(), 5);
+        r.state = static_cast<JobState>(sqlite3_column_int(q.get(), 6));
+        r.attempts = sqlite3_column_int(q.get(), 7);
+        r.lease_id = sqlite3_column_int64(q.get(), 8);
+        r.worker = Text(q.get(), 9);
+        r.lease_expiry_ms = sqlite3_column_int64(q.get(), 10);
+        r.reused = sqlite3_column_int(q.get(), 11) != 0;
+        r.error = Text(q.get(), 12);
+        r.updated_ms = sqlite3_column_int64(q.get(), 13);
+        snap.jobs.push_back(std::move(r));
+      }
+    }
+    {
+      Stmt q(db_, "SELECT id, name, slots, registered_ms, last_seen_ms, completed FROM workers ORDER BY registered_ms");
+      while (sqlite3_step(q.get()) == SQLITE_ROW) {
+        WorkerRow r;
+        r.id = Text(q.get(), 0);
+        r.name = Text(q.get(), 1);
+        r.slots = sqlite3_column_int(q.get(), 2);
+        r.registered_ms = sqlite3_column_int64(q.get(), 3);
+        r.last_seen_ms = sqlite3_column_int64(q.get(), 4);
+        r.completed = sqlite3_column_int64(q.get(), 5);
+        snap.workers.push_back(std::move(r));
+      }
+    }
+    return snap;
+  }
+
+  absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_, "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
+    sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(q.get());
+    if (rc == SQLITE_DONE) return std::optional<ResultRow>();
+    if (rc != SQLITE_ROW) return Error("reading a result");
+    ResultRow r;
+    r.key = key;
+    r.digest = Text(q.get(), 0);
+    r.curves_json = Text(q.get(), 1);
+    r.policy_digest = Text(q.get(), 2);
+    r.created_ms = sqlite3_column_int64(q.get(), 3);
+    Stmt m(db_, "SELECT name, value FROM metrics WHERE key = ? ORDER BY name");
+    sqlite3_bind_text(m.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+    while (sqlite3_step(m.get()) == SQLITE_ROW) r.metrics[Text(m.get(), 0)] = sqlite3_column_double(m.get(), 1);
+    return std::optional<ResultRow>(std::move(r));
+  }
+
+  absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_, "SELECT json FROM policies WHERE digest = ?");
+    sqlite3_bind_text(q.get(), 1, digest.data(), static_cast<int>(digest.size()), SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(q.get());
+    if (rc == SQLITE_DONE) return std::optional<std::string>();
+    if (rc != SQLITE_ROW) return Error("reading a policy");
+    return std::optional<std::string>(Text(q.get(), 0));
+  }
+
+  absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_, "SELECT (SELECT IFNULL(MAX(id), 0) FROM sweeps), (SELECT IFNULL(MAX(id), 0) FROM jobs)");
+    if (sqlite3_step(q.get()) != SQLITE_ROW) return Error("reading ids");
+    return std::make_pair(sqlite3_column_int64(q.get(), 0), sqlite3_column_int64(q.get(), 1));
+  }
+
+  absl::Status Backup(const std::string& path) override {
+    std::lock_guard lock(mu_);
+    sqlite3* dest = nullptr;
+    if (sqlite3_open(path.c_str(), &dest) != SQLITE_OK) {
+      const std::string msg = dest ? sqlite3_errmsg(dest) : "out of memory";
+      sqlite3_close(dest);
+      return absl::UnavailableError(Cat(path, ": ", msg));
+    }
+    sqlite3_backup* b = sqlite3_backup_init(dest, "main", db_, "main");
+    int rc = SQLITE_ERROR;
+    if (b != nullptr) {
+      rc = sqlite3_backup_step(b, -1);
+      sqlite3_backup_finish(b);
+    }
+    const std::string msg = sqlite3_errmsg(dest);
+    sqlite3_close(dest);
+    if (rc != SQLITE_DONE) return absl::InternalError(Cat("backup to ", path, " failed: ", msg));
+    return absl::OkStatus();
+  }
+
+ private:
+  static std::string Text(sqlite3_stmt* s, int col) {
+    const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(s, col));
+    return p ? std::string(p, sqlite3_column_bytes(s, col)) : std::string();
+  }
+
+  absl::Status Error(const char* what) const {
+    const int code = sqlite3_errcode(db_);
+    const std::string msg = Cat("sqlite: ", what, ": ", sqlite3_errmsg(db_));
+    if (code == SQLITE_FULL) return absl::ResourceExhaustedError(msg);
+    if (code == SQLITE_BUSY || code == SQLITE_IOERR) return absl::UnavailableError(msg);
+    return absl::InternalError(msg);
+  }
+
+  absl::Status Exec(const char* sql) {
+    char* err = nullptr;
+    if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+      const std::string msg = err ? err : "unknown error";
+      sqlite3_free(err);
+      const int code = sqlite3_errcode(db_);
+      if (code == SQLITE_FULL) return absl::ResourceExhaustedError(Cat("sqlite: ", msg));
+      return absl::InternalError(Cat("sqlite: ", msg));
+    }
+    return absl::OkStatus();
+  }
+
+  enum StmtId { kUpsertSweep, kUpsertJob, kInsertResult, kInsertMetric, kInsertPolicy, kUpsertWorker, kNumStmts };
+
+  absl::Status Prepare() {
+    static const char* const sql[kNumStmts] = {
+        "INSERT INTO sweeps(id, name, source, yaml, priority, cancelled, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?) "
+        "ON CONFLICT(id) DO UPDATE SET priority = excluded.priority, cancelled = excluded.cancelled",
+        "INSERT INTO jobs(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker, "
+        "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+        "ON CONFLICT(id) DO UPDATE SET key = excluded.key, state = excluded.state, attempts = excluded.attempts, "
+        "lease_id = excluded.lease_id, worker = excluded.worker, lease_expiry_ms = excluded.lease_expiry_ms, "
+        "reused = excluded.reused, error = excluded.error, updated_ms = excluded.updated_ms",
+        "INSERT INTO results(key, digest, curves_json, policy_digest, created_ms) VALUES (?, ?, ?, NULLIF(?, ''), ?) "
+        "ON CONFLICT(key) DO NOTHING",
+        "INSERT INTO metrics(key, name, value) VALUES (?, ?, ?) ON CONFLICT(key, name) DO NOTHING",
+        "INSERT INTO policies(digest, json) VALUES (?, ?) ON CONFLICT(digest) DO NOTHING",
+        "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed) VALUES (?, ?, ?, ?, ?, ?) "
+        "ON CONFLICT(id) DO UPDATE SET name = excluded.name, slots = excluded.slots, "
+        "last_seen_ms = excluded.last_seen_ms, completed = excluded.completed",
+    };
+    for (const char* s : sql) {
+      stmts_.push_back(std::make_unique<Stmt>(db_, s));
+      if (!stmts_.back()->ok()) return absl::InternalError(Cat("sqlite: prepare: ", sqlite3_errmsg(db_)));
+    }
+    return absl::OkStatus();
+  }
+
+  // Binds arguments 1..n (int64, int, bool, std::string) and steps once.
+  template <class... Args>
+  absl::Status Run(StmtId id, const Args&... args) {
+    sqlite3_stmt* s = stmts_[id]->get();
+    sqlite3_reset(s);
+    int i = 0;
+    (Bind(s, ++i, args), ...);
+    const int rc = sqlite3_step(s);
+    sqlite3_reset(s);
+    if (rc != SQLITE_DONE) return Error("write");
+    return absl::OkStatus();
+  }
+  static void Bind(sqlite3_stmt* s, int i, int64_t v) { sqlite3_bind_int64(s, i, v); }
+  static void Bind(sqlite3_stmt* s, int i, int32_t v) { sqlite3_bind_int(s, i, v); }
+  static void Bind(sqlite3_stmt* s, int i, bool v) { sqlite3_bind_int(s, i, v ? 1 : 0); }
+  static void Bind(sqlite3_stmt* s, int i, double v) { sqlite3_bind_double(s, i, v); }
+  static void Bind(sqlite3_stmt* s, int i, const std::string& v) {
+    sqlite3_bind_text(s, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+
+  absl::Status ApplyLocked(const Batch& b) {
+    for (const auto& r : b.sweeps) {
+      if (auto st = Run(kUpsertSweep, r.id, r.name, r.source, r.yaml, r.priority, r.cancelled, r.created_ms); !st.ok()) {
+        return st;
+      }
+    }
+    for (const auto& [digest, json] : b.policies) {
+      if (auto st = Run(kInsertPolicy, digest, json); !st.ok()) return st;
+    }
+    for (const auto& r : b.results) {
+      if (auto st = Run(kInsertResult, r.key, r.digest, r.curves_json, r.policy_digest, r.created_ms); !st.ok()) {
+        return st;
+      }
+      for (const auto& [name, value] : r.metrics) {
+        if (auto st = Run(kInsertMetric, r.key, name, value); !st.ok()) return st;
+      }
+    }
+    for (const auto& r : b.jobs) {
+      if (auto st = Run(kUpsertJob, r.id, r.sweep_id, r.role, r.alice_job, r.config_json, r.key,
+                        static_cast<int32_t>(r.state), r.attempts, r.lease_id, r.worker, r.lease_expiry_ms, r.reused,
+                        r.error, r.updated_ms);
+          !st.ok()) {
+        return st;
+      }
+    }
+    for (const auto& r : b.workers) {
+      if (auto st = Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed);
+          !st.ok()) {
+        return st;
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  std::mutex mu_;
+  sqlite3* db_ = nullptr;
+  std::vector<std::unique_ptr<Stmt>> stmts_;
+};
+
+}  // namespace
+
+const char* JobStateName(JobState s) {
+  switch (s) {
+    case JobState::kBlocked: return "blocked";
+    case JobState::kPending: return "pending";
+    case JobState::kLeased: return "leased";
+    case JobState::kDone: return "done";
+    case JobState::kFailed: return "failed";
+    case JobState::kCancelled: return "cancelled";
+  }
+  return "?";
+}
+
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path) {
+  auto store = std::make_unique<SqliteStore>();
+  if (auto st = store->Open(path); !st.ok()) return st;
+  return std::unique_ptr<Store>(std::move(store));
+}
+
+}  // namespace tells

@@ -1,0 +1,115 @@
+// The coordinator's persistent state behind an interface (STYLE.md: Ray's store client).
+//
+// SqliteStore (sqlite_store.cc) is the real one; MemoryStore (memory_store.cc) is the
+// fake for scheduler unit tests. One contract suite (tests/unit/store_test.cc) runs on both.
+//
+// Every change goes through Apply(batch), which is atomic: either all of a batch is
+// stored or none of it (a full disk fails the whole batch and leaves the file as it was).
+// Results are content-addressed by job key and policies by digest; putting one that is
+// already there is a no-op, so a retried completion is recorded exactly once.
+//
+// Thread-safety: implementations are safe to call from several threads; the scheduler
+// calls them under its own lock anyway.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace tells {
+
+enum class JobState : int { kBlocked = 1, kPending = 2, kLeased = 3, kDone = 4, kFailed = 5, kCancelled = 6 };
+const char* JobStateName(JobState s);
+inline bool IsTerminal(JobState s) {
+  return s == JobState::kDone || s == JobState::kFailed || s == JobState::kCancelled;
+}
+
+struct SweepRow {
+  int64_t id = 0;
+  std::string name;
+  std::string source;        // file name it was submitted as
+  std::string yaml;          // the sweep file's text, as submitted
+  int32_t priority = 0;
+  bool cancelled = false;
+  int64_t created_ms = 0;
+};
+
+struct JobRow {
+  int64_t id = 0;
+  int64_t sweep_id = 0;
+  std::string role;          // alice | bob
+  int64_t alice_job = 0;     // Bob only
+  std::string config_json;   // job document without the Alice policy
+  std::string key;           // empty for a Bob until its Alice is done
+  JobState state = JobState::kPending;
+  int32_t attempts = 0;      // failed runs (expired leases do not count)
+  int64_t lease_id = 0;
+  std::string worker;
+  int64_t lease_expiry_ms = 0;
+  bool reused = false;       // satisfied from the result cache
+  std::string error;
+  int64_t updated_ms = 0;
+};
+
+struct ResultRow {
+  std::string key;
+  std::string digest;        // the result document's digest
+  std::map<std::string, double> metrics;
+  std::string curves_json;
+  std::string policy_digest; // Alice only
+  int64_t created_ms = 0;
+};
+
+struct WorkerRow {
+  std::string id;
+  std::string name;
+  int32_t slots = 0;
+  int64_t registered_ms = 0;
+  int64_t last_seen_ms = 0;
+  int64_t completed = 0;
+};
+
+// One atomic change.
+struct Batch {
+  std::vector<SweepRow> sweeps;   // upserted by id
+  std::vector<JobRow> jobs;       // upserted by id
+  std::vector<ResultRow> results; // inserted unless the key exists
+  std::vector<std::pair<std::string, std::string>> policies;  // digest, json; inserted unless present
+  std::vector<WorkerRow> workers; // upserted by id
+  bool empty() const {
+    return sweeps.empty() && jobs.empty() && results.empty() && policies.empty() && workers.empty();
+  }
+};
+
+struct Snapshot {
+  std::vector<SweepRow> sweeps;
+  std::vector<JobRow> jobs;
+  std::vector<WorkerRow> workers;
+};
+
+class Store {
+ public:
+  virtual ~Store() = default;
+
+  virtual absl::Status Apply(const Batch& batch) = 0;
+  // Everything the scheduler needs to rebuild its state after a restart.
+  virtual absl::StatusOr<Snapshot> Load() = 0;
+  virtual absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) = 0;
+  virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
+  // Largest ids in use (0 when empty), so that new ids never collide after a restart.
+  virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs
+  // A consistent copy of the whole database into `path` (SQLite's online backup).
+  virtual absl::Status Backup(const std::string& path) = 0;
+};
+
+// Opens (creating or migrating) the SQLite database at `path`.
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path);
+std::unique_ptr<Store> NewMemoryStore();
+
+}  // namespace tells

@@ -1,0 +1,371 @@
+#include "worker/daemon.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <random>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "nlohmann/json.hpp"
+#include "tells/v1/tells.grpc.pb.h"
+#include "worker/job/job.h"
+#include "worker/train/strings.h"
+
+namespace tells {
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+void Log(const std::string& msg) {
+  const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", std::localtime(&now));
+  std::cerr << buf << " tells-worker " << msg << std::endl;
+}
+
+struct Running {
+  int64_t lease_id = 0;
+  std::atomic<double> fraction{0.0};
+  std::atomic<bool> cancel{false};
+};
+
+class Daemon {
+ public:
+  Daemon(const DaemonOptions& o, const std::atomic<bool>* stop) : o_(o), stop_(stop), rng_(std::random_device{}()) {
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(64 << 20);
+    args.SetMaxSendMessageSize(64 << 20);
+    args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
+    std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+    if (!o.tls_ca.empty()) {
+      grpc::SslCredentialsOptions ssl;
+      std::ifstream in(o.tls_ca);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      ssl.pem_root_certs = ss.str();
+      creds = grpc::SslCredentials(ssl);
+    }
+    stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));
+  }
+
+  int Run() {
+    std::error_code ec;
+    fs::create_directories(o_.spool_dir, ec);
+    if (ec) {
+      Log(Cat("cannot create spool directory ", o_.spool_dir, ": ", ec.message()));
+      return 1;
+    }
+    if (!Register()) return stopping() ? 0 : 1;
+    std::thread heartbeat([this] { HeartbeatLoop(); });
+    std::thread delivery([this] { DeliveryLoop(); });
+    std::vector<std::thread> runners;
+    for (int i = 0; i < o_.slots; ++i) runners.emplace_back([this] { RunnerLoop(); });
+    for (auto& t : runners) t.join();
+    done_ = true;
+    cv_.notify_all();
+    heartbeat.join();
+    delivery.join();
+    DeliverSpool();  // a last try for anything finished while stopping
+    Log("stopped");
+    return 0;
+  }
+
+ private:
+  bool stopping() const { return stop_->load(); }
+
+  std::unique_ptr<grpc::ClientContext> Context(int timeout_ms) {
+    auto ctx = std::make_unique<grpc::ClientContext>();
+    ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
+    if (!o_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + o_.token);
+    return ctx;
+  }
+
+  // Sleeps for an exponential backoff with jitter; returns false if stopping.
+  bool Backoff(int attempt) {
+    const int base = std::min(10000, 200 << std::min(attempt, 6));
+    int ms = 0;
+    {
+      std::lock_guard lock(mu_);
+      ms = std::uniform_int_distribution<int>(base / 2, base)(rng_);
+    }
+    const auto until = Clock::now() + std::chrono::milliseconds(ms);
+    while (Clock::now() < until) {
+      if (stopping()) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return true;
+  }
+
+  bool Register() {
+    for (int attempt = 0; !stopping(); ++attempt) {
+      v1::RegisterRequest req;
+      req.set_name(o_.name);
+      req.set_slots(o_.slots);
+      req.set_version(std::string(kTrainingVersion));
+      v1::RegisterReply reply;
+      auto ctx = Context(5000);
+      const grpc::Status st = stub_->Register(ctx.get(), req, &reply);
+      if (st.ok()) {
+        std::lock_guard lock(mu_);
+        worker_id_ = reply.worker_id();
+        heartbeat_ms_ = std::max(100, reply.heartbeat_ms());
+        Log(Cat("registered as ", worker_id_, " with ", o_.coordinator, " (", o_.slots, " slots, heartbeat ",
+                heartbeat_ms_, " ms, lease ", reply.lease_ms(), " ms)"));
+        return true;
+      }
+      if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
+          st.error_code() == grpc::StatusCode::PERMISSION_DENIED ||
+          st.error_code() == grpc::StatusCode::FAILED_PRECONDITION ||
+          st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+        Log(Cat("coordinator refused registration: ", st.error_message()));
+        return false;
+      }
+      if (attempt % 10 == 0) Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
+      if (!Backoff(attempt)) return false;
+    }
+    return false;
+  }
+
+  std::string WorkerId() {
+    std::lock_guard lock(mu_);
+    return worker_id_;
+  }
+
+  void Reregister() {
+    std::lock_guard reg(register_mu_);
+    Register();
+  }
+
+  void RunnerLoop() {
+    int failures = 0;
+    while (!stopping()) {
+      v1::LeaseRequest req;
+      req.set_worker_id(WorkerId());
+      req.set_max_jobs(1);
+      req.set_wait_ms(5000);
+      v1::LeaseReply reply;
+      auto ctx = Context(15000);
+      const grpc::Status st = stub_->Lease(ctx.get(), req, &reply);
+      if (!st.ok()) {
+        if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
+          Reregister();
+        } else if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
+                   st.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
+          Log(Cat("lease refused: ", st.error_message()));
+          if (!Backoff(6)) return;
+        } else if (!Backoff(failures++)) {
+          return;
+        }
+        continue;
+      }
+      failures = 0;
+      for (const auto& job : reply.jobs()) RunJobLeased(job);
+    }
+  }
+
+  void RunJobLeased(const v1::LeasedJob& leased) {
+    auto running = std::make_shared<Running>();
+    running->lease_id = leased.lease_id();
+    {
+      std::lock_guard lock(mu_);
+      running_[leased.job_id()] = running;
+    }
+    auto spec = ParseJobText(leased.job_json(), Cat("job ", leased.job_id()), ".");
+    absl::StatusOr<std::string> result = absl::UnknownError("not run");
+    if (!spec.ok()) {
+      result = spec.status();
+    } else if (spec->key != leased.key()) {
+      result = absl::InternalError(Cat("job key ", spec->key, " differs from the coordinator's ", leased.key()));
+    } else {
+      RunControl control{[&](double f) {
+        running->fraction.store(f);
+        if (running->cancel.load()) return false;
+        return !(stopping() && !o_.drain);
+      }};
+      Log(Cat("job ", leased.job_id(), " started (lease ", leased.lease_id(), ")"));
+      result = RunJob(*spec, &control);
+    }
+    {
+      std::lock_guard lock(mu_);
+      running_.erase(leased.job_id());
+    }
+    if (result.ok()) {
+      std::lock_guard lock(deliver_mu_);
+      Deliver(Spool(leased, *result));
+      return;
+    }
+    if (result.status().code() == absl::StatusCode::kCancelled && running->cancel.load()) {
+      Log(Cat("job ", leased.job_id(), " cancelled by the coordinator"));
+      return;
+    }
+    const bool hand_back = result.status().code() == absl::StatusCode::kCancelled;
+    Log(Cat("job ", leased.job_id(), hand_back ? " handed back" : " failed: ", hand_back ? "" : std::string(result.status().message())));
+    for (int attempt = 0; attempt < 5; ++attempt) {
+      v1::FailRequest req;
+      req.set_worker_id(WorkerId());
+      req.set_job_id(leased.job_id());
+      req.set_lease_id(leased.lease_id());
+      req.set_error(std::string(result.status().message()));
+      req.set_hand_back(hand_back);
+      v1::FailReply reply;
+      auto ctx = Context(5000);
+      const grpc::Status st = stub_->Fail(ctx.get(), req, &reply);
+      if (st.ok() || st.error_code() != grpc::StatusCode::UNAVAILABLE) return;
+      // Not delivered: the lease expires and the job is requeued anyway.
+      if (stopping() || !Backoff(attempt)) return;
+    }
+  }
+
+  // Writes the result to the spool (temporary name, then rename) and returns its path.
+  // REQUIRES: deliver_mu_ held.
+  fs::path Spool(const v1::LeasedJob& leased, const std::string& result) {
+    const fs::path file = fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
+    json meta = {{"job_id", leased.job_id()}, {"lease_id", leased.lease_id()}, {"key", leased.key()}};
+    {
+      std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
+      out << meta.dump() << "\n" << result;
+      out.flush();
+      if (!out) Log(Cat("cannot write ", file.string(), ".tmp (disk full?); delivering from memory"));
+    }
+    std::error_code ec;
+    fs::rename(file.string() + ".tmp", file, ec);
+    if (ec) {
+      // Keep it in memory: deliver now, once.
+      pending_memory_[file.string()] = meta.dump() + "\n" + result;
+    }
+    return file;
+  }
+
+  // Tries to deliver one spooled result. Returns true when the file is settled (gone).
+  // REQUIRES: deliver_mu_ held (also guards pending_memory_).
+  bool Deliver(const fs::path& file) {
+    std::string text;
+    {
+      std::ifstream in(file, std::ios::binary);
+      if (in) {
+        std::stringstream ss;
+        ss << in.rdbuf();
+        text = ss.str();
+      } else {
+        auto it = pending_memory_.find(file.string());
+        if (it == pending_memory_.end()) return true;
+        text = it->second;
+      }
+    }
+    const auto nl = text.find('\n');
+    const json meta = json::parse(text.substr(0, nl), nullptr, false);
+    if (nl == std::string::npos || meta.is_discarded()) {
+      Log(Cat("dropping unreadable spool file ", file.string()));
+      fs::remove(file);
+      return true;
+    }
+    v1::CompleteRequest req;
+    req.set_worker_id(WorkerId());
+    req.set_job_id(meta.value("job_id", int64_t{0}));
+    req.set_lease_id(meta.value("lease_id", int64_t{0}));
+    req.set_key(meta.value("key", ""));
+    req.set_result_json(text.substr(nl + 1));
+    v1::CompleteReply reply;
+    auto ctx = Context(20000);
+    const grpc::Status st = stub_->Complete(ctx.get(), req, &reply);
+    if (st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+        st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED || st.error_code() == grpc::StatusCode::UNKNOWN) {
+      return false;  // keep it; the delivery thread retries
+    }
+    if (st.ok()) {
+      Log(Cat("job ", req.job_id(), reply.accepted() ? " delivered" : " was already done: result dropped"));
+    } else {
+      Log(Cat("job ", req.job_id(), ": result refused (", st.error_message(), "); dropped"));
+    }
+    std::error_code ec;
+    fs::remove(file, ec);
+    pending_memory_.erase(file.string());
+    return true;
+  }
+
+  void DeliverSpool() {
+    std::error_code ec;
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(o_.spool_dir, ec)) {
+      if (e.path().extension() == ".json") files.push_back(e.path());
+    }
+    std::lock_guard lock(deliver_mu_);
+    for (const auto& f : files) {
+      if (!Deliver(f)) return;  // coordinator away: try again later
+    }
+  }
+
+  void DeliveryLoop() {
+    while (!done_) {
+      DeliverSpool();
+      std::unique_lock lock(mu_);
+      cv_.wait_for(lock, std::chrono::seconds(2), [&] { return done_.load(); });
+    }
+  }
+
+  void HeartbeatLoop() {
+    while (!done_) {
+      int interval = 0;
+      {
+        std::unique_lock lock(mu_);
+        interval = heartbeat_ms_;
+        cv_.wait_for(lock, std::chrono::milliseconds(interval), [&] { return done_.load(); });
+        if (done_) return;
+      }
+      v1::HeartbeatRequest req;
+      req.set_worker_id(WorkerId());
+      {
+        std::lock_guard lock(mu_);
+        for (const auto& [id, r] : running_) {
+          auto* p = req.add_running();
+          p->set_job_id(id);
+          p->set_lease_id(r->lease_id);
+          p->set_fraction(r->fraction.load());
+        }
+      }
+      v1::HeartbeatReply reply;
+      auto ctx = Context(std::max(1000, interval));
+      const grpc::Status st = stub_->Heartbeat(ctx.get(), req, &reply);
+      if (!st.ok()) continue;
+      if (reply.reregister()) {
+        Log("coordinator does not know this worker: registering again");
+        Reregister();
+      }
+      std::lock_guard lock(mu_);
+      for (int64_t id : reply.cancel()) {
+        auto it = running_.find(id);
+        if (it != running_.end()) it->second->cancel.store(true);
+      }
+    }
+  }
+
+  DaemonOptions o_;
+  const std::atomic<bool>* stop_;
+  std::unique_ptr<v1::Workers::Stub> stub_;
+  std::mutex mu_;
+  std::mutex register_mu_;
+  std::mutex deliver_mu_;
+  std::condition_variable cv_;
+  std::mt19937 rng_;  // jitter only; never used for training
+  std::string worker_id_;
+  int heartbeat_ms_ = 1000;
+  std::map<int64_t, std::shared_ptr<Running>> running_;
+  std::map<std::string, std::string> pending_memory_;
+  std::atomic<bool> done_{false};
+};
+
+}  // namespace
+
+int RunDaemon(const DaemonOptions& options, const std::atomic<bool>* stop) { return Daemon(options, stop).Run(); }
+
+}  // namespace tells

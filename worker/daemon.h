@@ -1,0 +1,32 @@
+// The worker daemon: registers with a coordinator, leases jobs into `slots` runner
+// threads, heartbeats their progress, and delivers results.
+//
+// Nothing is lost when the coordinator goes away: a finished result is first written to
+// the spool directory (atomically), then delivered; undelivered results stay there and
+// a delivery thread retries them (also after a restart of the worker) until the
+// coordinator accepts or definitively refuses them. Calls that fail with UNAVAILABLE
+// are retried with exponential backoff and jitter.
+//
+// On Stop() (SIGTERM): no new leases; running jobs are handed back (or, with drain,
+// finished and delivered), then Run() returns.
+#pragma once
+
+#include <atomic>
+#include <string>
+
+namespace tells {
+
+struct DaemonOptions {
+  std::string coordinator;   // host:port
+  std::string token;         // bearer token, may be empty
+  std::string tls_ca;        // PEM file: use TLS and trust this CA
+  std::string name;
+  int slots = 1;
+  std::string spool_dir;
+  bool drain = false;        // on stop, finish running jobs instead of handing them back
+};
+
+// Runs until *stop becomes true (checked often). Returns the process exit code.
+int RunDaemon(const DaemonOptions& options, const std::atomic<bool>* stop);
+
+}  // namespace tells
