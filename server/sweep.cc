@@ -75,6 +75,8 @@ class Expander {
     if (!root.IsMap()) return Fail(source_, root, "sweep", "expected a mapping with name, game, alice and bob");
     SweepPlan plan;
     YAML::Node alice, bob;
+    bool has_alice = false;
+    bool has_bob = false;
     for (auto it = root.begin(); it != root.end(); ++it) {
       const std::string key = it->first.as<std::string>();
       const YAML::Node& v = it->second;
@@ -92,15 +94,17 @@ class Expander {
         plan.priority = static_cast<int32_t>(p.get<int64_t>());
       } else if (key == "alice") {
         alice = v;
+        has_alice = true;
       } else if (key == "bob") {
         bob = v;
+        has_bob = true;
       } else {
         return Fail(source_, it->first, key, "unknown field (known: name, game, priority, alice, bob)");
       }
     }
     if (plan.name.empty()) return Fail(source_, root, "name", "required");
     if (game_.empty()) return Fail(source_, root, "game", "required");
-    if (!alice) return Fail(source_, root, "alice", "required");
+    if (!has_alice) return Fail(source_, root, "alice", "required");
 
     std::vector<Axis> alice_axes;
     std::vector<std::pair<json, YAML::Node>> seeds;
@@ -108,7 +112,7 @@ class Expander {
     if (seeds.empty()) seeds.emplace_back(json(1), alice);
     std::vector<Axis> bob_axes;
     std::vector<std::pair<json, YAML::Node>> bob_seeds;
-    if (bob) {
+    if (has_bob) {
       if (auto st = ReadSection(bob, "bob", false, &bob_axes, &bob_seeds); !st.ok()) return st;
     }
 
@@ -242,7 +246,8 @@ class Expander {
       const json n = ScalarToJson(v);
       const int64_t lo = alice ? 1 : 0;
       if (!n.is_number_integer() || n.get<int64_t>() < lo || n.get<int64_t>() > 100000) {
-        return Fail(source_, v, field, Cat("expected a count in [", lo, ", 100000] or a list of seeds"));
+        return Fail(source_, v, field,
+                    Cat("expected a count in [", lo, ", 100000]", alice ? " or a list of seeds" : ""));
       }
       for (int64_t s = 1; s <= n.get<int64_t>(); ++s) seeds->emplace_back(json(s), v);
       return absl::OkStatus();

@@ -1,0 +1,263 @@
+// The scheduler without a network: DAG, leases, retries, cancellation, fair share,
+// reuse, restart and write failures, on the in-memory store with a fake clock.
+#include "server/scheduler.h"
+
+#include <gtest/gtest.h>
+
+#include "worker/job/job.h"
+
+namespace tells {
+namespace {
+
+const char* kSweep = R"(name: tiny
+game: nav5x5
+alice:
+  beta: [0.025, -0.025]
+  steps: 300
+bob:
+  per_alice: 2
+  steps: 300
+  eval_episodes: 20
+)";
+
+// A store that can be told to fail its next writes (a full disk).
+class FlakyStore final : public Store {
+ public:
+  explicit FlakyStore(Store* inner) : inner_(inner) {}
+  int fail_next = 0;
+  absl::Status Apply(const Batch& b) override {
+    if (fail_next > 0) {
+      --fail_next;
+      return absl::ResourceExhaustedError("disk full");
+    }
+    return inner_->Apply(b);
+  }
+  absl::StatusOr<Snapshot> Load() override { return inner_->Load(); }
+  absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& k) override { return inner_->GetResult(k); }
+  absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override { return inner_->GetPolicy(d); }
+  absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
+  absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
+
+ private:
+  Store* inner_;
+};
+
+class SchedulerTest : public ::testing::Test {
+ protected:
+  void SetUp() override { Restart(); }
+  void Restart() {
+    scheduler_.reset();
+    SchedulerOptions o;
+    o.lease_ms = 1000;
+    o.heartbeat_ms = 200;
+    o.max_attempts = 2;
+    o.now_ms = [this] { return now_; };
+    scheduler_ = *Scheduler::Create(&flaky_, o);
+  }
+  std::string Worker(const std::string& name = "w") { return scheduler_->Register(name, 1)->worker_id; }
+  static std::string Run(const Lease& l) {
+    auto spec = ParseJobText(l.job_json, "lease", ".");
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    EXPECT_EQ(spec->key, l.key);
+    return *RunJob(*spec);
+  }
+  int64_t Count(int64_t sweep, JobState s) {
+    auto info = *scheduler_->GetSweep(sweep, "");
+    return info.counts[s];
+  }
+  // Leases and completes everything until nothing is left; returns the number of jobs run.
+  int Drain(const std::string& w) {
+    int n = 0;
+    while (true) {
+      auto leases = *scheduler_->TryLease(w, 4);
+      if (leases.empty()) return n;
+      for (const auto& l : leases) {
+        EXPECT_TRUE(*scheduler_->Complete(w, l.job_id, l.lease_id, l.key, Run(l)));
+        ++n;
+      }
+    }
+  }
+
+  int64_t now_ = 1000000;
+  std::unique_ptr<Store> memory_ = NewMemoryStore();
+  FlakyStore flaky_{memory_.get()};
+  std::unique_ptr<Scheduler> scheduler_;
+};
+
+TEST_F(SchedulerTest, BobsWaitForTheirAliceThenTheSweepFinishes) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  EXPECT_EQ(s.total, 6);
+  EXPECT_EQ(Count(s.row.id, JobState::kBlocked), 4);
+  const std::string w = Worker();
+  auto first = *scheduler_->TryLease(w, 10);
+  ASSERT_EQ(first.size(), 2u);  // only the Alices are available
+  for (const auto& l : first) EXPECT_NE(l.job_json.find("\"alice\""), std::string::npos);
+  EXPECT_TRUE(*scheduler_->Complete(w, first[0].job_id, first[0].lease_id, first[0].key, Run(first[0])));
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 2);  // her two Bobs
+  auto bob = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(bob.size(), 1u);
+  EXPECT_NE(bob[0].job_json.find("alice_policy"), std::string::npos);
+  EXPECT_TRUE(*scheduler_->Complete(w, bob[0].job_id, bob[0].lease_id, bob[0].key, Run(bob[0])));
+  EXPECT_TRUE(*scheduler_->Complete(w, first[1].job_id, first[1].lease_id, first[1].key, Run(first[1])));
+  Drain(w);
+  const SweepInfo done = *scheduler_->GetSweep(s.row.id, "");
+  EXPECT_EQ(done.state, "done");
+  EXPECT_EQ(done.counts.at(JobState::kDone), 6);
+  auto jobs = *scheduler_->Jobs(s.row.id, true);
+  EXPECT_TRUE(jobs[5].metrics.contains("normalized_length"));
+  EXPECT_TRUE(scheduler_->Policy(jobs[0].row.id).ok());
+  EXPECT_FALSE(scheduler_->Policy(jobs[5].row.id).ok());
+}
+
+TEST_F(SchedulerTest, ExpiredLeaseIsRequeuedWithoutCountingAFailureAndDuplicatesAreDropped) {
+  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const std::string lost = Worker("lost");
+  const std::string other = Worker("other");
+  auto l1 = (*scheduler_->TryLease(lost, 1))[0];
+  now_ += 1500;  // past the lease, no heartbeat
+  ASSERT_TRUE(scheduler_->Tick().ok());
+  auto jobs = *scheduler_->Jobs(s.row.id, false);
+  EXPECT_EQ(jobs[0].row.state, JobState::kPending);
+  EXPECT_EQ(jobs[0].row.attempts, 0);
+  auto l2 = (*scheduler_->TryLease(other, 1))[0];
+  EXPECT_NE(l2.lease_id, l1.lease_id);
+  const std::string result = Run(l2);
+  EXPECT_TRUE(*scheduler_->Complete(other, l2.job_id, l2.lease_id, l2.key, result));
+  // The lost worker comes back with the same (deterministic) result: acknowledged, dropped.
+  EXPECT_FALSE(*scheduler_->Complete(lost, l1.job_id, l1.lease_id, l1.key, result));
+  EXPECT_FALSE(*scheduler_->Complete(other, l2.job_id, l2.lease_id, l2.key, result));
+  EXPECT_EQ(Count(s.row.id, JobState::kDone), 1);
+}
+
+TEST_F(SchedulerTest, HeartbeatsRenewLeasesAndCarryProgress) {
+  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const std::string w = Worker();
+  auto l = (*scheduler_->TryLease(w, 1))[0];
+  for (int i = 0; i < 5; ++i) {
+    now_ += 600;
+    EXPECT_TRUE(scheduler_->Heartbeat(w, {{l.job_id, l.lease_id, 0.1 * (i + 1)}}).cancel.empty());
+    ASSERT_TRUE(scheduler_->Tick().ok());
+  }
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 1);
+  EXPECT_NEAR(scheduler_->GetSweep(s.row.id, "")->progress, 0.5, 1e-9);
+  EXPECT_TRUE(scheduler_->Heartbeat("nobody-9", {}).reregister);
+}
+
+TEST_F(SchedulerTest, FailuresAreRetriedThenFailTheAliceAndHerBobs) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  const std::string w = Worker();
+  auto l = (*scheduler_->TryLease(w, 1))[0];
+  ASSERT_TRUE(scheduler_->Fail(w, l.job_id, l.lease_id, "boom", false).ok());
+  auto again = (*scheduler_->TryLease(w, 1))[0];
+  EXPECT_EQ(again.job_id, l.job_id);
+  // Handing back is not a failure.
+  ASSERT_TRUE(scheduler_->Fail(w, again.job_id, again.lease_id, "stopping", true).ok());
+  auto third = (*scheduler_->TryLease(w, 1))[0];
+  EXPECT_EQ((*scheduler_->Jobs(s.row.id, false))[0].row.attempts, 1);
+  ASSERT_TRUE(scheduler_->Fail(w, third.job_id, third.lease_id, "boom again", false).ok());
+  auto jobs = *scheduler_->Jobs(s.row.id, false);
+  EXPECT_EQ(jobs[0].row.state, JobState::kFailed);
+  EXPECT_EQ(jobs[0].row.error, "boom again");
+  EXPECT_EQ(jobs[2].row.state, JobState::kFailed);  // her Bobs
+  EXPECT_EQ(jobs[2].row.error, "alice job 1 failed");
+  Drain(w);
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "failed");
+}
+
+TEST_F(SchedulerTest, CancelReachesRunningJobs) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  const std::string w = Worker();
+  auto l = (*scheduler_->TryLease(w, 1))[0];
+  EXPECT_EQ(*scheduler_->Cancel(s.row.id), 6);
+  const auto hb = scheduler_->Heartbeat(w, {{l.job_id, l.lease_id, 0.3}});
+  ASSERT_EQ(hb.cancel.size(), 1u);
+  EXPECT_EQ(hb.cancel[0], l.job_id);
+  EXPECT_TRUE(scheduler_->TryLease(w, 10)->empty());
+  EXPECT_FALSE(*scheduler_->Complete(w, l.job_id, l.lease_id, l.key, Run(l)));
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "cancelled");
+}
+
+TEST_F(SchedulerTest, ResubmittingAFinishedSweepReusesEveryResult) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  EXPECT_EQ(Drain(Worker()), 6);
+  const SweepInfo again = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  EXPECT_EQ(again.reused, 6);
+  EXPECT_EQ(again.state, "done");
+  EXPECT_TRUE(scheduler_->TryLease(Worker(), 10)->empty());
+  EXPECT_EQ(scheduler_->GetSweep(0, "tiny")->row.id, again.row.id);  // by name: the latest
+  (void)s;
+}
+
+TEST_F(SchedulerTest, PriorityFirstThenFairShare) {
+  const SweepInfo a = *scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 100\n", "a", 0, {});
+  const SweepInfo b = *scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 101\n", "b", 0, {});
+  const SweepInfo c = *scheduler_->Submit("name: c\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 102\n", "c", 5, {});
+  auto leases = *scheduler_->TryLease(Worker(), 6);
+  ASSERT_EQ(leases.size(), 6u);
+  std::map<int64_t, int> per_sweep;
+  for (const auto& l : leases) {
+    for (const SweepInfo* s : {&a, &b, &c}) {
+      const auto jobs = *scheduler_->Jobs(s->row.id, false);
+      for (const auto& j : jobs) {
+        if (j.row.id == l.job_id) per_sweep[s->row.id]++;
+      }
+    }
+  }
+  EXPECT_EQ(per_sweep[c.row.id], 2);  // the high-priority sweep first, all of it
+  EXPECT_EQ(per_sweep[a.row.id], 2);  // then a and b share
+  EXPECT_EQ(per_sweep[b.row.id], 2);
+}
+
+TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
+  const std::string w = Worker();
+  auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_TRUE(*scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, Run(leases[0])));
+  Restart();  // the coordinator dies and comes back on the same store
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 1);
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 2);
+  // The worker re-attaches by heartbeating and completes its job.
+  EXPECT_TRUE(scheduler_->Heartbeat(w, {{leases[1].job_id, leases[1].lease_id, 0.5}}).cancel.empty());
+  EXPECT_TRUE(*scheduler_->Complete(w, leases[1].job_id, leases[1].lease_id, leases[1].key, Run(leases[1])));
+  // New ids continue after the old ones.
+  const SweepInfo t = *scheduler_->Submit("name: t\ngame: nav5x5\nalice:\n  steps: 50\n", "t", 0, {});
+  EXPECT_GT(t.row.id, s.row.id);
+  EXPECT_NE(Worker(), w);
+  Drain(w);
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
+}
+
+TEST_F(SchedulerTest, AFailedWriteChangesNothingAndTheRetrySucceeds) {
+  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const std::string w = Worker();
+  auto l = (*scheduler_->TryLease(w, 1))[0];
+  const std::string result = Run(l);
+  flaky_.fail_next = 1;
+  auto r = scheduler_->Complete(w, l.job_id, l.lease_id, l.key, result);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 1);
+  EXPECT_TRUE(*scheduler_->Complete(w, l.job_id, l.lease_id, l.key, result));
+  EXPECT_EQ(Count(s.row.id, JobState::kDone), 1);
+  flaky_.fail_next = 1;
+  EXPECT_FALSE(scheduler_->Submit(kSweep, "tiny.yaml", 0, {}).ok());
+  EXPECT_EQ(scheduler_->List().size(), 1u);
+}
+
+TEST_F(SchedulerTest, BadCompletionsAreRefused) {
+  const SweepInfo s = *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "t", 0, {});
+  const std::string w = Worker();
+  auto leases = *scheduler_->TryLease(w, 2);
+  const std::string r0 = Run(leases[0]);
+  EXPECT_EQ(scheduler_->Complete(w, leases[1].job_id, leases[1].lease_id, leases[0].key, r0).status().code(),
+            absl::StatusCode::kInvalidArgument);  // another job's key
+  std::string tampered = r0;
+  tampered.replace(tampered.find("\"mean_reward\":") + 14, 1, "7");
+  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, tampered).status().code(),
+            absl::StatusCode::kDataLoss);
+  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, "not json").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(Count(s.row.id, JobState::kDone), 0);
+}
+
+}  // namespace
+}  // namespace tells

@@ -1,0 +1,159 @@
+// One contract suite for both stores (STYLE.md: Ray's store_client_test_base).
+#include "server/store.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+
+#include <filesystem>
+
+namespace tells {
+namespace {
+
+class StoreContract : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == "sqlite") {
+      std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+      for (char& ch : name) ch = ch == '/' ? '_' : ch;
+      path_ = ::testing::TempDir() + "/store_" + name + ".db";
+      for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path_ + suffix);
+      store_ = *OpenSqliteStore(path_);
+    } else {
+      store_ = NewMemoryStore();
+    }
+  }
+  void Reopen() {
+    if (GetParam() != "sqlite") return;
+    store_.reset();
+    store_ = *OpenSqliteStore(path_);
+  }
+  std::string path_;
+  std::unique_ptr<Store> store_;
+};
+
+Batch SweepWithJobs(int64_t sweep, int64_t first_job, int n) {
+  Batch b;
+  b.sweeps.push_back(SweepRow{sweep, "s", "s.yaml", "name: s", 0, false, 1000});
+  for (int i = 0; i < n; ++i) {
+    JobRow j;
+    j.id = first_job + i;
+    j.sweep_id = sweep;
+    j.role = "alice";
+    j.config_json = "{}";
+    j.key = "k" + std::to_string(first_job + i);
+    j.state = JobState::kPending;
+    b.jobs.push_back(j);
+  }
+  return b;
+}
+
+TEST_P(StoreContract, AppliesAndLoadsEverything) {
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 3)).ok());
+  Batch b;
+  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0});
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Reopen();
+  auto snap = *store_->Load();
+  ASSERT_EQ(snap.sweeps.size(), 1u);
+  EXPECT_EQ(snap.sweeps[0].yaml, "name: s");
+  ASSERT_EQ(snap.jobs.size(), 3u);
+  EXPECT_EQ(snap.jobs[2].key, "k3");
+  ASSERT_EQ(snap.workers.size(), 1u);
+  EXPECT_EQ(snap.workers[0].slots, 2);
+  EXPECT_EQ(store_->MaxIds()->first, 1);
+  EXPECT_EQ(store_->MaxIds()->second, 3);
+}
+
+TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
+  Batch b;
+  JobRow j = store_->Load()->jobs[0];
+  j.state = JobState::kLeased;
+  j.lease_id = 7;
+  j.worker = "w-1";
+  j.config_json = "{\"changed\": true}";
+  b.jobs.push_back(j);
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Reopen();
+  const JobRow got = store_->Load()->jobs[0];
+  EXPECT_EQ(got.state, JobState::kLeased);
+  EXPECT_EQ(got.lease_id, 7);
+  EXPECT_EQ(got.worker, "w-1");
+  EXPECT_EQ(got.config_json, "{}");
+}
+
+TEST_P(StoreContract, ResultsAreInsertedOnce) {
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
+  Batch b;
+  b.policies.emplace_back("p1", "{\"pi\": []}");
+  b.results.push_back(ResultRow{"k1", "d1", {{"m", 1.5}}, "{}", "p1", 5});
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Batch again;
+  again.results.push_back(ResultRow{"k1", "d2", {{"m", 9.0}}, "{}", "", 6});  // a retried completion
+  ASSERT_TRUE(store_->Apply(again).ok());
+  Reopen();
+  auto r = *store_->GetResult("k1");
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->digest, "d1");
+  EXPECT_EQ(r->metrics.at("m"), 1.5);
+  EXPECT_EQ(r->policy_digest, "p1");
+  EXPECT_EQ(**store_->GetPolicy("p1"), "{\"pi\": []}");
+  EXPECT_FALSE(store_->GetResult("nope")->has_value());
+  EXPECT_FALSE(store_->GetPolicy("nope")->has_value());
+}
+
+TEST_P(StoreContract, BatchIsAtomic) {
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
+  Batch bad = SweepWithJobs(2, 10, 2);
+  bad.sweeps.clear();                 // jobs of a sweep that does not exist: foreign key
+  bad.results.push_back(ResultRow{"k10", "d", {}, "{}", "", 1});
+  EXPECT_FALSE(store_->Apply(bad).ok());
+  Reopen();
+  EXPECT_EQ(store_->Load()->jobs.size(), 1u);
+  // (The memory fake checks only the job foreign key; SQLite rolls back the whole batch.)
+  if (GetParam() == "sqlite") {
+    EXPECT_FALSE(store_->GetResult("k10")->has_value());
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Stores, StoreContract, ::testing::Values("sqlite", "memory"),
+                         [](const auto& param_info) { return param_info.param; });
+
+TEST(SqliteStore, SchemaVersionAndPragmas) {
+  const std::string path = ::testing::TempDir() + "/store_schema.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  { auto s = *OpenSqliteStore(path); }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  auto scalar = [&](const char* sql) {
+    sqlite3_stmt* st = nullptr;
+    sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
+    std::string v = sqlite3_step(st) == SQLITE_ROW ? reinterpret_cast<const char*>(sqlite3_column_text(st, 0)) : "";
+    sqlite3_finalize(st);
+    return v;
+  };
+  EXPECT_EQ(scalar("PRAGMA user_version"), "1");
+  EXPECT_EQ(scalar("PRAGMA journal_mode"), "wal");
+  EXPECT_EQ(scalar("PRAGMA integrity_check"), "ok");
+  // A file from a newer coordinator is refused rather than damaged.
+  sqlite3_exec(db, "PRAGMA user_version=99", nullptr, nullptr, nullptr);
+  sqlite3_close(db);
+  auto newer = OpenSqliteStore(path);
+  EXPECT_EQ(newer.status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(SqliteStore, BackupIsAConsistentCopy) {
+  const std::string path = ::testing::TempDir() + "/store_backup_src.db";
+  const std::string copy = ::testing::TempDir() + "/store_backup_copy.db";
+  for (const auto& p : {path, copy}) {
+    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(p + suffix);
+  }
+  auto s = *OpenSqliteStore(path);
+  ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 5)).ok());
+  ASSERT_TRUE(s->Backup(copy).ok());
+  auto c = *OpenSqliteStore(copy);
+  EXPECT_EQ(c->Load()->jobs.size(), 5u);
+}
+
+}  // namespace
+}  // namespace tells

@@ -1,0 +1,101 @@
+// Sweep files: expansion into jobs, and every problem reported as file:line:col: field: reason.
+#include "server/sweep.h"
+
+#include <gtest/gtest.h>
+
+#include "nlohmann/json.hpp"
+
+namespace tells {
+namespace {
+
+absl::StatusOr<SweepPlan> Expand(const std::string& yaml, size_t max_jobs = 100000) {
+  SweepLimits limits;
+  limits.max_jobs = max_jobs;
+  return ExpandSweep(yaml, "s.yaml", {}, limits);
+}
+
+std::string Error(const std::string& yaml, size_t max_jobs = 100000) {
+  auto plan = Expand(yaml, max_jobs);
+  EXPECT_FALSE(plan.ok()) << yaml;
+  if (plan.ok()) return "";
+  EXPECT_EQ(plan.status().code(), absl::StatusCode::kInvalidArgument);
+  return std::string(plan.status().message());
+}
+
+TEST(Sweep, ExpandsTheGridSeedsAndBobs) {
+  auto plan = Expand(R"(name: paper-nav
+game: nav5x5
+alice:
+  regularizer: [action, state]
+  beta: [0.025, 0.0, -0.025]
+  seeds: 5
+  steps: 1000
+bob:
+  per_alice: 10
+  steps: 2000
+)");
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->name, "paper-nav");
+  EXPECT_EQ(plan->alices.size(), 30u);
+  EXPECT_EQ(plan->bobs.size(), 300u);
+  const auto first = nlohmann::json::parse(plan->alices[0].config_json);
+  EXPECT_EQ(first["regularizer"], "action");
+  EXPECT_EQ(first["beta"], 0.025);
+  EXPECT_EQ(first["seed"], 1);
+  EXPECT_EQ(first["steps"], 1000);
+  const auto bob = nlohmann::json::parse(plan->bobs[9].config_json);
+  EXPECT_EQ(bob["role"], "bob");
+  EXPECT_EQ(bob["seed"], 10);
+  EXPECT_EQ(bob["steps"], 2000);
+  EXPECT_EQ(plan->bobs[10].alice, 1u);
+  // Keys are distinct per Alice.
+  EXPECT_NE(plan->alices[0].key, plan->alices[1].key);
+}
+
+TEST(Sweep, ExplicitSeedsAndNoBobs) {
+  auto plan = Expand("name: x\ngame: keydoor\nalice:\n  beta: -0.25\n  seeds: [11, 12, 13]\n");
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->alices.size(), 3u);
+  EXPECT_TRUE(plan->bobs.empty());
+  EXPECT_EQ(nlohmann::json::parse(plan->alices[2].config_json)["seed"], 13);
+}
+
+TEST(Sweep, ErrorsNameFileLineColumnAndField) {
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\ncolour: red\nalice:\n  beta: 0\n"),
+            "s.yaml:3:1: colour: unknown field (known: name, game, priority, alice, bob)");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  betta: 0\n").substr(0, 41),
+            "s.yaml:4:3: alice.betta: unknown field (k");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: high\n"),
+            "s.yaml:4:9: alice.beta: expected a number, got string");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: .nan\n"), "s.yaml:4:9: alice.beta: must be a finite number");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  regularizer: [action, entropy]\n"),
+            "s.yaml:4:25: alice.regularizer: expected none, action or state, got \"entropy\"");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  steps: -10\n"),
+            "s.yaml:4:10: alice.steps: must be in [1, 1000000000], got -10");
+  EXPECT_EQ(Error("name: x\ngame: chess\nalice:\n  beta: 0\n"),
+            "s.yaml:2:7: game: unknown game 'chess' (built-in: nav5x5, keydoor; or a map file)");
+  EXPECT_EQ(Error("name: x\ngame: maps/mine.txt\nalice:\n  beta: 0\n"),
+            "s.yaml:2:7: game: map file 'maps/mine.txt' was not sent with the sweep");
+  EXPECT_EQ(Error("game: nav5x5\nalice:\n  beta: 0\n"), "s.yaml:1:1: name: required");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  seeds: [1, 2, 1]\n"), "s.yaml:4:17: alice.seeds: seed 1 repeated");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: 0\nbob:\n  per_alice: lots\n"),
+            "s.yaml:6:14: bob.per_alice: expected a count in [0, 100000]");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: [0\n").substr(0, 14), "s.yaml:5:1: sy");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: [0.1, 0.2]\n  seeds: 3\nbob:\n  per_alice: 10\n", 50),
+            "s.yaml:1:1: sweep: expands to 66 jobs, more than the limit of 50");
+}
+
+TEST(Sweep, MapFilesTravelWithTheSweep) {
+  const std::map<std::string, std::string> files = {{"mine.txt", "name: mine\nmap:\nG0 . S . G1\n"}};
+  auto plan = ExpandSweep("name: x\ngame: mine.txt\nalice:\n  beta: 0\n  steps: 10\n", "s.yaml", files, SweepLimits());
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  const auto job = nlohmann::json::parse(plan->alices[0].config_json);
+  EXPECT_EQ(job["game"], "mine");
+  EXPECT_TRUE(job.contains("map"));
+  const std::map<std::string, std::string> bad = {{"bad.txt", "map:\nG0 Q G1\n"}};
+  auto err = ExpandSweep("name: x\ngame: bad.txt\nalice:\n  beta: 0\n", "s.yaml", bad, SweepLimits());
+  EXPECT_EQ(std::string(err.status().message()), "s.yaml:2:7: game: bad.txt:2: column 2: unknown cell 'Q' (known: . X M A B S Gk Dk ak bk)");
+}
+
+}  // namespace
+}  // namespace tells
