@@ -5,11 +5,11 @@
 
 #include <algorithm>
 #include <charconv>
-#include <set>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include "client/results.h"
@@ -40,10 +40,11 @@ std::string Duration(double s) {
 
 std::string ProgressLine(const v1::SweepSummary& s) {
   const auto& c = s.counts();
-  return Cat("sweep ", s.id(), " ", s.name(), ": ", s.state(), "  done ", c.done(), "/", c.total(), "  running ",
-             c.leased(), "  pending ", c.pending() + c.blocked(), c.failed() ? Cat("  failed ", c.failed()) : "",
-             c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "", s.reused() ? Cat("  reused ", s.reused()) : "",
-             "  ETA ", s.state() == "running" ? Duration(s.eta_seconds()) : "0s");
+  return Cat(
+      "sweep ", s.id(), " ", s.name(), ": ", s.state(), "  done ", c.done(), "/", c.total(), "  running ",
+      c.leased(), "  pending ", c.pending() + c.blocked(), c.failed() ? Cat("  failed ", c.failed()) : "",
+      c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "", s.reused() ? Cat("  reused ", s.reused()) : "",
+      "  ETA ", s.state() == "running" ? Duration(s.eta_seconds()) : "0s");
 }
 
 std::string Bar(double fraction, int width) {
@@ -125,12 +126,14 @@ int Status(Connection& c, const std::string& sweep) {
   std::cout << ProgressLine(reply.sweep()) << "\n";
   std::vector<std::vector<std::string>> rows;
   for (const auto& j : reply.jobs()) {
-    if (j.state() == v1::JOB_STATE_DONE || j.state() == v1::JOB_STATE_BLOCKED) continue;  // the interesting ones
+    if (j.state() == v1::JOB_STATE_DONE || j.state() == v1::JOB_STATE_BLOCKED)
+      continue;  // the interesting ones
     rows.push_back({std::to_string(j.id()), j.role(), v1::JobState_Name(j.state()).substr(10),
                     std::to_string(j.attempts()), j.worker(),
                     Cat(static_cast<int>(std::lround(100 * j.progress())), "%"), j.error()});
   }
-  if (!rows.empty()) PrintTable({"job", "role", "state", "attempts", "worker", "progress", "error"}, rows, std::cout);
+  if (!rows.empty())
+    PrintTable({"job", "role", "state", "attempts", "worker", "progress", "error"}, rows, std::cout);
   return 0;
 }
 
@@ -179,11 +182,12 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
   if (group_by.empty()) {
     PrintRows(rows, format, std::cout);
   } else {
-    static const std::vector<std::string> known = {"role", "game", "regularizer", "beta", "seed", "info_in_return",
-                                                   "alice_job", "state"};
+    static const std::vector<std::string> known = {"role", "game",           "regularizer", "beta",
+                                                   "seed", "info_in_return", "alice_job",   "state"};
     for (const auto& f : group_by) {
       if (std::find(known.begin(), known.end(), f) == known.end()) {
-        std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ") << ")\n";
+        std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ")
+                  << ")\n";
         return 2;
       }
     }

@@ -28,11 +28,11 @@ int Export(Connection& c, const std::string& out);
 
 struct LocalOptions {
   std::string file;
-  int workers = 0;           // 0: one per core
+  int workers = 0;  // 0: one per core
   std::string db = "tells-local.db";
   std::vector<std::string> group_by = {"role", "regularizer", "beta"};
   std::string format = "table";
-  std::string report_dir;    // also write the report here, if set
+  std::string report_dir;  // also write the report here, if set
 };
 int Local(const LocalOptions& o);
 

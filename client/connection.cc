@@ -24,7 +24,8 @@ Connection::Connection(const ConnectionOptions& o) : o_(o) {
 
 std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {
   auto ctx = std::make_unique<grpc::ClientContext>();
-  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(timeout_s > 0 ? timeout_s : o_.timeout_s));
+  ctx->set_deadline(std::chrono::system_clock::now() +
+                    std::chrono::seconds(timeout_s > 0 ? timeout_s : o_.timeout_s));
   if (!o_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + o_.token);
   return ctx;
 }

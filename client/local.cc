@@ -52,7 +52,8 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: " << o.file << ": no such file\n";
     return 2;
   }
-  const int n = o.workers > 0 ? o.workers : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int n =
+      o.workers > 0 ? o.workers : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const fs::path db = fs::absolute(o.db);
   const fs::path logs = db.string() + ".logs";
   fs::create_directories(logs);
@@ -72,7 +73,8 @@ int Local(const LocalOptions& o) {
   for (int i = 0; i < 200 && port.empty(); ++i) {
     int status = 0;
     if (Exited(coord, &status)) {
-      std::cerr << "tells: local: the coordinator exited; see " << (logs / "coordinator.log").string() << "\n";
+      std::cerr << "tells: local: the coordinator exited; see " << (logs / "coordinator.log").string()
+                << "\n";
       return 1;
     }
     std::ifstream in(port_file);

@@ -40,7 +40,8 @@ int main(int argc, char** argv) {
   auto* c_results = app.add_subcommand("results", "metrics of a sweep's jobs");
   c_results->add_option("sweep", sweep, "sweep id or name")->required();
   c_results->add_option("--group-by", group_by, "aggregate over seeds, e.g. role,regularizer,beta");
-  c_results->add_option("--format", format, "table, csv or json")->check(CLI::IsMember({"table", "csv", "json"}));
+  c_results->add_option("--format", format, "table, csv or json")
+      ->check(CLI::IsMember({"table", "csv", "json"}));
 
   int64_t job = 0;
   std::string doc_format = "json";
@@ -58,13 +59,15 @@ int main(int argc, char** argv) {
 
   LocalOptions local;
   std::string local_group_by = "role,regularizer,beta";
-  auto* c_local = app.add_subcommand("local", "run a sweep on this machine: coordinator and workers as children");
+  auto* c_local =
+      app.add_subcommand("local", "run a sweep on this machine: coordinator and workers as children");
   c_local->add_option("sweep", local.file, "sweep YAML file")->required();
   c_local->add_option("--workers", local.workers, "worker processes (default: one per core)")
       ->check(CLI::Range(1, 256));
   c_local->add_option("--db", local.db, "SQLite file (kept: rerunning reuses finished jobs)");
   c_local->add_option("--group-by", local_group_by, "how to aggregate the printed results ('' for none)");
-  c_local->add_option("--format", local.format, "table, csv or json")->check(CLI::IsMember({"table", "csv", "json"}));
+  c_local->add_option("--format", local.format, "table, csv or json")
+      ->check(CLI::IsMember({"table", "csv", "json"}));
 
   try {
     app.parse(argc, argv);

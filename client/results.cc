@@ -15,13 +15,20 @@ using ojson = nlohmann::ordered_json;
 
 const char* StateName(v1::JobState s) {
   switch (s) {
-    case v1::JOB_STATE_BLOCKED: return "blocked";
-    case v1::JOB_STATE_PENDING: return "pending";
-    case v1::JOB_STATE_LEASED: return "running";
-    case v1::JOB_STATE_DONE: return "done";
-    case v1::JOB_STATE_FAILED: return "failed";
-    case v1::JOB_STATE_CANCELLED: return "cancelled";
-    default: return "?";
+    case v1::JOB_STATE_BLOCKED:
+      return "blocked";
+    case v1::JOB_STATE_PENDING:
+      return "pending";
+    case v1::JOB_STATE_LEASED:
+      return "running";
+    case v1::JOB_STATE_DONE:
+      return "done";
+    case v1::JOB_STATE_FAILED:
+      return "failed";
+    case v1::JOB_STATE_CANCELLED:
+      return "cancelled";
+    default:
+      return "?";
   }
 }
 
@@ -29,10 +36,18 @@ std::string JsonScalar(const json& v) { return v.is_string() ? v.get<std::string
 
 // Metrics first in this order, then any others alphabetically.
 const std::vector<std::string>& PreferredMetrics() {
-  static const std::vector<std::string> m = {
-      "i_action_bits", "i_state_bits", "exact_reward", "exact_length", "master_key_rate", "normalized_length",
-      "bob_beats_or_ties", "alice_beats_bob", "bob_best_normalized_length", "bob_best_bob_beats_or_ties",
-      "bob_mean_normalized_length", "bob_mean_bob_beats_or_ties"};
+  static const std::vector<std::string> m = {"i_action_bits",
+                                             "i_state_bits",
+                                             "exact_reward",
+                                             "exact_length",
+                                             "master_key_rate",
+                                             "normalized_length",
+                                             "bob_beats_or_ties",
+                                             "alice_beats_bob",
+                                             "bob_best_normalized_length",
+                                             "bob_best_bob_beats_or_ties",
+                                             "bob_mean_normalized_length",
+                                             "bob_mean_bob_beats_or_ties"};
   return m;
 }
 
@@ -181,7 +196,8 @@ void PrintTable(const std::vector<std::string>& header, const std::vector<std::v
 }
 
 void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out) {
-  static const std::vector<std::string> fields = {"job", "role", "regularizer", "beta", "seed", "alice_job", "state"};
+  static const std::vector<std::string> fields = {"job",  "role",      "regularizer", "beta",
+                                                  "seed", "alice_job", "state"};
   std::set<std::string> present;
   for (const auto& r : rows) {
     for (const auto& [m, v] : r.metrics) present.insert(m);
@@ -217,7 +233,8 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
     for (const auto& f : fields) cells.push_back(r.fields.at(f));
     for (const auto& m : metrics) {
       auto it = r.metrics.find(m);
-      cells.push_back(it == r.metrics.end() ? "" : (format == "csv" ? Cat(it->second) : FormatNumber(it->second)));
+      cells.push_back(it == r.metrics.end() ? ""
+                                            : (format == "csv" ? Cat(it->second) : FormatNumber(it->second)));
     }
     table.push_back(std::move(cells));
   }
@@ -233,8 +250,8 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
   PrintTable(header, table, out);
 }
 
-void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by, const std::string& format,
-                 std::ostream& out) {
+void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,
+                 const std::string& format, std::ostream& out) {
   std::set<std::string> present;
   for (const auto& g : groups) {
     for (const auto& [m, s] : g.stats) present.insert(m);
@@ -276,8 +293,9 @@ void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::str
         cells.push_back(it == g.stats.end() ? "" : Cat(it->second.first));
         cells.push_back(it == g.stats.end() ? "" : Cat(it->second.second));
       } else {
-        cells.push_back(it == g.stats.end() ? ""
-                                            : Cat(FormatNumber(it->second.first), "±", FormatNumber(it->second.second)));
+        cells.push_back(it == g.stats.end()
+                            ? ""
+                            : Cat(FormatNumber(it->second.first), "±", FormatNumber(it->second.second)));
       }
     }
     table.push_back(std::move(cells));

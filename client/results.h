@@ -31,8 +31,8 @@ struct GroupRow {
 std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by);
 
 void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out);
-void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by, const std::string& format,
-                 std::ostream& out);
+void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,
+                 const std::string& format, std::ostream& out);
 
 // Fixed-width table printing shared by the commands.
 void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,

@@ -57,7 +57,8 @@ absl::Status Auth::Check(const std::optional<std::string>& token, AuthRole neede
   const AuthRole have = it->second.first;
   if ((static_cast<int>(have) & static_cast<int>(needed)) == 0) {
     return absl::PermissionDeniedError(Cat("token has role ", have == AuthRole::kWorker ? "worker" : "client",
-                                           "; this call needs role ", needed == AuthRole::kWorker ? "worker" : "client"));
+                                           "; this call needs role ",
+                                           needed == AuthRole::kWorker ? "worker" : "client"));
   }
   return absl::OkStatus();
 }

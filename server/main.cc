@@ -58,9 +58,12 @@ int main(int argc, char** argv) {
   app.add_option("--tls-client-ca", tls_client_ca, "require client certificates signed by this CA (PEM)");
   app.add_option("--port-file", port_file, "write the bound port here once listening (for port 0)");
   app.add_option("--lease-ms", lease_ms, "lease length told to workers")->check(CLI::Range(500, 3600000));
-  app.add_option("--heartbeat-ms", heartbeat_ms, "heartbeat interval told to workers")->check(CLI::Range(100, 600000));
-  app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")->check(CLI::Range(1, 100));
-  app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")->check(CLI::Range(1, 10000000));
+  app.add_option("--heartbeat-ms", heartbeat_ms, "heartbeat interval told to workers")
+      ->check(CLI::Range(100, 600000));
+  app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")
+      ->check(CLI::Range(1, 100));
+  app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")
+      ->check(CLI::Range(1, 10000000));
   app.add_option("--max-message-mb", max_message_mb, "largest request accepted")->check(CLI::Range(1, 512));
   app.add_option("--log-format", log_format, "text or json")->check(CLI::IsMember({"text", "json"}));
   app.add_option("--log-level", log_level, "debug, info, warn or error")

@@ -14,7 +14,8 @@ class MemoryStore final : public Store {
     std::lock_guard lock(mu_);
     for (const auto& j : b.jobs) {
       if (!sweeps_.contains(j.sweep_id) &&
-          std::none_of(b.sweeps.begin(), b.sweeps.end(), [&](const SweepRow& s) { return s.id == j.sweep_id; })) {
+          std::none_of(b.sweeps.begin(), b.sweeps.end(),
+                       [&](const SweepRow& s) { return s.id == j.sweep_id; })) {
         return absl::InternalError("memory store: job refers to a missing sweep (foreign key)");
       }
     }
@@ -79,7 +80,8 @@ class MemoryStore final : public Store {
 
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override {
     std::lock_guard lock(mu_);
-    return std::make_pair(sweeps_.empty() ? 0 : sweeps_.rbegin()->first, jobs_.empty() ? 0 : jobs_.rbegin()->first);
+    return std::make_pair(sweeps_.empty() ? 0 : sweeps_.rbegin()->first,
+                          jobs_.empty() ? 0 : jobs_.rbegin()->first);
   }
 
   absl::Status Backup(const std::string& /*path*/) override {

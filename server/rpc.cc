@@ -75,7 +75,8 @@ void Fill(const JobInfo& in, v1::JobSummary* out) {
 
 absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
   if (ref.sweep_id() < 0) return absl::InvalidArgumentError("sweep_id: must be positive");
-  if (ref.sweep_id() == 0 && ref.name().empty()) return absl::InvalidArgumentError("sweep: give an id or a name");
+  if (ref.sweep_id() == 0 && ref.name().empty())
+    return absl::InvalidArgumentError("sweep: give an id or a name");
   return s->GetSweep(ref.sweep_id(), ref.name());
 }
 
@@ -108,8 +109,12 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 class LeaseCall final : public grpc::ServerUnaryReactor {
  public:
-  LeaseCall(grpc::CallbackServerContext* ctx, Scheduler* s, const v1::LeaseRequest& req, v1::LeaseReply* reply)
-      : ctx_(ctx), scheduler_(s), req_(req), reply_(reply),
+  LeaseCall(grpc::CallbackServerContext* ctx, Scheduler* s, const v1::LeaseRequest& req,
+            v1::LeaseReply* reply)
+      : ctx_(ctx),
+        scheduler_(s),
+        req_(req),
+        reply_(reply),
         deadline_(Clock::now() + std::chrono::milliseconds(req.wait_ms())) {}
 
   // Tries to lease now; finishes and returns true if the call is over.
@@ -148,7 +153,8 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
 
 class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
  public:
-  WatchCall(grpc::CallbackServerContext* ctx, Scheduler* s, ServiceHub* hub, int64_t sweep_id, int interval_ms)
+  WatchCall(grpc::CallbackServerContext* ctx, Scheduler* s, ServiceHub* hub, int64_t sweep_id,
+            int interval_ms)
       : ctx_(ctx), scheduler_(s), hub_(hub), sweep_id_(sweep_id), interval_(interval_ms) {}
 
   // Under the hub's lock. Returns true when the call is over (and must be forgotten).
@@ -321,7 +327,8 @@ void ServiceHub::Loop() {
     if (now - last_tick >= std::chrono::milliseconds(100)) {
       last_tick = now;
       lock.unlock();
-      if (auto st = scheduler_->Tick(); !st.ok()) spdlog::error("lease expiry failed: {}", std::string(st.message()));
+      if (auto st = scheduler_->Tick(); !st.ok())
+        spdlog::error("lease expiry failed: {}", std::string(st.message()));
       lock.lock();
     }
   }
@@ -333,7 +340,8 @@ grpc::ServerUnaryReactor* TellsService::Submit(grpc::CallbackServerContext* ctx,
                                                v1::SubmitReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
     if (req->sweep_yaml().empty()) return Invalid("sweep_yaml", "empty");
-    if (req->priority() < -1000 || req->priority() > 1000) return Invalid("priority", "must be in [-1000, 1000]");
+    if (req->priority() < -1000 || req->priority() > 1000)
+      return Invalid("priority", "must be in [-1000, 1000]");
     std::map<std::string, std::string> files(req->files().begin(), req->files().end());
     const std::string source = req->source().empty() ? "sweep.yaml" : req->source();
     auto info = scheduler_->Submit(req->sweep_yaml(), source, req->priority(), files);
@@ -440,8 +448,8 @@ grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx,
   });
 }
 
-grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx, const v1::WorkersRequest* /*req*/,
-                                                v1::WorkersReply* reply) {
+grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx,
+                                                const v1::WorkersRequest* /*req*/, v1::WorkersReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
     for (const auto& w : scheduler_->Workers()) {
       auto* out = reply->add_workers();
@@ -474,15 +482,15 @@ grpc::ServerWriteReactor<v1::ExportChunk>* TellsService::Export(grpc::CallbackSe
 
 // ------------------------------------------------------------------ worker service
 
-grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* req,
-                                                  v1::RegisterReply* reply) {
+grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* ctx,
+                                                  const v1::RegisterRequest* req, v1::RegisterReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->slots() < 1 || req->slots() > 1024) return Invalid("slots", "must be in [1, 1024]");
     if (req->name().size() > 200) return Invalid("name", "longer than 200 characters");
     if (!req->version().empty() && req->version() != kTrainingVersion) {
-      return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
-                          Cat("worker runs training version ", req->version(), ", coordinator expects ",
-                              kTrainingVersion));
+      return grpc::Status(
+          grpc::StatusCode::FAILED_PRECONDITION,
+          Cat("worker runs training version ", req->version(), ", coordinator expects ", kTrainingVersion));
     }
     auto r = scheduler_->Register(req->name(), req->slots());
     if (!r.ok()) return ToGrpc(r.status());
@@ -497,8 +505,10 @@ grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* c
 grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx, const v1::LeaseRequest* req,
                                                v1::LeaseReply* reply) {
   grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
-  if (st.ok() && (req->max_jobs() < 1 || req->max_jobs() > 64)) st = Invalid("max_jobs", "must be in [1, 64]");
-  if (st.ok() && (req->wait_ms() < 0 || req->wait_ms() > 60000)) st = Invalid("wait_ms", "must be in [0, 60000]");
+  if (st.ok() && (req->max_jobs() < 1 || req->max_jobs() > 64))
+    st = Invalid("max_jobs", "must be in [1, 64]");
+  if (st.ok() && (req->wait_ms() < 0 || req->wait_ms() > 60000))
+    st = Invalid("wait_ms", "must be in [0, 60000]");
   if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
   if (!st.ok()) {
     auto* r = ctx->DefaultReactor();
@@ -510,12 +520,14 @@ grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx,
   return call;
 }
 
-grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* ctx, const v1::HeartbeatRequest* req,
+grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* ctx,
+                                                   const v1::HeartbeatRequest* req,
                                                    v1::HeartbeatReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->worker_id().empty()) return Invalid("worker_id", "required");
     std::vector<RunningJob> running;
-    for (const auto& p : req->running()) running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
+    for (const auto& p : req->running())
+      running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
     const HeartbeatResult r = scheduler_->Heartbeat(req->worker_id(), running);
     for (int64_t id : r.cancel) reply->add_cancel(id);
     reply->set_reregister(r.reregister);
@@ -523,8 +535,8 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
   });
 }
 
-grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* ctx, const v1::CompleteRequest* req,
-                                                  v1::CompleteReply* reply) {
+grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* ctx,
+                                                  const v1::CompleteRequest* req, v1::CompleteReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
     auto accepted = scheduler_->Complete(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
@@ -548,10 +560,11 @@ grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, 
                                               v1::FailReply* /*reply*/) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
-    auto st = scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
+    auto st =
+        scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
     if (st.ok()) {
-      spdlog::info("job {} {} by {}{}", req->job_id(), req->hand_back() ? "handed back" : "failed", req->worker_id(),
-                   req->hand_back() ? "" : Cat(": ", req->error()));
+      spdlog::info("job {} {} by {}{}", req->job_id(), req->hand_back() ? "handed back" : "failed",
+                   req->worker_id(), req->hand_back() ? "" : Cat(": ", req->error()));
     }
     return ToGrpc(st);
   });

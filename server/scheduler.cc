@@ -16,7 +16,8 @@ using json = nlohmann::json;
 using ojson = nlohmann::ordered_json;
 
 int64_t SystemNowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
 
@@ -77,7 +78,8 @@ absl::Status Scheduler::Load() {
   // Bobs of a done Alice: resolve them now, as Complete would have.
   Batch unblock;
   for (auto& [id, job] : jobs_) {
-    if (job.row.state != JobState::kBlocked || jobs_.at(job.row.alice_job).row.state != JobState::kDone) continue;
+    if (job.row.state != JobState::kBlocked || jobs_.at(job.row.alice_job).row.state != JobState::kDone)
+      continue;
     auto r = ResolveBobLocked(job, now);
     if (!r.ok()) return r.status();
     unblock.jobs.push_back(*std::move(r));
@@ -169,7 +171,8 @@ Scheduler::Sweep* Scheduler::FindSweepLocked(int64_t id, const std::string& name
   return nullptr;
 }
 
-absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::string& source, int32_t priority,
+absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::string& source,
+                                            int32_t priority,
                                             const std::map<std::string, std::string>& files) {
   auto plan = ExpandSweep(yaml, source, files, options_.limits);
   if (!plan.ok()) return plan.status();
@@ -178,7 +181,8 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     std::lock_guard lock(mu_);
     const int64_t now = Now();
     Batch batch;
-    SweepRow sweep{next_sweep_id_, plan->name, source, yaml, priority != 0 ? priority : plan->priority, false, now};
+    SweepRow sweep{next_sweep_id_, plan->name, source, yaml, priority != 0 ? priority : plan->priority,
+                   false,          now};
     batch.sweeps.push_back(sweep);
     int64_t next = next_job_id_;
     std::vector<int64_t> alice_ids;
@@ -333,7 +337,8 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return NotFound("job", job_id);
   const Job& j = it->second;
-  if (j.row.role != "alice") return absl::InvalidArgumentError(Cat("job ", job_id, " is a bob; policies are Alice's"));
+  if (j.row.role != "alice")
+    return absl::InvalidArgumentError(Cat("job ", job_id, " is a bob; policies are Alice's"));
   if (j.row.state != JobState::kDone) {
     return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(j.row.state)));
   }
@@ -407,7 +412,8 @@ absl::StatusOr<JobRow> Scheduler::ResolveBobLocked(const Job& bob, int64_t now) 
 absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker_id, int max_jobs) {
   std::lock_guard lock(mu_);
   auto wit = workers_.find(worker_id);
-  if (wit == workers_.end()) return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
+  if (wit == workers_.end())
+    return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
   std::vector<Lease> out;
@@ -490,7 +496,8 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         continue;
       }
       Job& job = it->second;
-      if (job.row.state == JobState::kLeased && job.row.lease_id == r.lease_id && job.row.worker == worker_id) {
+      if (job.row.state == JobState::kLeased && job.row.lease_id == r.lease_id &&
+          job.row.worker == worker_id) {
         job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
       } else if (job.row.state == JobState::kPending && job.row.lease_id == r.lease_id) {
@@ -531,9 +538,11 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
       return absl::FailedPreconditionError(Cat("job ", job_id, " was never leased"));
     }
     if (key != job.row.key) {
-      return absl::InvalidArgumentError(Cat("job ", job_id, ": result key ", key, " is not the job's key ", job.row.key));
+      return absl::InvalidArgumentError(
+          Cat("job ", job_id, ": result key ", key, " is not the job's key ", job.row.key));
     }
-    json doc = json::parse(result_json, nullptr, false);
+    // Parsed once, keeping the key order (curves are ordered series).
+    ojson doc = ojson::parse(result_json, nullptr, false);
     if (doc.is_discarded() || !doc.is_object() || !doc.contains("metrics") || !doc["metrics"].is_object()) {
       return absl::InvalidArgumentError(Cat("job ", job_id, ": result is not a result document"));
     }
@@ -542,7 +551,7 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
     }
     const std::string digest = doc.value("digest", "");
     {
-      ojson check = ojson::parse(result_json);
+      ojson check = doc;
       check.erase("digest");
       if (Sha256Hex(check.dump()) != digest) {
         return absl::DataLossError(Cat("job ", job_id, ": result digest does not match its content"));
@@ -560,8 +569,7 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
     result.created_ms = now;
     if (doc.contains("policy")) {
       result.policy_digest = doc["policy"].value("digest", "");
-      ojson policy = ojson::parse(result_json)["policy"];
-      batch.policies.emplace_back(result.policy_digest, policy.dump());
+      batch.policies.emplace_back(result.policy_digest, doc["policy"].dump());
     }
     batch.results.push_back(result);
     JobRow done = job.row;

@@ -32,7 +32,7 @@ namespace tells {
 struct SchedulerOptions {
   int64_t lease_ms = 30000;
   int64_t heartbeat_ms = 5000;
-  int max_attempts = 3;      // runs of a job that may fail before it is failed for good
+  int max_attempts = 3;  // runs of a job that may fail before it is failed for good
   SweepLimits limits;
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
@@ -42,7 +42,7 @@ struct SweepInfo {
   std::map<JobState, int64_t> counts;
   int64_t total = 0;
   int64_t reused = 0;
-  std::string state;         // running | done | failed | cancelled
+  std::string state;  // running | done | failed | cancelled
   double progress = 0.0;
   double eta_seconds = -1.0;
 };
@@ -56,7 +56,7 @@ struct JobInfo {
 struct WorkerInfo {
   WorkerRow row;
   int running = 0;
-  std::string state;         // alive | lost
+  std::string state;  // alive | lost
 };
 
 struct Lease {

@@ -67,7 +67,9 @@ constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMi
 
 class Stmt {
  public:
-  Stmt(sqlite3* db, const char* sql) { sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &s_, nullptr); }
+  Stmt(sqlite3* db, const char* sql) {
+    sqlite3_prepare_v3(db, sql, -1, SQLITE_PREPARE_PERSISTENT, &s_, nullptr);
+  }
   ~Stmt() { sqlite3_finalize(s_); }
   Stmt(const Stmt&) = delete;
   Stmt& operator=(const Stmt&) = delete;
@@ -86,12 +88,15 @@ class SqliteStore final : public Store {
   }
 
   absl::Status Open(const std::string& path) {
-    if (sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+    if (sqlite3_open_v2(path.c_str(), &db_,
+                        SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                         nullptr) != SQLITE_OK) {
-      return absl::UnavailableError(Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
+      return absl::UnavailableError(
+          Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
     }
     sqlite3_busy_timeout(db_, 5000);
-    for (const char* pragma : {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
+    for (const char* pragma :
+         {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
       if (auto st = Exec(pragma); !st.ok()) return st;
     }
     int version = 0;
@@ -109,7 +114,8 @@ class SqliteStore final : public Store {
       if (st.ok()) st = Exec(Cat("PRAGMA user_version=", v + 1).c_str());
       if (!st.ok()) {
         Exec("ROLLBACK").IgnoreError();
-        return absl::InternalError(Cat(path, ": migration to schema version ", v + 1, " failed: ", st.message()));
+        return absl::InternalError(
+            Cat(path, ": migration to schema version ", v + 1, " failed: ", st.message()));
       }
       if (auto c = Exec("COMMIT"); !c.ok()) return c;
     }
@@ -145,7 +151,8 @@ class SqliteStore final : public Store {
     }
     {
       Stmt q(db_,
-             "SELECT id, sweep_id, role, IFNULL(alice_job, 0), config_json, key, state, attempts, lease_id, worker, "
+             "SELECT id, sweep_id, role, IFNULL(alice_job, 0), config_json, key, state, attempts, lease_id, "
+             "worker, "
              "lease_expiry_ms, reused, error, updated_ms FROM jobs ORDER BY id");
       while (sqlite3_step(q.get()) == SQLITE_ROW) {
         JobRow r;
@@ -167,7 +174,9 @@ class SqliteStore final : public Store {
       }
     }
     {
-      Stmt q(db_, "SELECT id, name, slots, registered_ms, last_seen_ms, completed FROM workers ORDER BY registered_ms");
+      Stmt q(db_,
+             "SELECT id, name, slots, registered_ms, last_seen_ms, completed FROM workers ORDER BY "
+             "registered_ms");
       while (sqlite3_step(q.get()) == SQLITE_ROW) {
         WorkerRow r;
         r.id = Text(q.get(), 0);
@@ -184,7 +193,8 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {
     std::lock_guard lock(mu_);
-    Stmt q(db_, "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
+    Stmt q(db_,
+           "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
     sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
     const int rc = sqlite3_step(q.get());
     if (rc == SQLITE_DONE) return std::optional<ResultRow>();
@@ -197,7 +207,8 @@ class SqliteStore final : public Store {
     r.created_ms = sqlite3_column_int64(q.get(), 3);
     Stmt m(db_, "SELECT name, value FROM metrics WHERE key = ? ORDER BY name");
     sqlite3_bind_text(m.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
-    while (sqlite3_step(m.get()) == SQLITE_ROW) r.metrics[Text(m.get(), 0)] = sqlite3_column_double(m.get(), 1);
+    while (sqlite3_step(m.get()) == SQLITE_ROW)
+      r.metrics[Text(m.get(), 0)] = sqlite3_column_double(m.get(), 1);
     return std::optional<ResultRow>(std::move(r));
   }
 
@@ -264,22 +275,36 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
-  enum StmtId { kUpsertSweep, kUpsertJob, kInsertResult, kInsertMetric, kInsertPolicy, kUpsertWorker, kNumStmts };
+  enum StmtId {
+    kUpsertSweep,
+    kUpsertJob,
+    kInsertResult,
+    kInsertMetric,
+    kInsertPolicy,
+    kUpsertWorker,
+    kNumStmts
+  };
 
   absl::Status Prepare() {
     static const char* const sql[kNumStmts] = {
-        "INSERT INTO sweeps(id, name, source, yaml, priority, cancelled, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?) "
+        "INSERT INTO sweeps(id, name, source, yaml, priority, cancelled, created_ms) VALUES (?, ?, ?, ?, ?, "
+        "?, ?) "
         "ON CONFLICT(id) DO UPDATE SET priority = excluded.priority, cancelled = excluded.cancelled",
-        "INSERT INTO jobs(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker, "
-        "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
-        "ON CONFLICT(id) DO UPDATE SET key = excluded.key, state = excluded.state, attempts = excluded.attempts, "
+        "INSERT INTO jobs(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, "
+        "worker, "
+        "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, "
+        "?, ?) "
+        "ON CONFLICT(id) DO UPDATE SET key = excluded.key, state = excluded.state, attempts = "
+        "excluded.attempts, "
         "lease_id = excluded.lease_id, worker = excluded.worker, lease_expiry_ms = excluded.lease_expiry_ms, "
         "reused = excluded.reused, error = excluded.error, updated_ms = excluded.updated_ms",
-        "INSERT INTO results(key, digest, curves_json, policy_digest, created_ms) VALUES (?, ?, ?, NULLIF(?, ''), ?) "
+        "INSERT INTO results(key, digest, curves_json, policy_digest, created_ms) VALUES (?, ?, ?, NULLIF(?, "
+        "''), ?) "
         "ON CONFLICT(key) DO NOTHING",
         "INSERT INTO metrics(key, name, value) VALUES (?, ?, ?) ON CONFLICT(key, name) DO NOTHING",
         "INSERT INTO policies(digest, json) VALUES (?, ?) ON CONFLICT(digest) DO NOTHING",
-        "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed) VALUES (?, ?, ?, ?, ?, ?) "
+        "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed) VALUES (?, ?, ?, ?, ?, "
+        "?) "
         "ON CONFLICT(id) DO UPDATE SET name = excluded.name, slots = excluded.slots, "
         "last_seen_ms = excluded.last_seen_ms, completed = excluded.completed",
     };
@@ -312,7 +337,8 @@ class SqliteStore final : public Store {
 
   absl::Status ApplyLocked(const Batch& b) {
     for (const auto& r : b.sweeps) {
-      if (auto st = Run(kUpsertSweep, r.id, r.name, r.source, r.yaml, r.priority, r.cancelled, r.created_ms); !st.ok()) {
+      if (auto st = Run(kUpsertSweep, r.id, r.name, r.source, r.yaml, r.priority, r.cancelled, r.created_ms);
+          !st.ok()) {
         return st;
       }
     }
@@ -320,7 +346,8 @@ class SqliteStore final : public Store {
       if (auto st = Run(kInsertPolicy, digest, json); !st.ok()) return st;
     }
     for (const auto& r : b.results) {
-      if (auto st = Run(kInsertResult, r.key, r.digest, r.curves_json, r.policy_digest, r.created_ms); !st.ok()) {
+      if (auto st = Run(kInsertResult, r.key, r.digest, r.curves_json, r.policy_digest, r.created_ms);
+          !st.ok()) {
         return st;
       }
       for (const auto& [name, value] : r.metrics) {
@@ -329,8 +356,8 @@ class SqliteStore final : public Store {
     }
     for (const auto& r : b.jobs) {
       if (auto st = Run(kUpsertJob, r.id, r.sweep_id, r.role, r.alice_job, r.config_json, r.key,
-                        static_cast<int32_t>(r.state), r.attempts, r.lease_id, r.worker, r.lease_expiry_ms, r.reused,
-                        r.error, r.updated_ms);
+                        static_cast<int32_t>(r.state), r.attempts, r.lease_id, r.worker, r.lease_expiry_ms,
+                        r.reused, r.error, r.updated_ms);
           !st.ok()) {
         return st;
       }
@@ -353,12 +380,18 @@ class SqliteStore final : public Store {
 
 const char* JobStateName(JobState s) {
   switch (s) {
-    case JobState::kBlocked: return "blocked";
-    case JobState::kPending: return "pending";
-    case JobState::kLeased: return "leased";
-    case JobState::kDone: return "done";
-    case JobState::kFailed: return "failed";
-    case JobState::kCancelled: return "cancelled";
+    case JobState::kBlocked:
+      return "blocked";
+    case JobState::kPending:
+      return "pending";
+    case JobState::kLeased:
+      return "leased";
+    case JobState::kDone:
+      return "done";
+    case JobState::kFailed:
+      return "failed";
+    case JobState::kCancelled:
+      return "cancelled";
   }
   return "?";
 }

@@ -33,8 +33,8 @@ inline bool IsTerminal(JobState s) {
 struct SweepRow {
   int64_t id = 0;
   std::string name;
-  std::string source;        // file name it was submitted as
-  std::string yaml;          // the sweep file's text, as submitted
+  std::string source;  // file name it was submitted as
+  std::string yaml;    // the sweep file's text, as submitted
   int32_t priority = 0;
   bool cancelled = false;
   int64_t created_ms = 0;
@@ -43,26 +43,26 @@ struct SweepRow {
 struct JobRow {
   int64_t id = 0;
   int64_t sweep_id = 0;
-  std::string role;          // alice | bob
-  int64_t alice_job = 0;     // Bob only
-  std::string config_json;   // job document without the Alice policy
-  std::string key;           // empty for a Bob until its Alice is done
+  std::string role;         // alice | bob
+  int64_t alice_job = 0;    // Bob only
+  std::string config_json;  // job document without the Alice policy
+  std::string key;          // empty for a Bob until its Alice is done
   JobState state = JobState::kPending;
-  int32_t attempts = 0;      // failed runs (expired leases do not count)
+  int32_t attempts = 0;  // failed runs (expired leases do not count)
   int64_t lease_id = 0;
   std::string worker;
   int64_t lease_expiry_ms = 0;
-  bool reused = false;       // satisfied from the result cache
+  bool reused = false;  // satisfied from the result cache
   std::string error;
   int64_t updated_ms = 0;
 };
 
 struct ResultRow {
   std::string key;
-  std::string digest;        // the result document's digest
+  std::string digest;  // the result document's digest
   std::map<std::string, double> metrics;
   std::string curves_json;
-  std::string policy_digest; // Alice only
+  std::string policy_digest;  // Alice only
   int64_t created_ms = 0;
 };
 
@@ -77,11 +77,11 @@ struct WorkerRow {
 
 // One atomic change.
 struct Batch {
-  std::vector<SweepRow> sweeps;   // upserted by id
-  std::vector<JobRow> jobs;       // upserted by id
-  std::vector<ResultRow> results; // inserted unless the key exists
+  std::vector<SweepRow> sweeps;                               // upserted by id
+  std::vector<JobRow> jobs;                                   // upserted by id
+  std::vector<ResultRow> results;                             // inserted unless the key exists
   std::vector<std::pair<std::string, std::string>> policies;  // digest, json; inserted unless present
-  std::vector<WorkerRow> workers; // upserted by id
+  std::vector<WorkerRow> workers;                             // upserted by id
   bool empty() const {
     return sweeps.empty() && jobs.empty() && results.empty() && policies.empty() && workers.empty();
   }

@@ -20,7 +20,8 @@ std::string Where(std::string_view source, const YAML::Mark& m) {
   return Cat(source, ":", m.line + 1, ":", m.column + 1);
 }
 
-absl::Status Fail(std::string_view source, const YAML::Node& at, std::string_view field, std::string_view why) {
+absl::Status Fail(std::string_view source, const YAML::Node& at, std::string_view field,
+                  std::string_view why) {
   return absl::InvalidArgumentError(Cat(Where(source, at.Mark()), ": ", field, ": ", why));
 }
 
@@ -51,12 +52,14 @@ json ScalarToJson(const YAML::Node& n) {
 
 // Job fields a sweep may set per role (the rest are the sweep's to fill in).
 const std::set<std::string>& SweepFields(bool alice) {
-  static const std::set<std::string> a = {"regularizer", "beta", "steps", "max_episode_steps", "lr",
-                                          "adam_beta1", "adam_beta2", "adam_eps", "gamma", "value_weight",
-                                          "entropy_start", "entropy_end", "init_std", "info_in_return", "iw_clip"};
-  static const std::set<std::string> b = {"steps", "max_episode_steps", "lr", "adam_beta1", "adam_beta2",
-                                          "adam_eps", "gamma", "value_weight", "entropy_start", "entropy_end",
-                                          "hidden", "eval_episodes"};
+  static const std::set<std::string> a = {
+      "regularizer", "beta",           "steps",         "max_episode_steps",
+      "lr",          "adam_beta1",     "adam_beta2",    "adam_eps",
+      "gamma",       "value_weight",   "entropy_start", "entropy_end",
+      "init_std",    "info_in_return", "iw_clip"};
+  static const std::set<std::string> b = {"steps",         "max_episode_steps", "lr",     "adam_beta1",
+                                          "adam_beta2",    "adam_eps",          "gamma",  "value_weight",
+                                          "entropy_start", "entropy_end",       "hidden", "eval_episodes"};
   return alice ? a : b;
 }
 
@@ -68,11 +71,13 @@ struct Axis {
 
 class Expander {
  public:
-  Expander(std::string_view source, const std::map<std::string, std::string>& files, const SweepLimits& limits)
+  Expander(std::string_view source, const std::map<std::string, std::string>& files,
+           const SweepLimits& limits)
       : source_(source), files_(files), limits_(limits) {}
 
   absl::StatusOr<SweepPlan> Run(const YAML::Node& root) {
-    if (!root.IsMap()) return Fail(source_, root, "sweep", "expected a mapping with name, game, alice and bob");
+    if (!root.IsMap())
+      return Fail(source_, root, "sweep", "expected a mapping with name, game, alice and bob");
     SweepPlan plan;
     YAML::Node alice, bob;
     bool has_alice = false;
@@ -81,7 +86,8 @@ class Expander {
       const std::string key = it->first.as<std::string>();
       const YAML::Node& v = it->second;
       if (key == "name") {
-        if (!v.IsScalar() || v.Scalar().empty()) return Fail(source_, v, "name", "expected a non-empty string");
+        if (!v.IsScalar() || v.Scalar().empty())
+          return Fail(source_, v, "name", "expected a non-empty string");
         plan.name = v.Scalar();
         if (plan.name.size() > 200) return Fail(source_, v, "name", "longer than 200 characters");
       } else if (key == "game") {
@@ -123,7 +129,8 @@ class Expander {
     const double total = static_cast<double>(alice_count) * (1.0 + static_cast<double>(bob_count));
     if (total > static_cast<double>(limits_.max_jobs)) {
       return Fail(source_, root, "sweep",
-                  Cat("expands to ", static_cast<int64_t>(total), " jobs, more than the limit of ", limits_.max_jobs));
+                  Cat("expands to ", static_cast<int64_t>(total), " jobs, more than the limit of ",
+                      limits_.max_jobs));
     }
 
     for (const auto& config : Grid(alice_axes)) {
@@ -149,13 +156,15 @@ class Expander {
 
  private:
   absl::Status SetGame(const YAML::Node& v) {
-    if (!v.IsScalar() || v.Scalar().empty()) return Fail(source_, v, "game", "expected nav5x5, keydoor or a map file");
+    if (!v.IsScalar() || v.Scalar().empty())
+      return Fail(source_, v, "game", "expected nav5x5, keydoor or a map file");
     game_ = v.Scalar();
     if (Game::IsBuiltin(game_)) return absl::OkStatus();
     auto it = files_.find(game_);
     if (it == files_.end()) {
       if (game_.find('/') == std::string::npos && game_.find('.') == std::string::npos) {
-        return Fail(source_, v, "game", Cat("unknown game '", game_, "' (built-in: nav5x5, keydoor; or a map file)"));
+        return Fail(source_, v, "game",
+                    Cat("unknown game '", game_, "' (built-in: nav5x5, keydoor; or a map file)"));
       }
       return Fail(source_, v, "game", Cat("map file '", game_, "' was not sent with the sweep"));
     }
@@ -228,7 +237,8 @@ class Expander {
           // ParseJob names the bare field; name it with its section.
           std::string msg(st.message());
           const std::string bare = Cat(Where(source_, node.Mark()), ": ", key, ": ");
-          if (msg.rfind(bare, 0) == 0) msg = Cat(Where(source_, node.Mark()), ": ", field, ": ", msg.substr(bare.size()));
+          if (msg.rfind(bare, 0) == 0)
+            msg = Cat(Where(source_, node.Mark()), ": ", field, ": ", msg.substr(bare.size()));
           return absl::InvalidArgumentError(msg);
         }
       }
@@ -253,13 +263,15 @@ class Expander {
       return absl::OkStatus();
     }
     if (!alice || !v.IsSequence() || v.size() == 0) {
-      return Fail(source_, v, field, alice ? "expected a count or a non-empty list of seeds" : "expected a count");
+      return Fail(source_, v, field,
+                  alice ? "expected a count or a non-empty list of seeds" : "expected a count");
     }
     std::set<int64_t> seen;
     for (const auto& e : v) {
       const json s = e.IsScalar() ? ScalarToJson(e) : json();
       if (!valid(s)) return Fail(source_, e, field, "seeds are integers in [0, 2^53]");
-      if (!seen.insert(s.get<int64_t>()).second) return Fail(source_, e, field, Cat("seed ", s.dump(), " repeated"));
+      if (!seen.insert(s.get<int64_t>()).second)
+        return Fail(source_, e, field, Cat("seed ", s.dump(), " repeated"));
       seeds->emplace_back(s, e);
     }
     return absl::OkStatus();
@@ -293,10 +305,11 @@ class Expander {
 }  // namespace
 
 absl::StatusOr<SweepPlan> ExpandSweep(std::string_view yaml, std::string_view source,
-                                      const std::map<std::string, std::string>& files, const SweepLimits& limits) {
+                                      const std::map<std::string, std::string>& files,
+                                      const SweepLimits& limits) {
   if (yaml.size() > limits.max_yaml_bytes) {
-    return absl::InvalidArgumentError(
-        Cat(source, ": sweep file is ", yaml.size(), " bytes, more than the limit of ", limits.max_yaml_bytes));
+    return absl::InvalidArgumentError(Cat(source, ": sweep file is ", yaml.size(),
+                                          " bytes, more than the limit of ", limits.max_yaml_bytes));
   }
   YAML::Node root;
   try {

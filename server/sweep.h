@@ -50,6 +50,7 @@ struct SweepLimits {
 // `files` holds the text of map files the sweep refers to (`game: path`), keyed by the
 // path as written in the sweep; the client reads them and sends them along.
 absl::StatusOr<SweepPlan> ExpandSweep(std::string_view yaml, std::string_view source,
-                                      const std::map<std::string, std::string>& files, const SweepLimits& limits);
+                                      const std::map<std::string, std::string>& files,
+                                      const SweepLimits& limits);
 
 }  // namespace tells

@@ -1,4 +1,6 @@
 add_subdirectory(unit)
+include(GoogleTest)
+add_subdirectory(integration)
 if(TELLS_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

@@ -41,7 +41,8 @@ struct Running {
 
 class Daemon {
  public:
-  Daemon(const DaemonOptions& o, const std::atomic<bool>* stop) : o_(o), stop_(stop), rng_(std::random_device{}()) {
+  Daemon(const DaemonOptions& o, const std::atomic<bool>* stop)
+      : o_(o), stop_(stop), rng_(std::random_device{}()) {
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
@@ -130,7 +131,8 @@ class Daemon {
         Log(Cat("coordinator refused registration: ", st.error_message()));
         return false;
       }
-      if (attempt % 10 == 0) Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
+      if (attempt % 10 == 0)
+        Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
       if (!Backoff(attempt)) return false;
     }
     return false;
@@ -185,7 +187,8 @@ class Daemon {
     if (!spec.ok()) {
       result = spec.status();
     } else if (spec->key != leased.key()) {
-      result = absl::InternalError(Cat("job key ", spec->key, " differs from the coordinator's ", leased.key()));
+      result =
+          absl::InternalError(Cat("job key ", spec->key, " differs from the coordinator's ", leased.key()));
     } else {
       RunControl control{[&](double f) {
         running->fraction.store(f);
@@ -209,7 +212,8 @@ class Daemon {
       return;
     }
     const bool hand_back = result.status().code() == absl::StatusCode::kCancelled;
-    Log(Cat("job ", leased.job_id(), hand_back ? " handed back" : " failed: ", hand_back ? "" : std::string(result.status().message())));
+    Log(Cat("job ", leased.job_id(), hand_back ? " handed back" : " failed: ",
+            hand_back ? "" : std::string(result.status().message())));
     for (int attempt = 0; attempt < 5; ++attempt) {
       v1::FailRequest req;
       req.set_worker_id(WorkerId());
@@ -229,7 +233,8 @@ class Daemon {
   // Writes the result to the spool (temporary name, then rename) and returns its path.
   // REQUIRES: deliver_mu_ held.
   fs::path Spool(const v1::LeasedJob& leased, const std::string& result) {
-    const fs::path file = fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
+    const fs::path file =
+        fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
     json meta = {{"job_id", leased.job_id()}, {"lease_id", leased.lease_id()}, {"key", leased.key()}};
     {
       std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
@@ -278,8 +283,10 @@ class Daemon {
     v1::CompleteReply reply;
     auto ctx = Context(20000);
     const grpc::Status st = stub_->Complete(ctx.get(), req, &reply);
-    if (st.error_code() == grpc::StatusCode::UNAVAILABLE || st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-        st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED || st.error_code() == grpc::StatusCode::UNKNOWN) {
+    if (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+        st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+        st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
+        st.error_code() == grpc::StatusCode::UNKNOWN) {
       return false;  // keep it; the delivery thread retries
     }
     if (st.ok()) {
@@ -366,6 +373,8 @@ class Daemon {
 
 }  // namespace
 
-int RunDaemon(const DaemonOptions& options, const std::atomic<bool>* stop) { return Daemon(options, stop).Run(); }
+int RunDaemon(const DaemonOptions& options, const std::atomic<bool>* stop) {
+  return Daemon(options, stop).Run();
+}
 
 }  // namespace tells

@@ -17,13 +17,13 @@
 namespace tells {
 
 struct DaemonOptions {
-  std::string coordinator;   // host:port
-  std::string token;         // bearer token, may be empty
-  std::string tls_ca;        // PEM file: use TLS and trust this CA
+  std::string coordinator;  // host:port
+  std::string token;        // bearer token, may be empty
+  std::string tls_ca;       // PEM file: use TLS and trust this CA
   std::string name;
   int slots = 1;
   std::string spool_dir;
-  bool drain = false;        // on stop, finish running jobs instead of handing them back
+  bool drain = false;  // on stop, finish running jobs instead of handing them back
 };
 
 // Runs until *stop becomes true (checked often). Returns the process exit code.

@@ -91,8 +91,10 @@ int main(int argc, char** argv) {
   d.slots = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (const char* env = std::getenv("TELLS_COORDINATOR")) d.coordinator = env;
   app.add_option("--coordinator", d.coordinator, "coordinator address HOST:PORT (or TELLS_COORDINATOR)");
-  app.add_option("--slots", d.slots, "concurrent jobs (default: the number of cores)")->check(CLI::Range(1, 1024));
-  app.add_option("--auth-file", auth_file, "file whose first line starts with this worker's token (else TELLS_TOKEN)");
+  app.add_option("--slots", d.slots, "concurrent jobs (default: the number of cores)")
+      ->check(CLI::Range(1, 1024));
+  app.add_option("--auth-file", auth_file,
+                 "file whose first line starts with this worker's token (else TELLS_TOKEN)");
   app.add_option("--name", d.name, "worker name shown by `tells workers` (default: the host name)");
   app.add_option("--spool", d.spool_dir, "where finished results wait until delivered");
   app.add_option("--tls-ca", d.tls_ca, "use TLS, trusting this CA certificate (PEM)");

@@ -33,8 +33,12 @@ class FlakyStore final : public Store {
     return inner_->Apply(b);
   }
   absl::StatusOr<Snapshot> Load() override { return inner_->Load(); }
-  absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& k) override { return inner_->GetResult(k); }
-  absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override { return inner_->GetPolicy(d); }
+  absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& k) override {
+    return inner_->GetResult(k);
+  }
+  absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override {
+    return inner_->GetPolicy(d);
+  }
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
 
@@ -110,7 +114,8 @@ TEST_F(SchedulerTest, BobsWaitForTheirAliceThenTheSweepFinishes) {
 }
 
 TEST_F(SchedulerTest, ExpiredLeaseIsRequeuedWithoutCountingAFailureAndDuplicatesAreDropped) {
-  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const SweepInfo s =
+      *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
   const std::string lost = Worker("lost");
   const std::string other = Worker("other");
   auto l1 = (*scheduler_->TryLease(lost, 1))[0];
@@ -130,7 +135,8 @@ TEST_F(SchedulerTest, ExpiredLeaseIsRequeuedWithoutCountingAFailureAndDuplicates
 }
 
 TEST_F(SchedulerTest, HeartbeatsRenewLeasesAndCarryProgress) {
-  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const SweepInfo s =
+      *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
   const std::string w = Worker();
   auto l = (*scheduler_->TryLease(w, 1))[0];
   for (int i = 0; i < 5; ++i) {
@@ -189,9 +195,12 @@ TEST_F(SchedulerTest, ResubmittingAFinishedSweepReusesEveryResult) {
 }
 
 TEST_F(SchedulerTest, PriorityFirstThenFairShare) {
-  const SweepInfo a = *scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 100\n", "a", 0, {});
-  const SweepInfo b = *scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 101\n", "b", 0, {});
-  const SweepInfo c = *scheduler_->Submit("name: c\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 102\n", "c", 5, {});
+  const SweepInfo a =
+      *scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 100\n", "a", 0, {});
+  const SweepInfo b =
+      *scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 101\n", "b", 0, {});
+  const SweepInfo c =
+      *scheduler_->Submit("name: c\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 102\n", "c", 5, {});
   auto leases = *scheduler_->TryLease(Worker(), 6);
   ASSERT_EQ(leases.size(), 6u);
   std::map<int64_t, int> per_sweep;
@@ -228,7 +237,8 @@ TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
 }
 
 TEST_F(SchedulerTest, AFailedWriteChangesNothingAndTheRetrySucceeds) {
-  const SweepInfo s = *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const SweepInfo s =
+      *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
   const std::string w = Worker();
   auto l = (*scheduler_->TryLease(w, 1))[0];
   const std::string result = Run(l);
@@ -244,7 +254,8 @@ TEST_F(SchedulerTest, AFailedWriteChangesNothingAndTheRetrySucceeds) {
 }
 
 TEST_F(SchedulerTest, BadCompletionsAreRefused) {
-  const SweepInfo s = *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "t", 0, {});
+  const SweepInfo s =
+      *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "t", 0, {});
   const std::string w = Worker();
   auto leases = *scheduler_->TryLease(w, 2);
   const std::string r0 = Run(leases[0]);
@@ -252,9 +263,12 @@ TEST_F(SchedulerTest, BadCompletionsAreRefused) {
             absl::StatusCode::kInvalidArgument);  // another job's key
   std::string tampered = r0;
   tampered.replace(tampered.find("\"mean_reward\":") + 14, 1, "7");
-  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, tampered).status().code(),
-            absl::StatusCode::kDataLoss);
-  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, "not json").status().code(),
+  EXPECT_EQ(
+      scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, tampered).status().code(),
+      absl::StatusCode::kDataLoss);
+  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, "not json")
+                .status()
+                .code(),
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 0);
 }

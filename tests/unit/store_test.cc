@@ -105,7 +105,7 @@ TEST_P(StoreContract, ResultsAreInsertedOnce) {
 TEST_P(StoreContract, BatchIsAtomic) {
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
   Batch bad = SweepWithJobs(2, 10, 2);
-  bad.sweeps.clear();                 // jobs of a sweep that does not exist: foreign key
+  bad.sweeps.clear();  // jobs of a sweep that does not exist: foreign key
   bad.results.push_back(ResultRow{"k10", "d", {}, "{}", "", 1});
   EXPECT_FALSE(store_->Apply(bad).ok());
   Reopen();
@@ -128,7 +128,8 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   auto scalar = [&](const char* sql) {
     sqlite3_stmt* st = nullptr;
     sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
-    std::string v = sqlite3_step(st) == SQLITE_ROW ? reinterpret_cast<const char*>(sqlite3_column_text(st, 0)) : "";
+    std::string v =
+        sqlite3_step(st) == SQLITE_ROW ? reinterpret_cast<const char*>(sqlite3_column_text(st, 0)) : "";
     sqlite3_finalize(st);
     return v;
   };

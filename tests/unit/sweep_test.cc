@@ -67,7 +67,8 @@ TEST(Sweep, ErrorsNameFileLineColumnAndField) {
             "s.yaml:4:3: alice.betta: unknown field (k");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: high\n"),
             "s.yaml:4:9: alice.beta: expected a number, got string");
-  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: .nan\n"), "s.yaml:4:9: alice.beta: must be a finite number");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: .nan\n"),
+            "s.yaml:4:9: alice.beta: must be a finite number");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  regularizer: [action, entropy]\n"),
             "s.yaml:4:25: alice.regularizer: expected none, action or state, got \"entropy\"");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  steps: -10\n"),
@@ -77,24 +78,28 @@ TEST(Sweep, ErrorsNameFileLineColumnAndField) {
   EXPECT_EQ(Error("name: x\ngame: maps/mine.txt\nalice:\n  beta: 0\n"),
             "s.yaml:2:7: game: map file 'maps/mine.txt' was not sent with the sweep");
   EXPECT_EQ(Error("game: nav5x5\nalice:\n  beta: 0\n"), "s.yaml:1:1: name: required");
-  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  seeds: [1, 2, 1]\n"), "s.yaml:4:17: alice.seeds: seed 1 repeated");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  seeds: [1, 2, 1]\n"),
+            "s.yaml:4:17: alice.seeds: seed 1 repeated");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: 0\nbob:\n  per_alice: lots\n"),
             "s.yaml:6:14: bob.per_alice: expected a count in [0, 100000]");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: [0\n").substr(0, 14), "s.yaml:5:1: sy");
-  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: [0.1, 0.2]\n  seeds: 3\nbob:\n  per_alice: 10\n", 50),
-            "s.yaml:1:1: sweep: expands to 66 jobs, more than the limit of 50");
+  EXPECT_EQ(
+      Error("name: x\ngame: nav5x5\nalice:\n  beta: [0.1, 0.2]\n  seeds: 3\nbob:\n  per_alice: 10\n", 50),
+      "s.yaml:1:1: sweep: expands to 66 jobs, more than the limit of 50");
 }
 
 TEST(Sweep, MapFilesTravelWithTheSweep) {
   const std::map<std::string, std::string> files = {{"mine.txt", "name: mine\nmap:\nG0 . S . G1\n"}};
-  auto plan = ExpandSweep("name: x\ngame: mine.txt\nalice:\n  beta: 0\n  steps: 10\n", "s.yaml", files, SweepLimits());
+  auto plan = ExpandSweep("name: x\ngame: mine.txt\nalice:\n  beta: 0\n  steps: 10\n", "s.yaml", files,
+                          SweepLimits());
   ASSERT_TRUE(plan.ok()) << plan.status();
   const auto job = nlohmann::json::parse(plan->alices[0].config_json);
   EXPECT_EQ(job["game"], "mine");
   EXPECT_TRUE(job.contains("map"));
   const std::map<std::string, std::string> bad = {{"bad.txt", "map:\nG0 Q G1\n"}};
   auto err = ExpandSweep("name: x\ngame: bad.txt\nalice:\n  beta: 0\n", "s.yaml", bad, SweepLimits());
-  EXPECT_EQ(std::string(err.status().message()), "s.yaml:2:7: game: bad.txt:2: column 2: unknown cell 'Q' (known: . X M A B S Gk Dk ak bk)");
+  EXPECT_EQ(std::string(err.status().message()),
+            "s.yaml:2:7: game: bad.txt:2: column 2: unknown cell 'Q' (known: . X M A B S Gk Dk ak bk)");
 }
 
 }  // namespace

@@ -1,0 +1,10 @@
+# Integration tests: the real binaries on loopback with real SQLite files.
+add_executable(service_test service_test.cc harness.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
+target_include_directories(service_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(service_test PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json SQLite::SQLite3 tells_warnings)
+target_compile_definitions(service_test PRIVATE
+  TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>"
+  TELLS_WORKER_BIN="$<TARGET_FILE:tells-worker>"
+  TELLS_CLI_BIN="$<TARGET_FILE:tells>")
+add_dependencies(service_test tells-coordinator tells-worker tells)
+gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 180 LABELS integration)

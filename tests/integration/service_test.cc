@@ -1,0 +1,213 @@
+// The real service on loopback: coordinator, workers and CLI as separate processes.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <thread>
+
+#include "nlohmann/json.hpp"
+#include "tests/integration/harness.h"
+
+namespace tells::testing {
+namespace {
+
+using json = nlohmann::json;
+
+const char* kSmall = R"(name: small
+game: nav5x5
+alice:
+  beta: [0.025, -0.025]
+  steps: 20000
+bob:
+  per_alice: 2
+  steps: 20000
+  eval_episodes: 500
+)";
+
+// Long enough Bobs (~1-2 s each) that a kill lands mid-job.
+const char* kLong = R"(name: long
+game: nav5x5
+alice:
+  beta: 0.025
+  steps: 20000
+bob:
+  per_alice: 3
+  steps: 250000
+  eval_episodes: 1000
+)";
+
+std::vector<std::string> Digests(const std::string& db) {
+  return Query(db, "SELECT key, digest FROM results ORDER BY key");
+}
+
+// Runs a sweep without faults on one worker and returns its result digests.
+std::vector<std::string> Reference(const std::string& name, const char* sweep) {
+  Stack ref(name + "-ref");
+  ref.StartCoordinator();
+  ref.StartWorker("ref", 2);
+  const auto r = ref.Tells({"submit", "--wait", ref.Write("s.yaml", sweep)});
+  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  return Digests(ref.db());
+}
+
+TEST(Service, SmallSweepThroughTwoWorkersAndTheCli) {
+  Stack s("small");
+  s.StartCoordinator();
+  s.StartWorker("a");
+  s.StartWorker("b");
+  const std::string file = s.Write("small.yaml", kSmall);
+  const auto submit = s.Tells({"submit", "--wait", file});
+  ASSERT_EQ(submit.code, 0) << submit.out << submit.err;
+  EXPECT_NE(submit.out.find("6 jobs"), std::string::npos) << submit.out;
+  EXPECT_NE(submit.out.find("done 6/6"), std::string::npos) << submit.out;
+
+  const auto results = s.Tells({"results", "small", "--format", "json"});
+  ASSERT_EQ(results.code, 0) << results.err;
+  const json rows = json::parse(results.out);
+  ASSERT_EQ(rows.size(), 6u);
+  int alices = 0, bobs = 0;
+  for (const auto& r : rows) {
+    EXPECT_EQ(r["state"], "done");
+    if (r["role"] == "alice") {
+      ++alices;
+      EXPECT_GE(r["metrics"]["exact_reward"].get<double>(), 0.5);
+      EXPECT_DOUBLE_EQ(r["metrics"]["bobs"].get<double>(), 2.0);
+      EXPECT_TRUE(r["metrics"].contains("bob_best_normalized_length"));
+    } else {
+      ++bobs;
+      EXPECT_TRUE(r["metrics"].contains("normalized_length"));
+      EXPECT_EQ(r["beta"], rows[r["alice_job"].get<int>() - 1]["beta"]);
+    }
+  }
+  EXPECT_EQ(alices, 2);
+  EXPECT_EQ(bobs, 4);
+
+  const auto grouped = s.Tells({"results", "1", "--group-by", "role,beta", "--format", "csv"});
+  ASSERT_EQ(grouped.code, 0) << grouped.err;
+  EXPECT_NE(grouped.out.find("role,beta,n,"), std::string::npos) << grouped.out;
+  EXPECT_NE(grouped.out.find("alice,0.025,1,"), std::string::npos) << grouped.out;
+  EXPECT_NE(grouped.out.find("bob,-0.025,2,"), std::string::npos) << grouped.out;
+
+  const auto policy = s.Tells({"policy", "1", "--format", "json"});
+  ASSERT_EQ(policy.code, 0) << policy.err;
+  const json p = json::parse(policy.out);
+  EXPECT_EQ(p["game"], "nav5x5");
+  EXPECT_EQ(p["pi"].size(), 2u);
+  EXPECT_EQ(p["pi"][0].size(), 25u);
+  EXPECT_EQ(p["job"], 1);
+  EXPECT_EQ(s.Tells({"policy", "1", "--format", "text"}).code, 0);
+
+  const auto curves = s.Tells({"curves", "3", "--format", "csv"});
+  ASSERT_EQ(curves.code, 0) << curves.err;
+  EXPECT_EQ(curves.out.rfind("step,normalized_length,", 0), 0u) << curves.out.substr(0, 100);
+
+  const auto workers = s.Tells({"workers"});
+  EXPECT_NE(workers.out.find("a-"), std::string::npos) << workers.out;
+  EXPECT_NE(workers.out.find("b-"), std::string::npos) << workers.out;
+  EXPECT_NE(s.Tells({"list"}).out.find("small"), std::string::npos);
+  EXPECT_EQ(s.Tells({"status", "small"}).code, 0);
+
+  // Resubmitting a finished sweep is free: every job is reused.
+  const auto again = s.Tells({"submit", file});
+  EXPECT_NE(again.out.find("6 reused"), std::string::npos) << again.out;
+
+  const std::string backup = s.dir() + "/backup.db";
+  ASSERT_EQ(s.Tells({"export", "--out", backup}).code, 0);
+  EXPECT_EQ(Query(backup, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
+  EXPECT_EQ(Digests(backup), Digests(s.db()));
+  EXPECT_EQ(Query(backup, "SELECT COUNT(*) FROM jobs"), std::vector<std::string>{"12"});
+}
+
+TEST(Service, KilledWorkerJobIsRequeuedAndResultsAreExactlyOnceAndIdentical) {
+  const auto reference = Reference("wkill", kLong);
+  ASSERT_EQ(reference.size(), 4u);
+  Stack s("wkill");
+  s.StartCoordinator({"--lease-ms", "1500", "--heartbeat-ms", "300"});
+  const pid_t victim = s.StartWorker("victim");
+  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
+  // Wait until the victim is in the middle of a Bob.
+  ASSERT_TRUE(
+      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
+              std::chrono::seconds(30)));
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  s.KillWorker(victim, SIGKILL);
+  s.StartWorker("rescuer", 2);
+  const auto watch = s.Tells({"watch", "long"});
+  ASSERT_EQ(watch.code, 0) << watch.out << watch.err;
+  EXPECT_EQ(Digests(s.db()), reference);  // every result once, byte-identical digests
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
+  EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});  // not a failure
+}
+
+TEST(Service, KilledCoordinatorRestartsAndTheSweepFinishes) {
+  const auto reference = Reference("ckill", kLong);
+  Stack s("ckill");
+  s.StartCoordinator({"--lease-ms", "3000", "--heartbeat-ms", "300"});
+  const int port = s.port();
+  s.StartWorker("w1");
+  s.StartWorker("w2");
+  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
+  ASSERT_TRUE(
+      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
+              std::chrono::seconds(30)));
+  s.KillCoordinator(SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // workers keep training meanwhile
+  s.StartCoordinator({"--lease-ms", "3000", "--heartbeat-ms", "300"}, port);
+  const auto watch = s.Tells({"watch", "long"});
+  ASSERT_EQ(watch.code, 0) << watch.out << watch.err;
+  EXPECT_EQ(Digests(s.db()), reference);
+  EXPECT_EQ(Query(s.db(), "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"4"});
+}
+
+TEST(Service, BadTokensAndBadInputAreRefusedAndTheCoordinatorStaysUp) {
+  Stack s("auth");
+  const std::string auth = s.Write("auth.txt",
+                                   "# token role name\n"
+                                   "client-token-123 client alice\n"
+                                   "worker-token-456 worker\n");
+  s.StartCoordinator({"--auth-file", auth, "--max-message-mb", "1", "--max-sweep-jobs", "50"});
+  const std::string good = s.Write("good.yaml", kSmall);
+
+  auto r = s.Tells({"list"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("missing token"), std::string::npos) << r.err;
+  r = s.Tells({"--token", "not-a-real-token", "list"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("unknown token"), std::string::npos) << r.err;
+  r = s.Tells({"--token", "worker-token-456", "submit", good});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("token has role worker; this call needs role client"), std::string::npos) << r.err;
+
+  const std::vector<std::string> env = {"TELLS_TOKEN=client-token-123"};
+  r = s.Tells({"submit", s.Write("bad.yaml", "name: bad\ngame: nav5x5\nalice:\n  beta: .nan\n")}, env);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("bad.yaml:4:9: alice.beta: must be a finite number"), std::string::npos) << r.err;
+  r = s.Tells({"submit", s.Write("typo.yaml", "name: t\ngame: nav5x5\nalice:\n  regulariser: action\n")},
+              env);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("typo.yaml:4:3: alice.regulariser: unknown field"), std::string::npos) << r.err;
+  r = s.Tells(
+      {"submit", s.Write("big.yaml", "name: big\ngame: nav5x5\nalice:\n  seeds: 40\nbob:\n  per_alice: 3\n")},
+      env);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("expands to 160 jobs, more than the limit of 50"), std::string::npos) << r.err;
+  // An oversized request (2 MB against a 1 MB limit) is refused by the transport.
+  r = s.Tells({"submit", s.Write("huge.yaml", "name: huge\n# " + std::string(2 << 20, 'x') + "\n")}, env);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("tells: submit:"), std::string::npos) << r.err;
+  r = s.Tells({"status", "no-such-sweep"}, env);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("no sweep named 'no-such-sweep'"), std::string::npos) << r.err;
+
+  // Still up, nothing stored by the refused calls; a worker with its token runs a good sweep.
+  r = s.Tells({"list"}, env);
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM sweeps"), std::vector<std::string>{"0"});
+  s.StartWorker("tok", 2, {"--auth-file", s.Write("worker-token.txt", "worker-token-456\n")});
+  r = s.Tells({"submit", "--wait", good}, env);
+  EXPECT_EQ(r.code, 0) << r.out << r.err;
+}
+
+}  // namespace
+}  // namespace tells::testing
