@@ -57,7 +57,10 @@ class MemoryStore final : public Store {
     std::lock_guard lock(mu_);
     Snapshot s;
     for (const auto& [id, r] : sweeps_) s.sweeps.push_back(r);
-    for (const auto& [id, r] : jobs_) s.jobs.push_back(r);
+    for (const auto& [id, r] : jobs_) {
+      s.jobs.push_back(r);
+      s.jobs.back().config_json.clear();  // as SqliteStore: read with GetJobConfig
+    }
     for (const auto& [id, r] : workers_) s.workers.push_back(r);
     std::sort(s.workers.begin(), s.workers.end(),
               [](const WorkerRow& a, const WorkerRow& b) { return a.registered_ms < b.registered_ms; });
@@ -69,6 +72,22 @@ class MemoryStore final : public Store {
     auto it = results_.find(key);
     if (it == results_.end()) return std::optional<ResultRow>();
     return std::optional<ResultRow>(it->second);
+  }
+
+  absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
+    std::lock_guard lock(mu_);
+    auto it = jobs_.find(job_id);
+    if (it == jobs_.end()) return absl::NotFoundError("no such job");
+    return it->second.config_json;
+  }
+
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) override {
+    std::lock_guard lock(mu_);
+    std::map<int64_t, std::string> out;
+    for (const auto& [id, j] : jobs_) {
+      if (j.sweep_id == sweep_id) out[id] = j.config_json;
+    }
+    return out;
   }
 
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {

@@ -1,5 +1,7 @@
 #include "server/scheduler.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <chrono>
 #include <random>
@@ -58,6 +60,8 @@ absl::Status Scheduler::Load() {
     if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
     jobs_.emplace(r.id, Job{std::move(r), 0.0});
   }
+  // Leases handed out but not yet written before a crash must not be reused.
+  next_lease_id_ = std::max(next_lease_id_, now * 1000);
   for (auto& r : snap->workers) {
     const auto n = r.id.rfind('-');
     if (n != std::string::npos) {
@@ -84,8 +88,9 @@ absl::Status Scheduler::Load() {
     if (!r.ok()) return r.status();
     unblock.jobs.push_back(*std::move(r));
   }
-  if (auto st = store_->Apply(unblock); !st.ok()) return st;
+  if (auto st = ApplyLocked(unblock); !st.ok()) return st;
   for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
+  malloc_trim(0);  // give the snapshot's memory back
   return absl::OkStatus();
 }
 
@@ -101,6 +106,22 @@ void Scheduler::Notify() {
     f = on_pending_;
   }
   if (f) f();
+}
+
+absl::Status Scheduler::ApplyLocked(Batch& batch) {
+  const size_t own = batch.jobs.size();
+  for (int64_t id : dirty_) {
+    bool present = false;
+    for (size_t i = 0; i < own && !present; ++i) present = batch.jobs[i].id == id;
+    if (!present) batch.jobs.push_back(jobs_.at(id).row);
+  }
+  if (auto st = store_->Apply(batch); !st.ok()) {
+    batch.jobs.resize(own);
+    return st;
+  }
+  dirty_.clear();
+  batch.jobs.resize(own);
+  return absl::OkStatus();
 }
 
 void Scheduler::SetJobLocked(Job& job, const JobRow& row) {
@@ -186,12 +207,12 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     batch.sweeps.push_back(sweep);
     int64_t next = next_job_id_;
     std::vector<int64_t> alice_ids;
-    for (const auto& a : plan->alices) {
+    for (auto& a : plan->alices) {
       JobRow r;
       r.id = next++;
       r.sweep_id = sweep.id;
       r.role = "alice";
-      r.config_json = a.config_json;
+      r.config_json = std::move(a.config_json);
       r.key = a.key;
       r.updated_ms = now;
       auto cached = store_->GetResult(a.key);
@@ -204,26 +225,27 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       batch.jobs.push_back(std::move(r));
     }
     std::vector<size_t> bob_rows;
-    for (const auto& b : plan->bobs) {
+    for (auto& b : plan->bobs) {
       JobRow r;
       r.id = next++;
       r.sweep_id = sweep.id;
       r.role = "bob";
       r.alice_job = alice_ids[b.alice];
-      r.config_json = b.config_json;
+      r.config_json = std::move(b.config_json);
       r.state = JobState::kBlocked;
       r.updated_ms = now;
       bob_rows.push_back(batch.jobs.size());
       batch.jobs.push_back(std::move(r));
     }
     // Commit the sweep before resolving Bobs of reused Alices: they need the Alices in memory.
-    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (auto st = ApplyLocked(batch); !st.ok()) return st;
     next_sweep_id_ = sweep.id + 1;
     next_job_id_ = next;
     Sweep s;
     s.row = sweep;
     sweeps_.emplace(sweep.id, std::move(s));
     for (auto& r : batch.jobs) {
+      r.config_json.clear();  // lives in the store only
       sweeps_.at(sweep.id).jobs.push_back(r.id);
       if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
       Job& j = jobs_[r.id];
@@ -238,10 +260,11 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       if (!r.ok()) return r.status();
       unblock.jobs.push_back(*std::move(r));
     }
-    if (auto st = store_->Apply(unblock); !st.ok()) return st;
+    if (auto st = ApplyLocked(unblock); !st.ok()) return st;
     for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
     sweep_id = sweep.id;
   }
+  malloc_trim(0);  // the plan and its batch were transient
   Notify();
   std::lock_guard lock(mu_);
   return InfoLocked(sweeps_.at(sweep_id));
@@ -267,11 +290,14 @@ absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with
   std::lock_guard lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
+  auto configs = store_->GetSweepJobConfigs(sweep_id);
+  if (!configs.ok()) return configs.status();
   std::vector<JobInfo> out;
   out.reserve(it->second.jobs.size());
   for (int64_t id : it->second.jobs) {
     const Job& j = jobs_.at(id);
     JobInfo info{j.row, j.progress, {}};
+    info.row.config_json = (*configs)[id];
     if (with_metrics && j.row.state == JobState::kDone) {
       auto r = store_->GetResult(j.row.key);
       if (!r.ok()) return r.status();
@@ -302,7 +328,7 @@ absl::StatusOr<int64_t> Scheduler::Cancel(int64_t sweep_id) {
       r.updated_ms = now;
       batch.jobs.push_back(std::move(r));
     }
-    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (auto st = ApplyLocked(batch); !st.ok()) return st;
     s.row = sr;
     for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
     n = static_cast<int64_t>(batch.jobs.size());
@@ -376,7 +402,7 @@ absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_
   w.last_seen_ms = now;
   Batch batch;
   batch.workers.push_back(w);
-  if (auto st = store_->Apply(batch); !st.ok()) return st;
+  if (auto st = ApplyLocked(batch); !st.ok()) return st;
   ++next_worker_;
   workers_[w.id].row = w;
   return Registration{w.id, options_.heartbeat_ms, options_.lease_ms};
@@ -389,7 +415,9 @@ absl::StatusOr<std::pair<std::string, std::string>> Scheduler::BobDocumentLocked
   auto policy = store_->GetPolicy(*digest);
   if (!policy.ok()) return policy.status();
   if (!policy->has_value()) return absl::DataLossError(Cat("policy ", *digest, " missing"));
-  json doc = json::parse(bob.row.config_json);
+  auto config = store_->GetJobConfig(bob.row.id);
+  if (!config.ok()) return config.status();
+  json doc = json::parse(*config);
   doc["alice_policy"] = json::parse(**policy);
   auto spec = ParseJob(doc, Cat("job ", bob.row.id), ".");
   if (!spec.ok()) return spec.status();
@@ -459,7 +487,9 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
       if (!doc.ok()) return doc.status();
       lease.job_json = doc->first;
     } else {
-      lease.job_json = job.row.config_json;
+      auto config = store_->GetJobConfig(job_id);
+      if (!config.ok()) return config.status();
+      lease.job_json = *std::move(config);
     }
     JobRow r = job.row;
     r.state = JobState::kLeased;
@@ -470,10 +500,10 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     batch.jobs.push_back(std::move(r));
     out.push_back(std::move(lease));
   }
-  if (out.empty()) return out;
-  batch.workers.push_back(wit->second.row);
-  if (auto st = store_->Apply(batch); !st.ok()) return st;
-  for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
+  for (const auto& r : batch.jobs) {
+    SetJobLocked(jobs_.at(r.id), r);
+    dirty_.insert(r.id);  // written behind, with the next batch or tick
+  }
   return out;
 }
 
@@ -500,20 +530,17 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
           job.row.worker == worker_id) {
         job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
-      } else if (job.row.state == JobState::kPending && job.row.lease_id == r.lease_id) {
-        // Its lease expired while the worker was unreachable; it is still running it: re-attach.
+      } else if (job.row.state == JobState::kPending) {
+        // Its lease expired while the worker was unreachable, or was lost in a coordinator
+        // crash before it was written; the worker is still running it: re-attach.
         JobRow row = job.row;
         row.state = JobState::kLeased;
         row.worker = worker_id;
+        row.lease_id = r.lease_id;
         row.lease_expiry_ms = now + options_.lease_ms;
-        Batch b;
-        b.jobs.push_back(row);
-        if (store_->Apply(b).ok()) {
-          SetJobLocked(job, row);
-          job.progress = r.fraction;
-        } else {
-          out.cancel.push_back(r.job_id);
-        }
+        SetJobLocked(job, row);
+        job.progress = std::clamp(r.fraction, 0.0, 1.0);
+        dirty_.insert(r.job_id);
       } else if (job.row.state != JobState::kDone) {
         out.cancel.push_back(r.job_id);  // cancelled, failed, or leased to someone else
       }
@@ -524,6 +551,23 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
 
 absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                          const std::string& key, const std::string& result_json) {
+  // Parse and verify the document before taking the lock: it is a pure function of the
+  // request, and the lock is what every worker waits on.
+  ojson doc = ojson::parse(result_json, nullptr, false);
+  if (doc.is_discarded() || !doc.is_object() || !doc.contains("metrics") || !doc["metrics"].is_object()) {
+    return absl::InvalidArgumentError(Cat("job ", job_id, ": result is not a result document"));
+  }
+  if (doc.value("key", "") != key) {
+    return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
+  }
+  const std::string digest = doc.value("digest", "");
+  {
+    ojson check = doc;
+    check.erase("digest");
+    if (Sha256Hex(check.dump()) != digest) {
+      return absl::DataLossError(Cat("job ", job_id, ": result digest does not match its content"));
+    }
+  }
   bool unblocked_any = false;
   {
     std::lock_guard lock(mu_);
@@ -540,22 +584,6 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
     if (key != job.row.key) {
       return absl::InvalidArgumentError(
           Cat("job ", job_id, ": result key ", key, " is not the job's key ", job.row.key));
-    }
-    // Parsed once, keeping the key order (curves are ordered series).
-    ojson doc = ojson::parse(result_json, nullptr, false);
-    if (doc.is_discarded() || !doc.is_object() || !doc.contains("metrics") || !doc["metrics"].is_object()) {
-      return absl::InvalidArgumentError(Cat("job ", job_id, ": result is not a result document"));
-    }
-    if (doc.value("key", "") != job.row.key) {
-      return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
-    }
-    const std::string digest = doc.value("digest", "");
-    {
-      ojson check = doc;
-      check.erase("digest");
-      if (Sha256Hex(check.dump()) != digest) {
-        return absl::DataLossError(Cat("job ", job_id, ": result digest does not match its content"));
-      }
     }
     const int64_t now = Now();
     Batch batch;
@@ -583,7 +611,7 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
       w.completed++;
       batch.workers.push_back(w);
     }
-    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (auto st = ApplyLocked(batch); !st.ok()) return st;
     if (wit != workers_.end()) wit->second.row.completed++;
     SetJobLocked(job, done);
 
@@ -599,7 +627,7 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
         if (!r.ok()) return r.status();
         unblock.jobs.push_back(*std::move(r));
       }
-      if (auto st = store_->Apply(unblock); !st.ok()) return st;
+      if (auto st = ApplyLocked(unblock); !st.ok()) return st;
       for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
       unblocked_any = !unblock.jobs.empty();
     }
@@ -645,7 +673,7 @@ absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64
         }
       }
     }
-    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (auto st = ApplyLocked(batch); !st.ok()) return st;
     for (const auto& row : batch.jobs) SetJobLocked(jobs_.at(row.id), row);
     requeued = r.state == JobState::kPending;
   }
@@ -666,10 +694,10 @@ absl::Status Scheduler::Tick() {
       r.updated_ms = now;
       batch.jobs.push_back(std::move(r));
     }
-    if (batch.jobs.empty()) return absl::OkStatus();
-    if (auto st = store_->Apply(batch); !st.ok()) return st;
+    if (batch.jobs.empty() && dirty_.empty()) return absl::OkStatus();
+    if (auto st = ApplyLocked(batch); !st.ok()) return st;
     for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
-    requeued = true;
+    requeued = !batch.jobs.empty();
   }
   if (requeued) Notify();
   return absl::OkStatus();

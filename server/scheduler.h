@@ -7,7 +7,9 @@
 // only then updates memory. A failed write (a full disk) changes nothing and returns the
 // error, so the caller (a worker) retries later and nothing is lost or recorded twice.
 // On construction the state is reloaded from the store; leased jobs get one lease
-// period to be heartbeated or completed by the worker that holds them.
+// period to be heartbeated or completed by the worker that holds them. The exception
+// to write-through is a new lease (see dirty_), which is written with the next batch.
+// Job documents stay in the store; memory holds only what scheduling needs.
 //
 // Thread-safety: all public methods are safe to call concurrently (one mutex).
 #pragma once
@@ -148,6 +150,9 @@ class Scheduler {
   // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
   absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
   void Notify();
+  // Applies a batch together with the lease changes not yet written (write-behind), then
+  // marks them clean. Every write goes through here.
+  absl::Status ApplyLocked(Batch& batch);
 
   Store* store_;
   SchedulerOptions options_;
@@ -161,6 +166,10 @@ class Scheduler {
   int64_t next_lease_id_ = 1;
   int64_t next_worker_ = 1;
   std::function<void()> on_pending_;
+  // Jobs whose lease changed in memory but not yet in the store. Leases are written
+  // behind (with the next batch or tick): losing one in a crash only makes the job
+  // pending again, and its worker re-attaches by heartbeat or completes it anyway.
+  std::set<int64_t> dirty_;
 };
 
 }  // namespace tells

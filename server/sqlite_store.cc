@@ -212,6 +212,28 @@ class SqliteStore final : public Store {
     return std::optional<ResultRow>(std::move(r));
   }
 
+  absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_, "SELECT config_json FROM jobs WHERE id = ?");
+    sqlite3_bind_int64(q.get(), 1, job_id);
+    const int rc = sqlite3_step(q.get());
+    if (rc == SQLITE_DONE) return absl::NotFoundError(Cat("no job ", job_id));
+    if (rc != SQLITE_ROW) return Error("reading a job");
+    return Text(q.get(), 0);
+  }
+
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_, "SELECT id, config_json FROM jobs WHERE sweep_id = ?");
+    sqlite3_bind_int64(q.get(), 1, sweep_id);
+    std::map<int64_t, std::string> out;
+    int rc = 0;
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW)
+      out[sqlite3_column_int64(q.get(), 0)] = Text(q.get(), 1);
+    if (rc != SQLITE_DONE) return Error("reading jobs");
+    return out;
+  }
+
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {
     std::lock_guard lock(mu_);
     Stmt q(db_, "SELECT json FROM policies WHERE digest = ?");

@@ -89,7 +89,7 @@ struct Batch {
 
 struct Snapshot {
   std::vector<SweepRow> sweeps;
-  std::vector<JobRow> jobs;
+  std::vector<JobRow> jobs;  // config_json left empty: GetJobConfig reads it
   std::vector<WorkerRow> workers;
 };
 
@@ -101,6 +101,9 @@ class Store {
   // Everything the scheduler needs to rebuild its state after a restart.
   virtual absl::StatusOr<Snapshot> Load() = 0;
   virtual absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) = 0;
+  // Job documents are kept out of the scheduler's memory and read when needed.
+  virtual absl::StatusOr<std::string> GetJobConfig(int64_t job_id) = 0;
+  virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) = 0;
   virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
   // Largest ids in use (0 when empty), so that new ids never collide after a restart.
   virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs

@@ -1,3 +1,7 @@
 find_package(benchmark REQUIRED CONFIG)
 add_executable(train_bench train_bench.cc)
 target_link_libraries(train_bench PRIVATE tells_job benchmark::benchmark tells_warnings)
+add_executable(service_bench service_bench.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
+target_include_directories(service_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(service_bench PRIVATE tells_proto tells_train nlohmann_json::nlohmann_json tells_warnings)
+target_compile_definitions(service_bench PRIVATE TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>")

@@ -39,6 +39,10 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override {
     return inner_->GetPolicy(d);
   }
+  absl::StatusOr<std::string> GetJobConfig(int64_t id) override { return inner_->GetJobConfig(id); }
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s) override {
+    return inner_->GetSweepJobConfigs(s);
+  }
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
 

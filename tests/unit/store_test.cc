@@ -79,7 +79,10 @@ TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
   EXPECT_EQ(got.state, JobState::kLeased);
   EXPECT_EQ(got.lease_id, 7);
   EXPECT_EQ(got.worker, "w-1");
-  EXPECT_EQ(got.config_json, "{}");
+  EXPECT_EQ(got.config_json, "");  // Load leaves documents in the store
+  EXPECT_EQ(*store_->GetJobConfig(1), "{}");
+  EXPECT_EQ(store_->GetSweepJobConfigs(1)->at(1), "{}");
+  EXPECT_EQ(store_->GetJobConfig(99).status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_P(StoreContract, ResultsAreInsertedOnce) {

@@ -1,0 +1,196 @@
+// Coordinator throughput (README "Speed"): 64 simulated workers lease and complete empty
+// jobs against a real tells-coordinator on loopback with a real SQLite file; every
+// completion is persisted before it is acknowledged. Prints completions per second and
+// lease latency percentiles, then the coordinator's peak memory with the jobs stored.
+//
+//   build/tests/bench/service_bench [--workers 64] [--jobs 10000] [--big 100000]
+#include <grpcpp/grpcpp.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "client/process.h"
+#include "nlohmann/json.hpp"
+#include "tells/v1/tells.grpc.pb.h"
+#include "worker/train/sha256.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using ojson = nlohmann::ordered_json;
+
+struct Coordinator {
+  pid_t pid = -1;
+  std::string address;
+};
+
+Coordinator Start(const std::string& dir, const std::string& db) {
+  const std::string port_file = dir + "/port";
+  std::filesystem::remove(port_file);
+  Coordinator c;
+  c.pid = tells::Spawn({TELLS_COORDINATOR_BIN, "--listen", "127.0.0.1:0", "--db", db, "--port-file",
+                        port_file, "--log-level", "warn", "--max-sweep-jobs", "1000000"},
+                       dir + "/coordinator.log");
+  for (int i = 0; i < 300; ++i) {
+    std::ifstream in(port_file);
+    int port = 0;
+    if (in >> port && port > 0) {
+      c.address = "127.0.0.1:" + std::to_string(port);
+      return c;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::cerr << "coordinator did not start\n";
+  std::exit(1);
+}
+
+std::unique_ptr<grpc::ClientContext> Ctx(int seconds) {
+  auto ctx = std::make_unique<grpc::ClientContext>();
+  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(seconds));
+  return ctx;
+}
+
+int64_t Submit(const std::shared_ptr<grpc::Channel>& ch, int jobs) {
+  auto stub = tells::v1::Tells::NewStub(ch);
+  tells::v1::SubmitRequest req;
+  req.set_sweep_yaml("name: bench\ngame: nav5x5\nalice:\n  steps: 1\n  seeds: " + std::to_string(jobs) +
+                     "\n");
+  req.set_source("bench.yaml");
+  tells::v1::SubmitReply reply;
+  auto ctx = Ctx(600);
+  const auto st = stub->Submit(ctx.get(), req, &reply);
+  if (!st.ok()) {
+    std::cerr << "submit: " << st.error_message() << "\n";
+    std::exit(1);
+  }
+  return reply.sweep().id();
+}
+
+// An empty but valid result document for a job key.
+std::string EmptyResult(const std::string& key) {
+  ojson r;
+  r["job"] = ojson::object();
+  r["key"] = key;
+  r["metrics"] = {{"mean_reward", 1.0}};
+  r["curves"] = ojson::object();
+  r["digest"] = tells::Sha256Hex(r.dump());
+  return r.dump();
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())))];
+}
+
+long StatusKb(pid_t pid, const std::string& field) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(field, 0) == 0) return std::stol(line.substr(field.size()));
+  }
+  return -1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int workers = 64, jobs = 10000, big = 100000;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--workers") workers = std::stoi(argv[i + 1]);
+    if (a == "--jobs") jobs = std::stoi(argv[i + 1]);
+    if (a == "--big") big = std::stoi(argv[i + 1]);
+  }
+  const std::string dir =
+      std::filesystem::temp_directory_path() / ("tells-bench-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+
+  // Throughput.
+  Coordinator c = Start(dir, dir + "/throughput.db");
+  auto channel = grpc::CreateChannel(c.address, grpc::InsecureChannelCredentials());
+  Submit(channel, jobs);
+  std::atomic<int> completed{0};
+  std::mutex mu;
+  std::vector<double> lease_ms;
+  const auto start = Clock::now();
+  std::vector<std::thread> threads;
+  for (int w = 0; w < workers; ++w) {
+    threads.emplace_back([&, w] {
+      grpc::ChannelArguments args;
+      args.SetInt("bench_worker", w);  // one connection per simulated worker
+      auto stub = tells::v1::Workers::NewStub(
+          grpc::CreateCustomChannel(c.address, grpc::InsecureChannelCredentials(), args));
+      tells::v1::RegisterRequest rr;
+      rr.set_name("sim" + std::to_string(w));
+      rr.set_slots(1);
+      tells::v1::RegisterReply reg;
+      auto rctx = Ctx(30);
+      if (!stub->Register(rctx.get(), rr, &reg).ok()) return;
+      std::vector<double> mine;
+      while (true) {
+        tells::v1::LeaseRequest lr;
+        lr.set_worker_id(reg.worker_id());
+        lr.set_max_jobs(1);
+        lr.set_wait_ms(200);
+        tells::v1::LeaseReply lease;
+        const auto t0 = Clock::now();
+        auto lctx = Ctx(30);
+        const auto st = stub->Lease(lctx.get(), lr, &lease);
+        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        if (!st.ok()) break;
+        if (lease.jobs_size() == 0) {
+          if (completed.load() >= jobs) break;
+          continue;
+        }
+        mine.push_back(ms);
+        for (const auto& j : lease.jobs()) {
+          tells::v1::CompleteRequest cr;
+          cr.set_worker_id(reg.worker_id());
+          cr.set_job_id(j.job_id());
+          cr.set_lease_id(j.lease_id());
+          cr.set_key(j.key());
+          cr.set_result_json(EmptyResult(j.key()));
+          tells::v1::CompleteReply reply;
+          auto cctx = Ctx(30);
+          if (stub->Complete(cctx.get(), cr, &reply).ok() && reply.accepted()) completed++;
+        }
+      }
+      std::lock_guard lock(mu);
+      lease_ms.insert(lease_ms.end(), mine.begin(), mine.end());
+    });
+  }
+  for (auto& t : threads) t.join();
+  const double secs = std::chrono::duration<double>(Clock::now() - start).count();
+  std::printf("workers %d, jobs %d: %d completions in %.2f s = %.0f completions/s\n", workers, jobs,
+              completed.load(), secs, completed.load() / secs);
+  std::printf("lease latency (granted leases): p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
+              Percentile(lease_ms, 0.5), Percentile(lease_ms, 0.99), Percentile(lease_ms, 1.0));
+  tells::Stop(c.pid, 5000);
+
+  // Memory with many jobs stored (a restart loads them all).
+  Coordinator m = Start(dir, dir + "/big.db");
+  auto big_channel = grpc::CreateChannel(m.address, grpc::InsecureChannelCredentials());
+  Submit(big_channel, big);
+  std::printf("coordinator with %d jobs submitted: RSS %.1f MB (peak during the submit %.1f MB)\n", big,
+              StatusKb(m.pid, "VmRSS:") / 1024.0, StatusKb(m.pid, "VmHWM:") / 1024.0);
+  tells::Stop(m.pid, 5000);
+  Coordinator r = Start(dir, dir + "/big.db");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  std::printf("coordinator restarted on them: RSS %.1f MB (peak while loading %.1f MB)\n",
+              StatusKb(r.pid, "VmRSS:") / 1024.0, StatusKb(r.pid, "VmHWM:") / 1024.0);
+  tells::Stop(r.pid, 5000);
+  std::filesystem::remove_all(dir);
+  return 0;
+}
