@@ -151,7 +151,7 @@ class SqliteStore final : public Store {
     }
     {
       Stmt q(db_,
-             "SELECT id, sweep_id, role, IFNULL(alice_job, 0), config_json, key, state, attempts, lease_id, "
+             "SELECT id, sweep_id, role, IFNULL(alice_job, 0), '', key, state, attempts, lease_id, "
              "worker, "
              "lease_expiry_ms, reused, error, updated_ms FROM jobs ORDER BY id");
       while (sqlite3_step(q.get()) == SQLITE_ROW) {
