@@ -67,39 +67,72 @@ v1::SweepRef ParseSweepRef(const std::string& s) {
   return ref;
 }
 
-int Submit(Connection& c, const SubmitOptions& o, int64_t* sweep_id) {
-  v1::SubmitRequest req;
-  if (!ReadFile(o.file, req.mutable_sweep_yaml())) {
+std::vector<std::string> SplitDocuments(const std::string& text) {
+  std::vector<std::string> docs;
+  std::string current;
+  int line = 0;
+  std::istringstream in(text);
+  std::string l;
+  while (std::getline(in, l)) {
+    ++line;
+    if (l == "---" || l.rfind("--- ", 0) == 0) {
+      if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
+      current = std::string(line, '\n');  // the next document starts on the next line
+      continue;
+    }
+    current += l + "\n";
+  }
+  if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
+  return docs;
+}
+
+int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids) {
+  std::string text;
+  if (!ReadFile(o.file, &text)) {
     std::cerr << "tells: " << o.file << ": cannot read the sweep file\n";
     return 2;
   }
-  req.set_source(o.file);
-  req.set_priority(o.priority);
-  // A map file named by `game:` travels with the sweep (paths are relative to the sweep file).
-  try {
-    const YAML::Node root = YAML::Load(req.sweep_yaml());
-    if (root.IsMap() && root["game"] && root["game"].IsScalar()) {
-      const std::string game = root["game"].Scalar();
-      if (game != "nav5x5" && game != "keydoor") {
-        std::filesystem::path p(game);
-        if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
-        std::string text;
-        if (ReadFile(p.string(), &text)) (*req.mutable_files())[game] = text;
+  std::vector<int64_t> ids;
+  for (const std::string& doc : SplitDocuments(text)) {
+    v1::SubmitRequest req;
+    req.set_sweep_yaml(doc);
+    req.set_source(o.file);
+    req.set_priority(o.priority);
+    // A map file named by `game:` travels with the sweep (paths are relative to the sweep file).
+    try {
+      const YAML::Node root = YAML::Load(doc);
+      if (root.IsMap() && root["game"] && root["game"].IsScalar()) {
+        const std::string game = root["game"].Scalar();
+        if (game != "nav5x5" && game != "keydoor") {
+          std::filesystem::path p(game);
+          if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
+          std::string map;
+          if (ReadFile(p.string(), &map)) (*req.mutable_files())[game] = map;
+        }
       }
+    } catch (const YAML::Exception&) {
+      // The coordinator reports syntax errors with their position.
     }
-  } catch (const YAML::Exception&) {
-    // The coordinator reports syntax errors with their position.
+    v1::SubmitReply reply;
+    auto ctx = c.Context();
+    const grpc::Status st = c.stub().Submit(ctx.get(), req, &reply);
+    if (!st.ok()) return ReportError("submit", st);
+    const auto& s = reply.sweep();
+    std::cout << "sweep " << s.id() << " '" << s.name() << "': " << s.counts().total() << " jobs";
+    if (s.reused()) std::cout << " (" << s.reused() << " reused from earlier results)";
+    std::cout << "\n";
+    ids.push_back(s.id());
   }
-  v1::SubmitReply reply;
-  auto ctx = c.Context();
-  const grpc::Status st = c.stub().Submit(ctx.get(), req, &reply);
-  if (!st.ok()) return ReportError("submit", st);
-  const auto& s = reply.sweep();
-  std::cout << "sweep " << s.id() << " '" << s.name() << "': " << s.counts().total() << " jobs";
-  if (s.reused()) std::cout << " (" << s.reused() << " reused from earlier results)";
-  std::cout << "\n";
-  if (sweep_id != nullptr) *sweep_id = s.id();
-  if (o.wait) return Watch(c, std::to_string(s.id()));
+  if (ids.empty()) {
+    std::cerr << "tells: " << o.file << ": no sweep in the file\n";
+    return 2;
+  }
+  if (sweep_ids != nullptr) *sweep_ids = ids;
+  if (o.wait) {
+    int rc = 0;
+    for (int64_t id : ids) rc = std::max(rc, Watch(c, std::to_string(id)));
+    return rc;
+  }
   return 0;
 }
 

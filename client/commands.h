@@ -13,7 +13,9 @@ struct SubmitOptions {
   int priority = 0;
   bool wait = false;
 };
-int Submit(Connection& c, const SubmitOptions& o, int64_t* sweep_id = nullptr);
+// A sweep file may hold several sweeps as YAML documents separated by `---` lines; each
+// is submitted on its own (line numbers in errors stay those of the file).
+int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids = nullptr);
 int List(Connection& c);
 int Status(Connection& c, const std::string& sweep);
 // Streams progress until the sweep ends; exit 0 if it is done, 1 if failed or cancelled.
@@ -24,6 +26,8 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
 int Curves(Connection& c, int64_t job, const std::string& format);
 int Policy(Connection& c, int64_t job, const std::string& format);
 int Workers(Connection& c);
+// Splits a file into YAML documents; each is padded with blank lines to keep its line numbers.
+std::vector<std::string> SplitDocuments(const std::string& text);
 int Export(Connection& c, const std::string& out);
 
 struct LocalOptions {

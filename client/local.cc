@@ -14,6 +14,7 @@
 
 #include "client/commands.h"
 #include "client/process.h"
+#include "client/report.h"
 #include "worker/train/strings.h"
 
 namespace tells {
@@ -99,9 +100,10 @@ int Local(const LocalOptions& o) {
   ConnectionOptions co;
   co.coordinator = address;
   Connection c(co);
-  int64_t sweep_id = 0;
-  int rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_id);
-  if (rc == 0) {
+  std::vector<int64_t> sweep_ids;
+  int rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
+  for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
+    const int64_t sweep_id = sweep_ids[i];
     // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
     std::atomic<bool> finished{false};
     std::atomic<int> watch_rc{0};
@@ -120,6 +122,11 @@ int Local(const LocalOptions& o) {
       const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
       if (rc == 0) rc = rr;
     }
+  }
+  if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
+    std::vector<std::string> refs;
+    for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
+    rc = Report(c, refs, o.report_dir);
   }
   for (pid_t w : workers) kill(w, SIGTERM);
   for (pid_t w : workers) Stop(w, 10000);

@@ -6,6 +6,7 @@
 
 #include "CLI/CLI.hpp"
 #include "client/commands.h"
+#include "client/report.h"
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
@@ -53,6 +54,11 @@ int main(int argc, char** argv) {
   c_policy->add_option("--format", doc_format, "json or text")->check(CLI::IsMember({"json", "text"}));
 
   auto* c_workers = app.add_subcommand("workers", "workers known to the coordinator");
+  std::string report_dir;
+  auto* c_report = app.add_subcommand("report", "figures and summary of a finished sweep");
+  std::vector<std::string> report_sweeps;
+  c_report->add_option("sweeps", report_sweeps, "sweep ids or names (one report over all)")->required();
+  c_report->add_option("--out", report_dir, "directory for the figures and summary")->required();
   std::string out;
   auto* c_export = app.add_subcommand("export", "online backup of the coordinator's database");
   c_export->add_option("--out", out, "SQLite file to write")->required();
@@ -66,6 +72,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 256));
   c_local->add_option("--db", local.db, "SQLite file (kept: rerunning reuses finished jobs)");
   c_local->add_option("--group-by", local_group_by, "how to aggregate the printed results ('' for none)");
+  c_local->add_option("--report", local.report_dir, "also write the report (figures, summary) here");
   c_local->add_option("--format", local.format, "table, csv or json")
       ->check(CLI::IsMember({"table", "csv", "json"}));
 
@@ -93,6 +100,7 @@ int main(int argc, char** argv) {
   if (c_curves->parsed()) return Curves(c, job, doc_format);
   if (c_policy->parsed()) return Policy(c, job, doc_format);
   if (c_workers->parsed()) return Workers(c);
+  if (c_report->parsed()) return Report(c, report_sweeps, report_dir);
   if (c_export->parsed()) return Export(c, out);
   return 2;
 }

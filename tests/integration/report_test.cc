@@ -1,0 +1,80 @@
+// deploy/sweeps/quick.yaml through `tells local` and the report: the files exist, the
+// images are valid PNG/SVG of the expected size, the summary has every expected row.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "tests/integration/harness.h"
+
+namespace tells::testing {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Width and height from a PNG's IHDR chunk, or {0, 0} if the file is not a PNG.
+std::pair<uint32_t, uint32_t> PngSize(const std::string& b) {
+  if (b.size() < 24 || b.compare(0, 8, "\x89PNG\r\n\x1a\n") != 0 || b.compare(12, 4, "IHDR") != 0)
+    return {0, 0};
+  auto be32 = [&](size_t o) {
+    return (uint32_t(uint8_t(b[o])) << 24) | (uint32_t(uint8_t(b[o + 1])) << 16) |
+           (uint32_t(uint8_t(b[o + 2])) << 8) | uint32_t(uint8_t(b[o + 3]));
+  };
+  return {be32(16), be32(20)};
+}
+
+TEST(Report, QuickSweepThroughLocalAndReport) {
+  Stack s("report");
+  const std::string out = s.dir() + "/report";
+  const auto r = s.Tells({"local", TELLS_SOURCE_DIR "/deploy/sweeps/quick.yaml", "--workers", "2", "--db",
+                          s.dir() + "/quick.db", "--report", out});
+  ASSERT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("sweep 1 'quick-nav'"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("sweep 2 'quick-keydoor'"), std::string::npos) << r.out;
+
+  const std::map<std::string, std::pair<uint32_t, uint32_t>> figures = {{"fig1_policies", {1560, 640}},
+                                                                        {"fig2_best", {2080, 720}},
+                                                                        {"fig2_mean", {2080, 720}},
+                                                                        {"fig3_keydoor", {1400, 560}}};
+  for (const auto& [name, size] : figures) {
+    EXPECT_EQ(PngSize(Slurp(fs::path(out) / (name + ".png"))), size) << name;
+    const std::string svg = Slurp(fs::path(out) / (name + ".svg"));
+    EXPECT_EQ(svg.rfind("<?xml", 0), 0u) << name;
+    EXPECT_NE(svg.find("<svg"), std::string::npos) << name;
+    EXPECT_NE(svg.find("width=\"" + std::to_string(size.first)), std::string::npos) << name;
+    EXPECT_NE(svg.find("</svg>"), std::string::npos) << name;
+  }
+
+  // One summary row per game, regulariser, info_in_return and beta.
+  const std::string csv = Slurp(fs::path(out) / "summary.csv");
+  for (const char* row :
+       {"nav5x5,action,true,0.025,2,", "nav5x5,action,true,0,2,", "nav5x5,action,true,-0.025,2,",
+        "nav5x5,state,true,0.025,2,", "nav5x5,state,true,0,2,", "nav5x5,state,true,-0.025,2,",
+        "keydoor,action,true,0.25,2,", "keydoor,action,true,0,2,", "keydoor,action,true,-0.25,2,",
+        "keydoor,action,false,0.25,2,", "keydoor,action,false,0,2,", "keydoor,action,false,-0.25,2,"}) {
+    EXPECT_NE(csv.find(std::string("\n") + row), std::string::npos) << row << "\n" << csv;
+  }
+  const std::string md = Slurp(fs::path(out) / "summary.md");
+  EXPECT_NE(md.find("| nav5x5 | action | yes | +0.025 | 2 |"), std::string::npos) << md;
+  EXPECT_NE(md.find("## The paper's claims"), std::string::npos);
+  for (const char* claim :
+       {"action information orders with beta", "state information orders with beta",
+        "signals the goal with her first move", "hiding makes Bob slower than sharing",
+        "hiding raises how often Alice beats Bob", "about half of the hiding Alices take the master key",
+        "Bob beats or ties ~100%", "against master-key Alices"}) {
+    EXPECT_NE(md.find(claim), std::string::npos) << claim;
+  }
+  EXPECT_EQ(md.find("nan"), std::string::npos) << md;
+}
+
+}  // namespace
+}  // namespace tells::testing
