@@ -5,12 +5,19 @@
 set -eu
 export DEBIAN_FRONTEND=noninteractive
 
+# What the build and the programs need.
 PKGS="build-essential cmake pkg-config git
 libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
 libeigen3-dev libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev
 nlohmann-json3-dev libyaml-cpp-dev libcli11-dev
-libgtest-dev libgmock-dev libbenchmark-dev
-gnuplot-nox clang-format clang-tidy"
+libgtest-dev libgmock-dev libbenchmark-dev gnuplot-nox"
+# What the checks need (formatting, lint, rendering the Kubernetes manifests); the
+# container build sets TELLS_DEPS_MINIMAL=1 to skip them.
+if [ -z "${TELLS_DEPS_MINIMAL:-}" ]; then
+  PKGS="$PKGS clang-format clang-tidy"
+  # Any kubectl with kustomize will do; Debian's is kubernetes-client.
+  command -v kubectl >/dev/null 2>&1 || PKGS="$PKGS kubernetes-client"
+fi
 
 missing=""
 for p in $PKGS; do

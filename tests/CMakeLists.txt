@@ -1,6 +1,7 @@
 add_subdirectory(unit)
 include(GoogleTest)
 add_subdirectory(integration)
+add_subdirectory(deploy)
 if(TELLS_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

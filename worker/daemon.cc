@@ -344,6 +344,7 @@ class Daemon {
       auto ctx = Context(std::max(1000, interval));
       const grpc::Status st = stub_->Heartbeat(ctx.get(), req, &reply);
       if (!st.ok()) continue;
+      if (!o_.health_file.empty()) std::ofstream(o_.health_file, std::ios::trunc) << WorkerId() << "\n";
       if (reply.reregister()) {
         Log("coordinator does not know this worker: registering again");
         Reregister();

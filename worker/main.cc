@@ -99,6 +99,8 @@ int main(int argc, char** argv) {
   app.add_option("--spool", d.spool_dir, "where finished results wait until delivered");
   app.add_option("--tls-ca", d.tls_ca, "use TLS, trusting this CA certificate (PEM)");
   app.add_flag("--drain", d.drain, "on SIGTERM finish running jobs instead of handing them back");
+  app.add_option("--health-file", d.health_file,
+                 "touch this file after every answered heartbeat (for probes)");
   std::string job_path;
   std::string out_path;
   auto* once = app.add_subcommand("once", "run one job JSON file with no coordinator");

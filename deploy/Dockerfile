@@ -1,0 +1,30 @@
+# tells: one image with the three programs (tells-coordinator, tells-worker, tells).
+#   docker build -f deploy/Dockerfile -t tells .
+# Build stage: Debian bookworm with the -dev packages; runtime stage: only the shared
+# libraries, a non-root user, tini as PID 1.
+
+FROM debian:bookworm-slim AS build
+ENV DEBIAN_FRONTEND=noninteractive
+COPY deploy/install-deps.sh /tmp/install-deps.sh
+RUN TELLS_DEPS_MINIMAL=1 sh /tmp/install-deps.sh && rm -rf /var/lib/apt/lists/*
+WORKDIR /src
+COPY . .
+RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DTELLS_BUILD_TESTS=OFF -DTELLS_BUILD_BENCH=OFF \
+ && cmake --build /build -j"$(nproc)" \
+ && cmake --install /build --prefix /opt/tells --strip
+
+FROM debian:bookworm-slim
+ENV DEBIAN_FRONTEND=noninteractive
+RUN apt-get update -qq \
+ && apt-get install -y -qq --no-install-recommends \
+      libgrpc++1.51 libprotobuf32 libsqlite3-0 libspdlog1.10 libfmt9 libyaml-cpp0.7 gnuplot-nox tini ca-certificates \
+ && rm -rf /var/lib/apt/lists/* \
+ && useradd --system --uid 10001 --create-home --home-dir /home/tells tells \
+ && mkdir -p /data /spool && chown tells:tells /data /spool
+COPY --from=build /opt/tells/bin/ /usr/local/bin/
+USER tells
+WORKDIR /home/tells
+ENV TELLS_COORDINATOR=coordinator:7070
+EXPOSE 7070
+ENTRYPOINT ["/usr/bin/tini", "--"]
+CMD ["tells-coordinator", "--listen", "0.0.0.0:7070", "--db", "/data/tells.db"]

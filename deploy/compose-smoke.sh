@@ -1,0 +1,54 @@
+#!/bin/sh
+# End-to-end check of deploy/compose.yaml (README "Containers"): build, up, submit the
+# quick sweep from the host, scale workers 1 -> 3 mid-sweep, wait, check the results,
+# down, up again (the results are still there), down -v. Exits non-zero on any failure.
+#
+# On machines without a Docker engine, run ../shared/containers/podman-setup.sh first and
+# export DOCKER_HOST=unix:///run/podman/podman.sock (the script does that when it finds the socket).
+set -eu
+cd "$(dirname "$0")/.."
+[ -z "${DOCKER_HOST:-}" ] && [ -S /run/podman/podman.sock ] && export DOCKER_HOST=unix:///run/podman/podman.sock
+if docker compose version >/dev/null 2>&1; then DC="docker compose"; else DC="docker-compose"; fi
+TELLS=${TELLS:-build/client/tells}
+[ -x "$TELLS" ] || { echo "compose-smoke: build the client first ($TELLS)"; exit 1; }
+
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+token=$(head -c 16 /dev/urandom | od -An -tx1 | tr -d ' \n')
+wtoken=$(head -c 16 /dev/urandom | od -An -tx1 | tr -d ' \n')
+printf '%s client smoke\n%s worker\n' "$token" "$wtoken" > "$work/auth.txt"
+printf '%s\n' "$wtoken" > "$work/worker-token.txt"
+chmod 644 "$work/auth.txt" "$work/worker-token.txt"
+export TELLS_AUTH_FILE="$work/auth.txt" TELLS_WORKER_TOKEN_FILE="$work/worker-token.txt"
+export TELLS_PORT=${TELLS_PORT:-17070}
+export TELLS_COORDINATOR=127.0.0.1:$TELLS_PORT TELLS_TOKEN=$token
+compose() { $DC -f deploy/compose.yaml "$@"; }
+fail() { echo "compose-smoke: FAIL: $*"; compose logs --tail 50 || true; compose down -v || true; exit 1; }
+
+echo "== build and up"
+compose up -d --build --scale worker=1 || fail "up"
+for i in $(seq 1 60); do "$TELLS" list >/dev/null 2>&1 && break; sleep 2; done
+"$TELLS" list >/dev/null || fail "coordinator not answering on $TELLS_COORDINATOR"
+
+echo "== submit the quick sweep, scale 1 -> 3 while it runs"
+"$TELLS" submit deploy/sweeps/quick.yaml || fail "submit"
+sleep 5
+compose up -d --no-recreate --scale worker=3 || fail "scale up"
+"$TELLS" watch quick-nav || fail "quick-nav did not finish"
+"$TELLS" watch quick-keydoor || fail "quick-keydoor did not finish"
+"$TELLS" workers
+[ "$("$TELLS" workers | grep -c alive)" -ge 3 ] || fail "expected 3 live workers"
+"$TELLS" results quick-nav --format csv > "$work/before.csv" || fail "results"
+[ "$(grep -c ',done,' "$work/before.csv")" -eq 36 ] || fail "expected 36 finished quick-nav jobs"
+compose up -d --no-recreate --scale worker=1 || fail "scale down"
+
+echo "== down and up: the data survives"
+compose down || fail "down"
+compose up -d --scale worker=1 || fail "up again"
+for i in $(seq 1 60); do "$TELLS" list >/dev/null 2>&1 && break; sleep 2; done
+"$TELLS" results quick-nav --format csv > "$work/after.csv" || fail "results after restart"
+cmp "$work/before.csv" "$work/after.csv" || fail "results changed across down/up"
+
+echo "== down -v"
+compose down -v || fail "down -v"
+echo "compose-smoke: OK"
