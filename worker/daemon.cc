@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -69,9 +70,12 @@ class Daemon {
     if (!Register()) return stopping() ? 0 : 1;
     std::thread heartbeat([this] { HeartbeatLoop(); });
     std::thread delivery([this] { DeliveryLoop(); });
+    std::thread leaser([this] { LeaserLoop(); });
     std::vector<std::thread> runners;
     for (int i = 0; i < o_.slots; ++i) runners.emplace_back([this] { RunnerLoop(); });
     for (auto& t : runners) t.join();
+    cv_.notify_all();
+    leaser.join();
     done_ = true;
     cv_.notify_all();
     heartbeat.join();
@@ -148,15 +152,27 @@ class Daemon {
     Register();
   }
 
-  void RunnerLoop() {
+  // Keeps a local queue of leased jobs one ahead of every slot, so that a slot never
+  // waits for a lease round trip between jobs. Queued jobs are heartbeated like running ones.
+  void LeaserLoop() {
     int failures = 0;
     while (!stopping()) {
+      int want = 0;
+      {
+        std::unique_lock lock(mu_);
+        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] {
+          return stopping() || static_cast<int>(queue_.size()) + busy_ < 2 * o_.slots;
+        });
+        want = 2 * o_.slots - static_cast<int>(queue_.size()) - busy_;
+      }
+      if (stopping()) break;
+      if (want <= 0) continue;
       v1::LeaseRequest req;
       req.set_worker_id(WorkerId());
-      req.set_max_jobs(1);
-      req.set_wait_ms(5000);
+      req.set_max_jobs(std::min(want, 64));
+      req.set_wait_ms(2000);
       v1::LeaseReply reply;
-      auto ctx = Context(15000);
+      auto ctx = Context(10000);
       const grpc::Status st = stub_->Lease(ctx.get(), req, &reply);
       if (!st.ok()) {
         if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
@@ -164,23 +180,60 @@ class Daemon {
         } else if (st.error_code() == grpc::StatusCode::UNAUTHENTICATED ||
                    st.error_code() == grpc::StatusCode::PERMISSION_DENIED) {
           Log(Cat("lease refused: ", st.error_message()));
-          if (!Backoff(6)) return;
+          if (!Backoff(6)) break;
         } else if (!Backoff(failures++)) {
-          return;
+          break;
         }
         continue;
       }
       failures = 0;
-      for (const auto& job : reply.jobs()) RunJobLeased(job);
+      std::lock_guard lock(mu_);
+      for (const auto& job : reply.jobs()) {
+        auto running = std::make_shared<Running>();
+        running->lease_id = job.lease_id();
+        running_[job.job_id()] = running;
+        queue_.push_back(job);
+      }
+      cv_.notify_all();
+    }
+    // Hand back whatever was leased but not started.
+    std::deque<v1::LeasedJob> left;
+    {
+      std::lock_guard lock(mu_);
+      left.swap(queue_);
+      for (const auto& j : left) running_.erase(j.job_id());
+    }
+    for (const auto& j : left) Release(j, absl::CancelledError("worker stopping"), true);
+  }
+
+  void RunnerLoop() {
+    while (true) {
+      v1::LeasedJob job;
+      {
+        std::unique_lock lock(mu_);
+        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping() || !queue_.empty(); });
+        if (stopping()) return;
+        if (queue_.empty()) continue;
+        job = std::move(queue_.front());
+        queue_.pop_front();
+        ++busy_;
+      }
+      RunJobLeased(job);
+      {
+        std::lock_guard lock(mu_);
+        --busy_;
+      }
+      cv_.notify_all();
     }
   }
 
   void RunJobLeased(const v1::LeasedJob& leased) {
-    auto running = std::make_shared<Running>();
-    running->lease_id = leased.lease_id();
+    std::shared_ptr<Running> running;
     {
       std::lock_guard lock(mu_);
-      running_[leased.job_id()] = running;
+      running = running_[leased.job_id()];
+      if (!running) running = running_[leased.job_id()] = std::make_shared<Running>();
+      running->lease_id = leased.lease_id();
     }
     auto spec = ParseJobText(leased.job_json(), Cat("job ", leased.job_id()), ".");
     absl::StatusOr<std::string> result = absl::UnknownError("not run");
@@ -203,8 +256,15 @@ class Daemon {
       running_.erase(leased.job_id());
     }
     if (result.ok()) {
-      std::lock_guard lock(deliver_mu_);
-      Deliver(Spool(leased, *result));
+      {
+        std::lock_guard lock(deliver_mu_);
+        Spool(leased, *result);
+      }
+      {
+        std::lock_guard lock(mu_);
+        deliver_now_ = true;
+      }
+      cv_.notify_all();  // the delivery thread sends it while this slot starts the next job
       return;
     }
     if (result.status().code() == absl::StatusCode::kCancelled && running->cancel.load()) {
@@ -212,14 +272,19 @@ class Daemon {
       return;
     }
     const bool hand_back = result.status().code() == absl::StatusCode::kCancelled;
+    Release(leased, result.status(), hand_back);
+  }
+
+  // Tells the coordinator a job is not coming: failed, or handed back (not a failure).
+  void Release(const v1::LeasedJob& leased, const absl::Status& why, bool hand_back) {
     Log(Cat("job ", leased.job_id(), hand_back ? " handed back" : " failed: ",
-            hand_back ? "" : std::string(result.status().message())));
+            hand_back ? "" : std::string(why.message())));
     for (int attempt = 0; attempt < 5; ++attempt) {
       v1::FailRequest req;
       req.set_worker_id(WorkerId());
       req.set_job_id(leased.job_id());
       req.set_lease_id(leased.lease_id());
-      req.set_error(std::string(result.status().message()));
+      req.set_error(std::string(why.message()));
       req.set_hand_back(hand_back);
       v1::FailReply reply;
       auto ctx = Context(5000);
@@ -316,7 +381,8 @@ class Daemon {
     while (!done_) {
       DeliverSpool();
       std::unique_lock lock(mu_);
-      cv_.wait_for(lock, std::chrono::seconds(2), [&] { return done_.load(); });
+      cv_.wait_for(lock, std::chrono::seconds(2), [&] { return done_.load() || deliver_now_; });
+      deliver_now_ = false;
     }
   }
 
@@ -369,6 +435,9 @@ class Daemon {
   int heartbeat_ms_ = 1000;
   std::map<int64_t, std::shared_ptr<Running>> running_;
   std::map<std::string, std::string> pending_memory_;
+  std::deque<v1::LeasedJob> queue_;  // leased, not started (guarded by mu_)
+  int busy_ = 0;                     // slots running a job (guarded by mu_)
+  bool deliver_now_ = false;         // a result is in the spool (guarded by mu_)
   std::atomic<bool> done_{false};
 };
 

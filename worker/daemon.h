@@ -24,6 +24,7 @@ struct DaemonOptions {
   int slots = 1;
   std::string spool_dir;
   bool drain = false;  // on stop, finish running jobs instead of handing them back
+  std::string health_file;  // touched after every heartbeat the coordinator answers (for probes)
 };
 
 // Runs until *stop becomes true (checked often). Returns the process exit code.

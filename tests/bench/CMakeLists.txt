@@ -5,3 +5,6 @@ add_executable(service_bench service_bench.cc ${PROJECT_SOURCE_DIR}/client/proce
 target_include_directories(service_bench PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(service_bench PRIVATE tells_proto tells_train nlohmann_json::nlohmann_json tells_warnings)
 target_compile_definitions(service_bench PRIVATE TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>")
+add_executable(sched_bench sched_bench.cc)
+target_link_libraries(sched_bench PRIVATE tells_job tells_warnings)
+target_compile_definitions(sched_bench PRIVATE TELLS_CLI_BIN="$<TARGET_FILE:tells>")
