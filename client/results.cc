@@ -76,6 +76,21 @@ std::string CsvEscape(const std::string& s) {
 
 }  // namespace
 
+void PrintCsvOrTable(const std::vector<std::string>& header,
+                     const std::vector<std::vector<std::string>>& rows, const std::string& format,
+                     std::ostream& out) {
+  if (format != "csv") {
+    PrintTable(header, rows, out);
+    return;
+  }
+  for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << CsvEscape(header[i]);
+  out << "\n";
+  for (const auto& r : rows) {
+    for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
+    out << "\n";
+  }
+}
+
 std::string FormatNumber(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.4g", v);
@@ -238,16 +253,7 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
     }
     table.push_back(std::move(cells));
   }
-  if (format == "csv") {
-    for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << CsvEscape(header[i]);
-    out << "\n";
-    for (const auto& r : table) {
-      for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
-      out << "\n";
-    }
-    return;
-  }
-  PrintTable(header, table, out);
+  PrintCsvOrTable(header, table, format, out);
 }
 
 void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,
@@ -300,16 +306,7 @@ void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::str
     }
     table.push_back(std::move(cells));
   }
-  if (format == "csv") {
-    for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
-    out << "\n";
-    for (const auto& r : table) {
-      for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
-      out << "\n";
-    }
-    return;
-  }
-  PrintTable(header, table, out);
+  PrintCsvOrTable(header, table, format, out);
 }
 
 }  // namespace tells

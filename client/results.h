@@ -37,6 +37,10 @@ void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::str
 // Fixed-width table printing shared by the commands.
 void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
                 std::ostream& out);
+// CSV when format is "csv", else the fixed-width table.
+void PrintCsvOrTable(const std::vector<std::string>& header,
+                     const std::vector<std::vector<std::string>>& rows, const std::string& format,
+                     std::ostream& out);
 std::string FormatNumber(double v);
 
 }  // namespace tells

@@ -160,9 +160,8 @@ class Daemon {
       int want = 0;
       {
         std::unique_lock lock(mu_);
-        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] {
-          return stopping() || static_cast<int>(queue_.size()) + busy_ < 2 * o_.slots;
-        });
+        cv_.wait_for(lock, std::chrono::milliseconds(200),
+                     [&] { return stopping() || static_cast<int>(queue_.size()) + busy_ < 2 * o_.slots; });
         want = 2 * o_.slots - static_cast<int>(queue_.size()) - busy_;
       }
       if (stopping()) break;
@@ -277,8 +276,8 @@ class Daemon {
 
   // Tells the coordinator a job is not coming: failed, or handed back (not a failure).
   void Release(const v1::LeasedJob& leased, const absl::Status& why, bool hand_back) {
-    Log(Cat("job ", leased.job_id(), hand_back ? " handed back" : " failed: ",
-            hand_back ? "" : std::string(why.message())));
+    Log(Cat("job ", leased.job_id(),
+            hand_back ? " handed back" : " failed: ", hand_back ? "" : std::string(why.message())));
     for (int attempt = 0; attempt < 5; ++attempt) {
       v1::FailRequest req;
       req.set_worker_id(WorkerId());

@@ -23,7 +23,7 @@ struct DaemonOptions {
   std::string name;
   int slots = 1;
   std::string spool_dir;
-  bool drain = false;  // on stop, finish running jobs instead of handing them back
+  bool drain = false;       // on stop, finish running jobs instead of handing them back
   std::string health_file;  // touched after every heartbeat the coordinator answers (for probes)
 };
 

@@ -33,11 +33,13 @@ int main(int argc, char** argv) {
   }
   const double own = std::chrono::duration<double>(Clock::now() - t0).count();
 
-  const std::string dir = std::filesystem::temp_directory_path() / ("tells-sched-" + std::to_string(getpid()));
+  const std::string dir =
+      std::filesystem::temp_directory_path() / ("tells-sched-" + std::to_string(getpid()));
   std::filesystem::create_directories(dir);
   const std::string sweep = dir + "/sweep.yaml";
-  std::ofstream(sweep) << "name: overhead\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: " << jobs
-                       << "\n  steps: " << steps << "\n";
+  std::ofstream(sweep)
+      << "name: overhead\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: " << jobs
+      << "\n  steps: " << steps << "\n";
   const std::string cmd = std::string(TELLS_CLI_BIN) + " local " + sweep + " --workers 2 --db " + dir +
                           "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
   const auto t1 = Clock::now();
@@ -49,9 +51,11 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double ideal = own / 2.0;
-  std::printf("%d jobs of %d steps: own time %.2f s (%.1f ms/job), ideal on 2 slots %.2f s\n", jobs, steps, own,
-              1000.0 * own / jobs, ideal);
-  std::printf("tells local --workers 2: %.2f s wall = %+.1f%% over ideal (includes starting and stopping the stack)\n",
-              wall, 100.0 * (wall / ideal - 1.0));
+  std::printf("%d jobs of %d steps: own time %.2f s (%.1f ms/job), ideal on 2 slots %.2f s\n", jobs, steps,
+              own, 1000.0 * own / jobs, ideal);
+  std::printf(
+      "tells local --workers 2: %.2f s wall = %+.1f%% over ideal (includes starting and stopping the "
+      "stack)\n",
+      wall, 100.0 * (wall / ideal - 1.0));
   return 0;
 }

@@ -282,6 +282,20 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
   const double vw = r.Number("value_weight", 0.5, 0.0, 100.0);
   const double e0 = r.Number("entropy_start", 0.5, 0.0, 10.0, true);
   const double e1 = r.Number("entropy_end", alice ? 0.005 : 0.01, 0.0, 10.0, true);
+  // The hyper-parameters both roles share, onto either config.
+  auto set_common = [&](auto& c) {
+    c.seed = static_cast<uint64_t>(seed);
+    c.steps = steps;
+    c.max_episode_steps = static_cast<int>(cap);
+    c.lr = lr;
+    c.adam_beta1 = b1;
+    c.adam_beta2 = b2;
+    c.adam_eps = eps;
+    c.gamma = gamma;
+    c.value_weight = vw;
+    c.entropy_start = e0;
+    c.entropy_end = e1;
+  };
   if (alice) {
     AliceConfig& c = spec.alice;
     const std::string reg = r.String("regularizer", "action");
@@ -298,17 +312,7 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     c.init_std = r.Number("init_std", 0.1, 0.0, 10.0);
     c.info_in_return = r.Bool("info_in_return", true);
     c.iw_clip = r.Number("iw_clip", 10.0, 1.0, 1e6);
-    c.seed = static_cast<uint64_t>(seed);
-    c.steps = steps;
-    c.max_episode_steps = static_cast<int>(cap);
-    c.lr = lr;
-    c.adam_beta1 = b1;
-    c.adam_beta2 = b2;
-    c.adam_eps = eps;
-    c.gamma = gamma;
-    c.value_weight = vw;
-    c.entropy_start = e0;
-    c.entropy_end = e1;
+    set_common(c);
     if (!r.ok()) return r.status();
     n["regularizer"] = reg;
     n["beta"] = c.beta;
@@ -316,17 +320,7 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     BobConfig& c = spec.bob;
     c.hidden = static_cast<int>(r.Integer("hidden", 128, 1, 4096));
     c.eval_episodes = static_cast<int>(r.Integer("eval_episodes", 10000, 1, 10000000));
-    c.seed = static_cast<uint64_t>(seed);
-    c.steps = steps;
-    c.max_episode_steps = static_cast<int>(cap);
-    c.lr = lr;
-    c.adam_beta1 = b1;
-    c.adam_beta2 = b2;
-    c.adam_eps = eps;
-    c.gamma = gamma;
-    c.value_weight = vw;
-    c.entropy_start = e0;
-    c.entropy_end = e1;
+    set_common(c);
     if (!r.ok()) return r.status();
     const bool inline_policy = j.contains("alice_policy");
     const bool file_policy = j.contains("alice_policy_file");
