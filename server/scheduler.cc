@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <random>
+#include <ranges>
 
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
@@ -58,7 +59,8 @@ absl::Status Scheduler::Load() {
     if (r.state == JobState::kPending) s.pending.insert(r.id);
     if (r.state == JobState::kLeased) s.leased++;
     if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
-    jobs_.emplace(r.id, Job{std::move(r), 0.0});
+    const int64_t id = r.id;
+    jobs_.emplace(id, Job{std::move(r), 0.0});
   }
   // Leases handed out but not yet written before a crash must not be reused.
   next_lease_id_ = std::max(next_lease_id_, now * 1000);
@@ -186,8 +188,8 @@ Scheduler::Sweep* Scheduler::FindSweepLocked(int64_t id, const std::string& name
     auto it = sweeps_.find(id);
     return it == sweeps_.end() ? nullptr : &it->second;
   }
-  for (auto it = sweeps_.rbegin(); it != sweeps_.rend(); ++it) {
-    if (it->second.row.name == name) return &it->second;
+  for (auto& [sid, s] : std::views::reverse(sweeps_)) {
+    if (s.row.name == name) return &s;  // the latest submission of that name
   }
   return nullptr;
 }
