@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
   while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   spdlog::info("signal {}: shutting down", g_signal.load());
   hub.Stop();
-  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   spdlog::info("stopped");
   return 0;
 }

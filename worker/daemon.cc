@@ -169,7 +169,7 @@ class Daemon {
       v1::LeaseRequest req;
       req.set_worker_id(WorkerId());
       req.set_max_jobs(std::min(want, 64));
-      req.set_wait_ms(2000);
+      req.set_wait_ms(500);  // short, so that a stopping worker is not held by a long poll
       v1::LeaseReply reply;
       auto ctx = Context(10000);
       const grpc::Status st = stub_->Lease(ctx.get(), req, &reply);

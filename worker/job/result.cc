@@ -1,5 +1,7 @@
 // Runs a parsed job and writes its result document.
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 #include "worker/job/job.h"
 #include "worker/train/exact.h"
@@ -11,9 +13,20 @@ namespace {
 
 using ojson = nlohmann::ordered_json;
 
+// Curve values to 7 significant digits: more than any plot needs, and a third of the text.
+double Round7(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.7g", v);
+  return std::strtod(buf, nullptr);
+}
+
 ojson CurvesJson(const Curves& curves) {
   ojson out = ojson::object();
-  for (const auto& [name, values] : curves) out[name] = values;
+  for (const auto& [name, values] : curves) {
+    ojson series = ojson::array();
+    for (double v : values) series.push_back(Round7(v));
+    out[name] = std::move(series);
+  }
   return out;
 }
 
