@@ -89,6 +89,7 @@ int Local(const LocalOptions& o) {
   }
   const std::string address = "127.0.0.1:" + port;
   std::vector<pid_t> workers;
+  workers.reserve(n);
   for (int i = 0; i < n; ++i) {
     workers.push_back(Spawn({worker, "--coordinator", address, "--slots", "1", "--name", Cat("local", i),
                              "--spool", (logs / Cat("spool", i)).string()},
@@ -125,6 +126,7 @@ int Local(const LocalOptions& o) {
   }
   if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
     std::vector<std::string> refs;
+    refs.reserve(sweep_ids.size());
     for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
     rc = Report(c, refs, o.report_dir);
   }

@@ -9,6 +9,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "client/commands.h"
 #include "client/results.h"
@@ -29,7 +30,11 @@ struct GroupKey {
   std::string regularizer;
   bool info_in_return = true;
   double beta = 0.0;
-  auto operator<=>(const GroupKey&) const = default;
+  bool operator<(const GroupKey& o) const {
+    return std::tie(game, regularizer, info_in_return, beta) <
+           std::tie(o.game, o.regularizer, o.info_in_return, o.beta);
+  }
+  bool operator==(const GroupKey& o) const = default;
 };
 
 std::string BetaLabel(double b) { return b == 0.0 ? "0" : Cat(b > 0 ? "+" : "", b); }
@@ -244,8 +249,8 @@ class Reporter {
         }
         json policy;
         if (a == nullptr || !Fetch(false, a->id, &policy)) {
-          panels.push_back("");
-          panels.push_back("");
+          panels.emplace_back();
+          panels.emplace_back();
           continue;
         }
         auto game = a->config.contains("map") ? Game::FromMap(a->config["map"].get<std::string>(), "map")
@@ -311,9 +316,9 @@ class Reporter {
   int Figure2() {
     std::set<std::string> regs;
     for (const auto& a : alices_) {
-      if (a.best != nullptr)
-        regs.insert(
-            Cat(a.key.game, "/", a.key.regularizer, mixed_iir_ && !a.key.info_in_return ? " (local)" : ""));
+      if (a.best == nullptr) continue;
+      regs.insert(
+          Cat(a.key.game, "/", a.key.regularizer, mixed_iir_ && !a.key.info_in_return ? " (local)" : ""));
     }
     if (regs.empty()) return 0;
     fs::create_directories(fs::path(out_) / "data");

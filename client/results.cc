@@ -245,6 +245,7 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
   std::vector<std::vector<std::string>> table;
   for (const auto& r : rows) {
     std::vector<std::string> cells;
+    cells.reserve(fields.size() + metrics.size());
     for (const auto& f : fields) cells.push_back(r.fields.at(f));
     for (const auto& m : metrics) {
       auto it = r.metrics.find(m);
@@ -291,6 +292,7 @@ void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::str
   std::vector<std::vector<std::string>> table;
   for (const auto& g : groups) {
     std::vector<std::string> cells;
+    cells.reserve(by.size() + 1 + 2 * metrics.size());
     for (const auto& f : by) cells.push_back(g.keys.at(f));
     cells.push_back(std::to_string(g.n));
     for (const auto& m : metrics) {

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <chrono>
 #include <random>
-#include <ranges>
 
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
@@ -188,8 +187,9 @@ Scheduler::Sweep* Scheduler::FindSweepLocked(int64_t id, const std::string& name
     auto it = sweeps_.find(id);
     return it == sweeps_.end() ? nullptr : &it->second;
   }
-  for (auto& [sid, s] : std::views::reverse(sweeps_)) {
-    if (s.row.name == name) return &s;  // the latest submission of that name
+  // The latest submission of that name. (clang-tidy 14 cannot parse std::views::reverse here.)
+  for (auto it = sweeps_.rbegin(); it != sweeps_.rend(); ++it) {  // NOLINT(modernize-loop-convert)
+    if (it->second.row.name == name) return &it->second;
   }
   return nullptr;
 }

@@ -72,6 +72,7 @@ class Daemon {
     std::thread delivery([this] { DeliveryLoop(); });
     std::thread leaser([this] { LeaserLoop(); });
     std::vector<std::thread> runners;
+    runners.reserve(o_.slots);
     for (int i = 0; i < o_.slots; ++i) runners.emplace_back([this] { RunnerLoop(); });
     for (auto& t : runners) t.join();
     cv_.notify_all();
@@ -297,8 +298,7 @@ class Daemon {
   // Writes the result to the spool (temporary name, then rename) and returns its path.
   // REQUIRES: deliver_mu_ held.
   fs::path Spool(const v1::LeasedJob& leased, const std::string& result) {
-    const fs::path file =
-        fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
+    fs::path file = fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
     json meta = {{"job_id", leased.job_id()}, {"lease_id", leased.lease_id()}, {"key", leased.key()}};
     {
       std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
