@@ -22,7 +22,7 @@ chmod 644 "$work/auth.txt" "$work/worker-token.txt"
 export TELLS_AUTH_FILE="$work/auth.txt" TELLS_WORKER_TOKEN_FILE="$work/worker-token.txt"
 export TELLS_PORT=${TELLS_PORT:-17070}
 export TELLS_COORDINATOR=127.0.0.1:$TELLS_PORT TELLS_TOKEN=$token
-compose() { $DC -f deploy/compose.yaml "$@"; }
+compose() { $DC -p tells -f deploy/compose.yaml "$@"; }
 fail() { echo "compose-smoke: FAIL: $*"; compose logs --tail 50 || true; compose down -v || true; exit 1; }
 
 echo "== build and up"

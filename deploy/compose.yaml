@@ -3,7 +3,6 @@
 #   docker compose -f deploy/compose.yaml up -d --build
 # Tokens: deploy/auth.txt (copy deploy/auth.example.txt); the client token from the
 # host is given with TELLS_TOKEN, the workers read theirs from the same file.
-name: tells
 
 services:
   coordinator:

@@ -209,5 +209,24 @@ TEST(Service, BadTokensAndBadInputAreRefusedAndTheCoordinatorStaysUp) {
   EXPECT_EQ(r.code, 0) << r.out << r.err;
 }
 
+TEST(Service, TlsWithAServerCertificate) {
+  Stack s("tls");
+  const std::string cert = s.dir() + "/cert.pem", key = s.dir() + "/key.pem";
+  const std::string gen =
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost -addext "
+      "subjectAltName=IP:127.0.0.1,DNS:localhost -keyout " +
+      key + " -out " + cert + " >/dev/null 2>&1";
+  if (std::system(gen.c_str()) != 0) GTEST_SKIP() << "openssl cannot make a test certificate";
+  s.StartCoordinator({"--tls-cert", cert, "--tls-key", key});
+  // A plaintext client cannot talk to it; one that trusts the certificate can.
+  const auto plain = s.Tells({"--timeout", "3", "list"});
+  EXPECT_EQ(plain.code, 1) << plain.out;
+  s.StartWorker("tls", 1, {"--tls-ca", cert});
+  const auto r = s.Tells({"--tls-ca", cert, "submit", "--wait",
+                          s.Write("t.yaml", "name: t\ngame: nav5x5\nalice:\n  steps: 2000\n")});
+  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"1"});
+}
+
 }  // namespace
 }  // namespace tells::testing
