@@ -76,11 +76,12 @@ pid_t Stack::StartWorker(const std::string& name, int slots, const std::vector<s
   return pid;
 }
 
-void Stack::KillWorker(pid_t pid, int sig) {
+int Stack::KillWorker(pid_t pid, int sig) {
   kill(pid, sig);
   int status = 0;
   waitpid(pid, &status, 0);
   std::erase(workers_, pid);
+  return status;
 }
 
 CliResult Stack::Tells(const std::vector<std::string>& args, const std::vector<std::string>& env) const {

@@ -32,7 +32,7 @@ class Stack {
   void StartCoordinator(const std::vector<std::string>& extra = {}, int port = 0);
   void KillCoordinator(int sig);  // sends sig and reaps
   pid_t StartWorker(const std::string& name, int slots = 1, const std::vector<std::string>& extra = {});
-  void KillWorker(pid_t pid, int sig);
+  int KillWorker(pid_t pid, int sig);  // sends sig, waits for the exit, returns the wait status
   // Runs `tells --coordinator ADDRESS args...`.
   CliResult Tells(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) const;
   // Writes a file into the stack's directory and returns its path.

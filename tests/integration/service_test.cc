@@ -1,6 +1,7 @@
 // The real service on loopback: coordinator, workers and CLI as separate processes.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/wait.h>
 
 #include <thread>
 
@@ -226,6 +227,27 @@ TEST(Service, TlsWithAServerCertificate) {
                           s.Write("t.yaml", "name: t\ngame: nav5x5\nalice:\n  steps: 2000\n")});
   EXPECT_EQ(r.code, 0) << r.out << r.err;
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"1"});
+}
+
+TEST(Service, SigtermedWorkerHandsItsJobBack) {
+  Stack s("sigterm");
+  s.StartCoordinator({"--lease-ms", "60000", "--heartbeat-ms", "300"});  // expiry cannot explain a requeue
+  const pid_t w = s.StartWorker("leaving");
+  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
+  ASSERT_TRUE(
+      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
+              std::chrono::seconds(30)));
+  const int status = s.KillWorker(w, SIGTERM);  // returns within seconds: it does not wait for the job
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  // Handed back: pending again at once, not counted as a failure.
+  EXPECT_TRUE(WaitFor(
+      [&] {
+        return Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 3") == std::vector<std::string>{"0"};
+      },
+      std::chrono::seconds(2)));
+  EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
+  s.StartWorker("next", 2);
+  EXPECT_EQ(s.Tells({"watch", "long"}).code, 0);
 }
 
 }  // namespace
