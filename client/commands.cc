@@ -21,15 +21,6 @@ namespace {
 
 using json = nlohmann::json;
 
-bool ReadFile(const std::string& path, std::string* out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
-  std::stringstream ss;
-  ss << in.rdbuf();
-  *out = ss.str();
-  return true;
-}
-
 std::string Duration(double s) {
   if (s < 0) return "?";
   const auto t = static_cast<int64_t>(std::llround(s));
@@ -88,7 +79,7 @@ std::vector<std::string> SplitDocuments(const std::string& text) {
 
 int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids) {
   std::string text;
-  if (!ReadFile(o.file, &text)) {
+  if (!ReadWholeFile(o.file, &text)) {
     std::cerr << "tells: " << o.file << ": cannot read the sweep file\n";
     return 2;
   }
@@ -107,7 +98,7 @@ int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_id
           std::filesystem::path p(game);
           if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
           std::string map;
-          if (ReadFile(p.string(), &map)) (*req.mutable_files())[game] = map;
+          if (ReadWholeFile(p.string(), &map)) (*req.mutable_files())[game] = map;
         }
       }
     } catch (const YAML::Exception&) {

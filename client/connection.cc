@@ -1,5 +1,7 @@
 #include "client/connection.h"
 
+#include "worker/train/strings.h"
+
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -13,10 +15,7 @@ Connection::Connection(const ConnectionOptions& o) : o_(o) {
   std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
   if (!o.tls_ca.empty()) {
     grpc::SslCredentialsOptions ssl;
-    std::ifstream in(o.tls_ca);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    ssl.pem_root_certs = ss.str();
+    ReadWholeFile(o.tls_ca, &ssl.pem_root_certs);
     creds = grpc::SslCredentials(ssl);
   }
   stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));

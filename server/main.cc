@@ -21,20 +21,12 @@
 #include "server/rpc.h"
 #include "server/scheduler.h"
 #include "server/store.h"
+#include "worker/train/strings.h"
 
 namespace {
 
 std::atomic<int> g_signal{0};
 void OnSignal(int sig) { g_signal.store(sig); }
-
-bool ReadFile(const std::string& path, std::string* out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
-  std::stringstream ss;
-  ss << in.rdbuf();
-  *out = ss.str();
-  return true;
-}
 
 }  // namespace
 
@@ -120,13 +112,14 @@ int main(int argc, char** argv) {
   if (!tls_cert.empty()) {
     grpc::SslServerCredentialsOptions ssl;
     grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-    if (!ReadFile(tls_key, &pair.private_key) || !ReadFile(tls_cert, &pair.cert_chain)) {
+    if (!tells::ReadWholeFile(tls_key, &pair.private_key) ||
+        !tells::ReadWholeFile(tls_cert, &pair.cert_chain)) {
       std::cerr << "tells-coordinator: cannot read " << tls_cert << " or " << tls_key << "\n";
       return 1;
     }
     ssl.pem_key_cert_pairs.push_back(pair);
     if (!tls_client_ca.empty()) {
-      if (!ReadFile(tls_client_ca, &ssl.pem_root_certs)) {
+      if (!tells::ReadWholeFile(tls_client_ca, &ssl.pem_root_certs)) {
         std::cerr << "tells-coordinator: cannot read " << tls_client_ca << "\n";
         return 1;
       }

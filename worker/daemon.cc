@@ -51,10 +51,7 @@ class Daemon {
     std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
     if (!o.tls_ca.empty()) {
       grpc::SslCredentialsOptions ssl;
-      std::ifstream in(o.tls_ca);
-      std::stringstream ss;
-      ss << in.rdbuf();
-      ssl.pem_root_certs = ss.str();
+      ReadWholeFile(o.tls_ca, &ssl.pem_root_certs);
       creds = grpc::SslCredentials(ssl);
     }
     stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));

@@ -1,5 +1,7 @@
 #include "worker/train/strings.h"
 
+#include <fstream>
+
 namespace tells {
 
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty) {
@@ -31,6 +33,15 @@ std::string Join(const std::vector<std::string>& parts, std::string_view sep) {
     out += parts[i];
   }
   return out;
+}
+
+bool ReadWholeFile(const std::string& path, std::string* out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  *out = ss.str();
+  return true;
 }
 
 }  // namespace tells

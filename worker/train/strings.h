@@ -21,5 +21,7 @@ std::string Cat(const Args&... args) {
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty);
 std::string_view StripWhitespace(std::string_view s);
 std::string Join(const std::vector<std::string>& parts, std::string_view sep);
+// Reads a whole file (binary); false if it cannot be opened.
+bool ReadWholeFile(const std::string& path, std::string* out);
 
 }  // namespace tells
