@@ -56,7 +56,10 @@ absl::Status Scheduler::Load() {
     s.counts[r.state]++;
     if (r.reused) s.reused++;
     if (r.state == JobState::kPending) s.pending.insert(r.id);
-    if (r.state == JobState::kLeased) s.leased++;
+    if (r.state == JobState::kLeased) {
+      s.leased++;
+      leased_.insert(r.id);
+    }
     if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
     const int64_t id = r.id;
     jobs_.emplace(id, Job{std::move(r), 0.0});
@@ -136,11 +139,13 @@ void Scheduler::SetJobLocked(Job& job, const JobRow& row) {
   if (row.state == JobState::kPending) s.pending.insert(row.id);
   if (old == JobState::kLeased && job.row.id != 0) {
     s.leased--;
+    leased_.erase(row.id);
     auto w = workers_.find(job.row.worker);
     if (w != workers_.end()) w->second.running.erase(row.id);
   }
   if (row.state == JobState::kLeased) {
     s.leased++;
+    leased_.insert(row.id);
     workers_[row.worker].running.insert(row.id);
   }
   if (row.reused && !job.row.reused) s.reused++;
@@ -689,8 +694,9 @@ absl::Status Scheduler::Tick() {
     std::lock_guard lock(mu_);
     const int64_t now = Now();
     Batch batch;
-    for (auto& [id, job] : jobs_) {
-      if (job.row.state != JobState::kLeased || job.row.lease_expiry_ms > now) continue;
+    for (int64_t id : leased_) {
+      const Job& job = jobs_.at(id);
+      if (job.row.lease_expiry_ms > now) continue;
       JobRow r = job.row;
       r.state = JobState::kPending;  // worker lost: not a failure; lease_id kept for re-attach
       r.updated_ms = now;

@@ -170,6 +170,7 @@ class Scheduler {
   // behind (with the next batch or tick): losing one in a crash only makes the job
   // pending again, and its worker re-attaches by heartbeat or completes it anyway.
   std::set<int64_t> dirty_;
+  std::set<int64_t> leased_;  // every job in state leased, so that Tick need not scan them all
 };
 
 }  // namespace tells

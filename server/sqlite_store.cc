@@ -3,6 +3,7 @@
 // migrations, prepared statements reused, one transaction per Batch.
 #include <sqlite3.h>
 
+#include <map>
 #include <mutex>
 
 #include "server/store.h"
@@ -80,10 +81,27 @@ class Stmt {
   sqlite3_stmt* s_ = nullptr;
 };
 
+// A cached statement in use: reset and unbound when it goes out of scope.
+class StmtUse {
+ public:
+  explicit StmtUse(sqlite3_stmt* s) : s_(s) {}
+  ~StmtUse() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+  StmtUse(const StmtUse&) = delete;
+  StmtUse& operator=(const StmtUse&) = delete;
+  sqlite3_stmt* get() const { return s_; }
+
+ private:
+  sqlite3_stmt* s_;
+};
+
 class SqliteStore final : public Store {
  public:
   ~SqliteStore() override {
     stmts_.clear();
+    cache_.clear();
     if (db_ != nullptr) sqlite3_close_v2(db_);
   }
 
@@ -193,8 +211,8 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {
     std::lock_guard lock(mu_);
-    Stmt q(db_,
-           "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
+    auto q = Cached(
+        "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
     sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
     const int rc = sqlite3_step(q.get());
     if (rc == SQLITE_DONE) return std::optional<ResultRow>();
@@ -205,7 +223,7 @@ class SqliteStore final : public Store {
     r.curves_json = Text(q.get(), 1);
     r.policy_digest = Text(q.get(), 2);
     r.created_ms = sqlite3_column_int64(q.get(), 3);
-    Stmt m(db_, "SELECT name, value FROM metrics WHERE key = ? ORDER BY name");
+    auto m = Cached("SELECT name, value FROM metrics WHERE key = ? ORDER BY name");
     sqlite3_bind_text(m.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
     while (sqlite3_step(m.get()) == SQLITE_ROW)
       r.metrics[Text(m.get(), 0)] = sqlite3_column_double(m.get(), 1);
@@ -214,7 +232,7 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
     std::lock_guard lock(mu_);
-    Stmt q(db_, "SELECT config_json FROM jobs WHERE id = ?");
+    auto q = Cached("SELECT config_json FROM jobs WHERE id = ?");
     sqlite3_bind_int64(q.get(), 1, job_id);
     const int rc = sqlite3_step(q.get());
     if (rc == SQLITE_DONE) return absl::NotFoundError(Cat("no job ", job_id));
@@ -236,7 +254,7 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {
     std::lock_guard lock(mu_);
-    Stmt q(db_, "SELECT json FROM policies WHERE digest = ?");
+    auto q = Cached("SELECT json FROM policies WHERE digest = ?");
     sqlite3_bind_text(q.get(), 1, digest.data(), static_cast<int>(digest.size()), SQLITE_TRANSIENT);
     const int rc = sqlite3_step(q.get());
     if (rc == SQLITE_DONE) return std::optional<std::string>();
@@ -272,6 +290,13 @@ class SqliteStore final : public Store {
   }
 
  private:
+  // The reads on the scheduling path are prepared once.
+  StmtUse Cached(const char* sql) {
+    auto& stmt = cache_[sql];
+    if (!stmt) stmt = std::make_unique<Stmt>(db_, sql);
+    return StmtUse(stmt->get());
+  }
+
   static std::string Text(sqlite3_stmt* s, int col) {
     const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(s, col));
     return p ? std::string(p, sqlite3_column_bytes(s, col)) : std::string();
@@ -396,6 +421,7 @@ class SqliteStore final : public Store {
   std::mutex mu_;
   sqlite3* db_ = nullptr;
   std::vector<std::unique_ptr<Stmt>> stmts_;
+  std::map<std::string, std::unique_ptr<Stmt>> cache_;
 };
 
 }  // namespace
