@@ -252,7 +252,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     s.row = sweep;
     sweeps_.emplace(sweep.id, std::move(s));
     for (auto& r : batch.jobs) {
-      r.config_json.clear();  // lives in the store only
+      std::string().swap(r.config_json);  // lives in the store only (clear() would keep the buffer)
       sweeps_.at(sweep.id).jobs.push_back(r.id);
       if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
       Job& j = jobs_[r.id];
