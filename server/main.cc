@@ -11,6 +11,8 @@
 
 #include <atomic>
 #include <csignal>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -154,7 +156,16 @@ int main(int argc, char** argv) {
   while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   spdlog::info("signal {}: shutting down", g_signal.load());
   hub.Stop();
-  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+  server->Wait();
+  server.reset();
+  // Close the database cleanly (checkpointing the WAL), then exit without running the
+  // remaining static destructors: gRPC's global teardown takes ~1.5 s and has nothing to
+  // save. Every result was committed before it was acknowledged.
+  scheduler->reset();
+  store->reset();
   spdlog::info("stopped");
-  return 0;
+  spdlog::shutdown();
+  std::fflush(nullptr);
+  std::_Exit(0);
 }

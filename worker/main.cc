@@ -133,5 +133,8 @@ int main(int argc, char** argv) {
   }
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
-  return tells::RunDaemon(d, &g_stop);
+  const int rc = tells::RunDaemon(d, &g_stop);
+  // Every result is delivered or in the spool; skip gRPC's slow static teardown (~1 s).
+  std::fflush(nullptr);
+  std::_Exit(rc);
 }
