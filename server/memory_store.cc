@@ -74,6 +74,11 @@ class MemoryStore final : public Store {
     return std::optional<ResultRow>(it->second);
   }
 
+  absl::StatusOr<bool> HasResult(const std::string& key) override {
+    std::lock_guard lock(mu_);
+    return results_.contains(key);
+  }
+
   absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
     std::lock_guard lock(mu_);
     auto it = jobs_.find(job_id);

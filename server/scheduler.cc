@@ -222,9 +222,9 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       r.config_json = std::move(a.config_json);
       r.key = a.key;
       r.updated_ms = now;
-      auto cached = store_->GetResult(a.key);
+      auto cached = store_->HasResult(a.key);
       if (!cached.ok()) return cached.status();
-      if (cached->has_value()) {
+      if (*cached) {
         r.state = JobState::kDone;
         r.reused = true;
       }
@@ -436,10 +436,10 @@ absl::StatusOr<JobRow> Scheduler::ResolveBobLocked(const Job& bob, int64_t now) 
   if (!doc.ok()) return doc.status();
   JobRow r = bob.row;
   r.key = doc->second;
-  auto cached = store_->GetResult(r.key);
+  auto cached = store_->HasResult(r.key);
   if (!cached.ok()) return cached.status();
-  r.state = cached->has_value() ? JobState::kDone : JobState::kPending;
-  r.reused = cached->has_value();
+  r.state = *cached ? JobState::kDone : JobState::kPending;
+  r.reused = *cached;
   r.updated_ms = now;
   return r;
 }

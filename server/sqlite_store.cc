@@ -230,6 +230,15 @@ class SqliteStore final : public Store {
     return std::optional<ResultRow>(std::move(r));
   }
 
+  absl::StatusOr<bool> HasResult(const std::string& key) override {
+    std::lock_guard lock(mu_);
+    auto q = Cached("SELECT 1 FROM results WHERE key = ?");
+    sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(q.get());
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) return Error("reading a result");
+    return rc == SQLITE_ROW;
+  }
+
   absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
     std::lock_guard lock(mu_);
     auto q = Cached("SELECT config_json FROM jobs WHERE id = ?");

@@ -101,6 +101,8 @@ class Store {
   // Everything the scheduler needs to rebuild its state after a restart.
   virtual absl::StatusOr<Snapshot> Load() = 0;
   virtual absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) = 0;
+  // Whether a result is stored, without reading it (the reuse check on every submit).
+  virtual absl::StatusOr<bool> HasResult(const std::string& key) = 0;
   // Job documents are kept out of the scheduler's memory and read when needed.
   virtual absl::StatusOr<std::string> GetJobConfig(int64_t job_id) = 0;
   virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) = 0;

@@ -39,6 +39,7 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override {
     return inner_->GetPolicy(d);
   }
+  absl::StatusOr<bool> HasResult(const std::string& k) override { return inner_->HasResult(k); }
   absl::StatusOr<std::string> GetJobConfig(int64_t id) override { return inner_->GetJobConfig(id); }
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s) override {
     return inner_->GetSweepJobConfigs(s);

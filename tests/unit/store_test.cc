@@ -102,6 +102,8 @@ TEST_P(StoreContract, ResultsAreInsertedOnce) {
   EXPECT_EQ(r->policy_digest, "p1");
   EXPECT_EQ(**store_->GetPolicy("p1"), "{\"pi\": []}");
   EXPECT_FALSE(store_->GetResult("nope")->has_value());
+  EXPECT_TRUE(*store_->HasResult("k1"));
+  EXPECT_FALSE(*store_->HasResult("nope"));
   EXPECT_FALSE(store_->GetPolicy("nope")->has_value());
 }
 
