@@ -98,38 +98,44 @@ int Local(const LocalOptions& o) {
   std::cout << "tells local: coordinator on " << address << ", " << n << " workers, database " << db.string()
             << " (logs in " << logs.string() << ")\n";
 
-  ConnectionOptions co;
-  co.coordinator = address;
-  Connection c(co);
-  std::vector<int64_t> sweep_ids;
-  int rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
-  for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
-    const int64_t sweep_id = sweep_ids[i];
-    // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
-    std::atomic<bool> finished{false};
-    std::atomic<int> watch_rc{0};
-    std::thread watcher([&] {
-      watch_rc = Watch(c, std::to_string(sweep_id));
-      finished = true;
-    });
-    while (!finished && !g_interrupted) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    if (g_interrupted && !finished) {
-      std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
-      Cancel(c, std::to_string(sweep_id));
+  // The client session in its own scope: its channel is closed before the stack is
+  // stopped, so the coordinator has no open connection to wait for when it shuts down.
+  int rc = 0;
+  {
+    ConnectionOptions co;
+    co.coordinator = address;
+    Connection c(co);
+    std::vector<int64_t> sweep_ids;
+    rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
+    for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
+      const int64_t sweep_id = sweep_ids[i];
+      // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
+      std::atomic<bool> finished{false};
+      std::atomic<int> watch_rc{0};
+      std::thread watcher([&] {
+        watch_rc = Watch(c, std::to_string(sweep_id));
+        finished = true;
+      });
+      while (!finished && !g_interrupted) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      if (g_interrupted && !finished) {
+        std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
+        Cancel(c, std::to_string(sweep_id));
+      }
+      watcher.join();
+      rc = watch_rc;
+      if (!g_interrupted) {
+        const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
+        if (rc == 0) rc = rr;
+      }
     }
-    watcher.join();
-    rc = watch_rc;
-    if (!g_interrupted) {
-      const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
-      if (rc == 0) rc = rr;
+    if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
+      std::vector<std::string> refs;
+      refs.reserve(sweep_ids.size());
+      for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
+      rc = Report(c, refs, o.report_dir);
     }
   }
-  if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
-    std::vector<std::string> refs;
-    refs.reserve(sweep_ids.size());
-    for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
-    rc = Report(c, refs, o.report_dir);
-  }
+  std::cout << std::flush;
   for (pid_t w : workers) kill(w, SIGTERM);
   for (pid_t w : workers) Stop(w, 10000);
   Stop(coord, 10000);

@@ -7,7 +7,7 @@ export DEBIAN_FRONTEND=noninteractive
 
 # What the build and the programs need.
 PKGS="build-essential cmake pkg-config git
-libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
+libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev libssl-dev
 libeigen3-dev libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev
 nlohmann-json3-dev libyaml-cpp-dev libcli11-dev
 libgtest-dev libgmock-dev libbenchmark-dev gnuplot-nox"

@@ -108,7 +108,8 @@ int main(int argc, char** argv) {
   tells::ServiceHub hub(scheduler->get());
   (*scheduler)->SetOnPending([&hub] { hub.Wake(); });
   tells::TellsService client_service(scheduler->get(), &auth, &hub);
-  tells::WorkerService worker_service(scheduler->get(), &auth, &hub);
+  tells::CompletionWriter writer(scheduler->get());
+  tells::WorkerService worker_service(scheduler->get(), &auth, &hub, &writer);
 
   std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
   if (!tls_cert.empty()) {
@@ -153,12 +154,14 @@ int main(int argc, char** argv) {
 
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
-  while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   spdlog::info("signal {}: shutting down", g_signal.load());
   hub.Stop();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
   server->Wait();
+  writer.Stop();
   server.reset();
+  spdlog::debug("server stopped; closing the database");
   // Close the database cleanly (checkpointing the WAL), then exit without running the
   // remaining static destructors: gRPC's global teardown takes ~1.5 s and has nothing to
   // save. Every result was committed before it was acknowledged.

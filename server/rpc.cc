@@ -119,12 +119,15 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
 
   // Tries to lease now; finishes and returns true if the call is over.
   bool TryFill(bool final_try) {
-    if (ctx_->IsCancelled()) {
+    std::unique_lock lock(mu_);
+    if (cancelled_ || ctx_->IsCancelled()) {
+      lock.unlock();
       Finish(grpc::Status::CANCELLED);
       return true;
     }
     auto leases = scheduler_->TryLease(req_.worker_id(), req_.max_jobs());
     if (!leases.ok()) {
+      lock.unlock();
       Finish(ToGrpc(leases.status()));
       return true;
     }
@@ -135,10 +138,29 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
       j->set_lease_id(l.lease_id);
       j->set_job_json(l.job_json);
       j->set_key(l.key);
+      granted_.emplace_back(l.job_id, l.lease_id);
       spdlog::info("job {} leased to {} (lease {})", l.job_id, req_.worker_id(), l.lease_id);
     }
+    lock.unlock();
     Finish(grpc::Status::OK);
     return true;
+  }
+  // The worker gave up on the call (it is stopping, or its deadline passed): jobs leased
+  // to it by this call never reached it, so they go back at once instead of waiting for
+  // their leases to expire. Under mu_ with TryFill: either this sees the leases, or
+  // TryFill sees the cancellation and leases nothing.
+  void OnCancel() override {
+    std::vector<std::pair<int64_t, int64_t>> granted;
+    {
+      std::lock_guard lock(mu_);
+      cancelled_ = true;
+      granted.swap(granted_);
+    }
+    for (const auto& [job, lease] : granted) {
+      if (scheduler_->Fail(req_.worker_id(), job, lease, "lease call cancelled", /*hand_back=*/true).ok()) {
+        spdlog::info("job {} handed back: the lease call to {} was cancelled", job, req_.worker_id());
+      }
+    }
   }
   bool Expired(Clock::time_point now) const { return now >= deadline_; }
   void OnDone() override { delete this; }
@@ -149,6 +171,9 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
   v1::LeaseRequest req_;
   v1::LeaseReply* reply_;
   Clock::time_point deadline_;
+  std::mutex mu_;
+  bool cancelled_ = false;                            // guarded by mu_
+  std::vector<std::pair<int64_t, int64_t>> granted_;  // job, lease; guarded by mu_
 };
 
 class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
@@ -168,15 +193,17 @@ class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
       Finish(grpc::Status::OK);
       return true;
     }
-    if (now < next_) return false;
     auto info = scheduler_->GetSweep(sweep_id_, "");
     if (!info.ok()) {
       Finish(ToGrpc(info.status()));
       return true;
     }
+    // Updates go out at the interval asked for, the last one as soon as the sweep ends.
+    const bool over = info->state == "done" || info->state == "failed" || info->state == "cancelled";
+    if (now < next_ && !over) return false;
     msg_.Clear();
     Fill(*info, &msg_);
-    last_written_ = info->state == "done" || info->state == "failed" || info->state == "cancelled";
+    last_written_ = over;
     writing_ = true;
     next_ = now + std::chrono::milliseconds(interval_);
     StartWrite(&msg_);
@@ -331,6 +358,95 @@ void ServiceHub::Loop() {
         spdlog::error("lease expiry failed: {}", std::string(st.message()));
       lock.lock();
     }
+  }
+}
+
+// ------------------------------------------------------------------ completions
+
+namespace {
+constexpr auto kGatherFor = std::chrono::milliseconds(20);
+constexpr size_t kGroupSize = 32;
+}  // namespace
+
+CompletionWriter::CompletionWriter(Scheduler* scheduler)
+    : scheduler_(scheduler), thread_([this] { Loop(); }) {}
+
+CompletionWriter::~CompletionWriter() { Stop(); }
+
+void CompletionWriter::Stop() {
+  {
+    std::lock_guard lock(mu_);
+    if (stop_) return;
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void CompletionWriter::Add(grpc::ServerUnaryReactor* reactor, Completion completion,
+                           v1::CompleteReply* reply) {
+  std::unique_lock lock(mu_);
+  if (stop_) {
+    lock.unlock();
+    std::vector<Item> one;
+    one.push_back(Item{reactor, std::move(completion), reply, 0, ""});
+    Write(std::move(one));
+    return;
+  }
+  queue_.push_back(Item{reactor, std::move(completion), reply, 0, ""});
+  lock.unlock();
+  cv_.notify_one();
+}
+
+void CompletionWriter::Loop() {
+  std::unique_lock lock(mu_);
+  while (true) {
+    cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+    if (queue_.empty() && stop_) return;
+    // Let a group gather for a moment: workers deliver results on their own thread while
+    // the next job runs, so a few milliseconds here cost no one anything, and one commit
+    // of many results is far cheaper than many commits (WAL frames, index pages).
+    cv_.wait_for(lock, kGatherFor, [&] { return stop_ || queue_.size() >= kGroupSize; });
+    std::vector<Item> items;
+    items.swap(queue_);
+    lock.unlock();
+    Write(std::move(items));
+    lock.lock();
+  }
+}
+
+void CompletionWriter::Write(std::vector<Item> items) {
+  std::vector<Completion> group;
+  group.reserve(items.size());
+  for (auto& item : items) {
+    item.job_id = item.completion.job_id;
+    item.worker_id = item.completion.worker_id;
+    group.push_back(std::move(item.completion));
+  }
+  std::vector<absl::StatusOr<bool>> outcomes;
+  try {
+    outcomes = scheduler_->CompleteGroup(std::move(group));
+  } catch (const std::exception& e) {
+    // A bug must not take the coordinator down; the calls fail and the state is unchanged.
+    spdlog::error("internal error: {}", e.what());
+    outcomes.assign(items.size(), absl::InternalError(Cat("internal error: ", e.what())));
+  }
+  for (size_t i = 0; i < items.size(); ++i) {
+    const Item& item = items[i];
+    const auto& outcome = outcomes[i];
+    if (!outcome.ok()) {
+      spdlog::warn("completion of job {} from {} refused: {}", item.job_id, item.worker_id,
+                   std::string(outcome.status().message()));
+      item.reactor->Finish(ToGrpc(outcome.status()));
+      continue;
+    }
+    if (*outcome) {
+      spdlog::info("job {} done by {}", item.job_id, item.worker_id);
+    } else {
+      spdlog::info("job {}: duplicate completion from {} dropped", item.job_id, item.worker_id);
+    }
+    item.reply->set_accepted(*outcome);
+    item.reactor->Finish(grpc::Status::OK);
   }
 }
 
@@ -537,23 +653,22 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
 
 grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* ctx,
                                                   const v1::CompleteRequest* req, v1::CompleteReply* reply) {
-  return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
-    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
-    auto accepted = scheduler_->Complete(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
-                                         req->result_json());
-    if (!accepted.ok()) {
-      spdlog::warn("completion of job {} from {} refused: {}", req->job_id(), req->worker_id(),
-                   std::string(accepted.status().message()));
-      return ToGrpc(accepted.status());
+  auto* reactor = ctx->DefaultReactor();
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
+  if (st.ok() && req->job_id() <= 0) st = Invalid("job_id", "must be positive");
+  if (st.ok()) {
+    auto c = Scheduler::ReadCompletion(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
+                                       req->result_json());
+    if (c.ok()) {
+      writer_->Add(reactor, *std::move(c), reply);
+      return reactor;
     }
-    if (*accepted) {
-      spdlog::info("job {} done by {}", req->job_id(), req->worker_id());
-    } else {
-      spdlog::info("job {}: duplicate completion from {} dropped", req->job_id(), req->worker_id());
-    }
-    reply->set_accepted(*accepted);
-    return grpc::Status::OK;
-  });
+    spdlog::warn("completion of job {} from {} refused: {}", req->job_id(), req->worker_id(),
+                 std::string(c.status().message()));
+    st = ToGrpc(c.status());
+  }
+  reactor->Finish(st);
+  return reactor;
 }
 
 grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,

@@ -11,6 +11,7 @@
 #include <memory>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include "server/auth.h"
 #include "server/scheduler.h"
@@ -44,6 +45,37 @@ class ServiceHub {
   std::list<WatchCall*> watches_;
   bool stop_ = false;
   bool wake_ = false;
+  std::thread thread_;
+};
+
+// Group commit of completions. A Complete handler reads and checks the result document
+// on its own gRPC thread, then queues it here; one thread records everything queued with
+// one transaction (Scheduler::CompleteGroup) and only then answers each call, so every
+// acknowledged result is in the database. Under load a group holds whatever arrived
+// during the previous write, so the cost of a commit is shared by many completions.
+class CompletionWriter {
+ public:
+  explicit CompletionWriter(Scheduler* scheduler);
+  ~CompletionWriter();
+  // Answers what is queued, then stops the thread. Idempotent; Add after it answers at once.
+  void Stop();
+  void Add(grpc::ServerUnaryReactor* reactor, Completion completion, v1::CompleteReply* reply);
+
+ private:
+  struct Item {
+    grpc::ServerUnaryReactor* reactor;
+    Completion completion;  // moved into the group when written
+    v1::CompleteReply* reply;
+    int64_t job_id;
+    std::string worker_id;
+  };
+  void Loop();
+  void Write(std::vector<Item> items);
+  Scheduler* scheduler_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::vector<Item> queue_;
+  bool stop_ = false;
   std::thread thread_;
 };
 
@@ -81,8 +113,8 @@ class TellsService final : public tells::v1::Tells::CallbackService {
 
 class WorkerService final : public tells::v1::Workers::CallbackService {
  public:
-  WorkerService(Scheduler* scheduler, const Auth* auth, ServiceHub* hub)
-      : scheduler_(scheduler), auth_(auth), hub_(hub) {}
+  WorkerService(Scheduler* scheduler, const Auth* auth, ServiceHub* hub, CompletionWriter* writer)
+      : scheduler_(scheduler), auth_(auth), hub_(hub), writer_(writer) {}
 
   grpc::ServerUnaryReactor* Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* req,
                                      v1::RegisterReply* reply) override;
@@ -99,6 +131,7 @@ class WorkerService final : public tells::v1::Workers::CallbackService {
   Scheduler* scheduler_;
   const Auth* auth_;
   ServiceHub* hub_;
+  CompletionWriter* writer_;
 };
 
 grpc::Status ToGrpc(const absl::Status& s);

@@ -165,9 +165,9 @@ SweepInfo Scheduler::InfoLocked(const Sweep& s) const {
   };
   const int64_t finished = count(JobState::kDone) + count(JobState::kFailed) + count(JobState::kCancelled);
   double progress = static_cast<double>(finished);
-  for (int64_t id : s.jobs) {
+  for (int64_t id : leased_) {  // running jobs only: a watch asks often, and sweeps can be huge
     const Job& j = jobs_.at(id);
-    if (j.row.state == JobState::kLeased) progress += j.progress;
+    if (j.row.sweep_id == s.row.id) progress += j.progress;
   }
   info.progress = info.total ? progress / static_cast<double>(info.total) : 1.0;
   if (s.row.cancelled) {
@@ -558,89 +558,132 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
 
 absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                          const std::string& key, const std::string& result_json) {
-  // Parse and verify the document before taking the lock: it is a pure function of the
-  // request, and the lock is what every worker waits on.
-  ojson doc = ojson::parse(result_json, nullptr, false);
-  if (doc.is_discarded() || !doc.is_object() || !doc.contains("metrics") || !doc["metrics"].is_object()) {
-    return absl::InvalidArgumentError(Cat("job ", job_id, ": result is not a result document"));
-  }
-  if (doc.value("key", "") != key) {
+  auto c = ReadCompletion(worker_id, job_id, lease_id, key, result_json);
+  if (!c.ok()) return c.status();
+  std::vector<Completion> group;
+  group.push_back(*std::move(c));
+  return CompleteGroup(std::move(group)).front();
+}
+
+absl::StatusOr<Completion> Scheduler::ReadCompletion(const std::string& worker_id, int64_t job_id,
+                                                     int64_t lease_id, const std::string& key,
+                                                     std::string_view result_json) {
+  auto parts = ReadResultDocument(result_json);
+  if (!parts.ok())
+    return absl::Status(parts.status().code(), Cat("job ", job_id, ": ", parts.status().message()));
+  if (parts->key != key) {
     return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
   }
-  const std::string digest = doc.value("digest", "");
-  {
-    ojson check = doc;
-    check.erase("digest");
-    if (Sha256Hex(check.dump()) != digest) {
-      return absl::DataLossError(Cat("job ", job_id, ": result digest does not match its content"));
-    }
-  }
+  return Completion{worker_id, job_id, lease_id, key, *std::move(parts)};
+}
+
+std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completion> group) {
+  std::vector<absl::StatusOr<bool>> out(group.size(), false);
   bool unblocked_any = false;
   {
     std::lock_guard lock(mu_);
-    auto it = jobs_.find(job_id);
-    if (it == jobs_.end()) return NotFound("job", job_id);
-    Job& job = it->second;
-    auto wit = workers_.find(worker_id);
-    if (wit != workers_.end()) wit->second.row.last_seen_ms = Now();
-    // First valid completion wins: a job already finished (or cancelled) drops it.
-    if (IsTerminal(job.row.state)) return false;
-    if (job.row.state == JobState::kBlocked) {
-      return absl::FailedPreconditionError(Cat("job ", job_id, " was never leased"));
-    }
-    if (key != job.row.key) {
-      return absl::InvalidArgumentError(
-          Cat("job ", job_id, ": result key ", key, " is not the job's key ", job.row.key));
-    }
     const int64_t now = Now();
     Batch batch;
-    ResultRow result;
-    result.key = key;
-    result.digest = digest;
-    for (const auto& [name, v] : doc["metrics"].items()) {
-      if (v.is_number()) result.metrics[name] = v.get<double>();
+    std::vector<size_t> accepted;                 // indexes into group, recorded by this batch
+    std::vector<JobRow> done_rows;                // parallel to accepted
+    std::map<std::string, int64_t> completed_by;  // worker id -> completions in this group
+    std::set<int64_t> in_group;
+    for (size_t i = 0; i < group.size(); ++i) {
+      Completion& c = group[i];
+      auto it = jobs_.find(c.job_id);
+      if (it == jobs_.end()) {
+        out[i] = NotFound("job", c.job_id);
+        continue;
+      }
+      Job& job = it->second;
+      auto wit = workers_.find(c.worker_id);
+      if (wit != workers_.end()) wit->second.row.last_seen_ms = now;
+      // First valid completion wins: a job already finished (or cancelled) drops it.
+      if (IsTerminal(job.row.state) || in_group.count(c.job_id) > 0) continue;
+      if (job.row.state == JobState::kBlocked) {
+        out[i] = absl::FailedPreconditionError(Cat("job ", c.job_id, " was never leased"));
+        continue;
+      }
+      if (c.key != job.row.key) {
+        out[i] = absl::InvalidArgumentError(
+            Cat("job ", c.job_id, ": result key ", c.key, " is not the job's key ", job.row.key));
+        continue;
+      }
+      ResultRow result;
+      result.key = c.key;
+      result.digest = c.result.digest;
+      result.metrics = std::move(c.result.metrics);
+      result.curves_json = std::move(c.result.curves_json);
+      result.created_ms = now;
+      if (!c.result.policy_json.empty()) {
+        result.policy_digest = c.result.policy_digest;
+        batch.policies.emplace_back(result.policy_digest, std::move(c.result.policy_json));
+      }
+      batch.results.push_back(std::move(result));
+      JobRow done = job.row;
+      done.state = JobState::kDone;
+      done.error.clear();
+      done.updated_ms = now;
+      if (done.lease_id != c.lease_id) done.worker = c.worker_id;  // a late but valid result
+      batch.jobs.push_back(done);
+      done_rows.push_back(std::move(done));
+      if (wit != workers_.end()) completed_by[c.worker_id]++;
+      in_group.insert(c.job_id);
+      accepted.push_back(i);
     }
-    result.curves_json = doc.contains("curves") ? doc["curves"].dump() : "{}";
-    result.created_ms = now;
-    if (doc.contains("policy")) {
-      result.policy_digest = doc["policy"].value("digest", "");
-      batch.policies.emplace_back(result.policy_digest, doc["policy"].dump());
-    }
-    batch.results.push_back(result);
-    JobRow done = job.row;
-    done.state = JobState::kDone;
-    done.error.clear();
-    done.updated_ms = now;
-    if (done.lease_id != lease_id) done.worker = worker_id;  // a late but valid result
-    batch.jobs.push_back(done);
-    if (wit != workers_.end()) {
-      WorkerRow w = wit->second.row;
-      w.completed++;
+    if (accepted.empty()) return out;
+    for (const auto& [id, n] : completed_by) {
+      WorkerRow w = workers_.at(id).row;
+      w.completed += n;
       batch.workers.push_back(w);
     }
-    if (auto st = ApplyLocked(batch); !st.ok()) return st;
-    if (wit != workers_.end()) wit->second.row.completed++;
-    SetJobLocked(job, done);
+    if (auto st = ApplyLocked(batch); !st.ok()) {
+      for (size_t i : accepted) out[i] = st;
+      return out;
+    }
+    for (const auto& [id, n] : completed_by) workers_.at(id).row.completed += n;
+    for (size_t k = 0; k < accepted.size(); ++k) {
+      SetJobLocked(jobs_.at(done_rows[k].id), done_rows[k]);
+      out[accepted[k]] = true;
+    }
 
-    // Unblock this Alice's Bobs (a second, separate batch: the result is safe already, and
-    // on a restart blocked Bobs of done Alices are resolved again by the same code).
-    auto bobs = bobs_of_.find(job_id);
-    if (bobs != bobs_of_.end()) {
-      Batch unblock;
+    // Unblock the Bobs of these Alices (a second, separate batch: the results are safe
+    // already, and on a restart blocked Bobs of done Alices are resolved again by the same
+    // code). A Bob that cannot be resolved fails its Alice's call, which the worker retries.
+    Batch unblock;
+    std::vector<size_t> unblocking;  // indexes into group whose Alice has Bobs in `unblock`
+    for (size_t i : accepted) {
+      auto bobs = bobs_of_.find(group[i].job_id);
+      if (bobs == bobs_of_.end()) continue;
+      std::vector<JobRow> rows;
+      absl::Status st;
       for (int64_t b : bobs->second) {
         Job& bob = jobs_.at(b);
         if (bob.row.state != JobState::kBlocked) continue;
         auto r = ResolveBobLocked(bob, now);
-        if (!r.ok()) return r.status();
-        unblock.jobs.push_back(*std::move(r));
+        if (!r.ok()) {
+          st = r.status();
+          break;
+        }
+        rows.push_back(*std::move(r));
       }
-      if (auto st = ApplyLocked(unblock); !st.ok()) return st;
+      if (!st.ok()) {
+        out[i] = st;
+        continue;
+      }
+      if (rows.empty()) continue;
+      for (auto& r : rows) unblock.jobs.push_back(std::move(r));
+      unblocking.push_back(i);
+    }
+    if (auto st = ApplyLocked(unblock); !st.ok()) {
+      for (size_t i : unblocking) out[i] = st;
+    } else {
       for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
       unblocked_any = !unblock.jobs.empty();
     }
   }
   if (unblocked_any) Notify();
-  return true;
+  return out;
 }
 
 absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,

@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "server/result_doc.h"
 #include "server/store.h"
 #include "server/sweep.h"
 
@@ -80,6 +81,15 @@ struct RunningJob {
   double fraction = 0.0;
 };
 
+// A completion whose result document has been read and checked (outside the lock).
+struct Completion {
+  std::string worker_id;
+  int64_t job_id = 0;
+  int64_t lease_id = 0;
+  std::string key;
+  ResultParts result;
+};
+
 struct HeartbeatResult {
   std::vector<int64_t> cancel;
   bool reregister = false;
@@ -109,6 +119,13 @@ class Scheduler {
   // Returns true if this completion was recorded, false for a duplicate or late one.
   absl::StatusOr<bool> Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                 const std::string& key, const std::string& result_json);
+  // Complete in two steps, for group commit: reading the document needs no lock, and a
+  // group of completions is recorded with one write. One outcome per completion, in order;
+  // a failed write fails every completion of the group and changes nothing.
+  static absl::StatusOr<Completion> ReadCompletion(const std::string& worker_id, int64_t job_id,
+                                                   int64_t lease_id, const std::string& key,
+                                                   std::string_view result_json);
+  std::vector<absl::StatusOr<bool>> CompleteGroup(std::vector<Completion> group);
   absl::Status Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id, const std::string& error,
                     bool hand_back);
 

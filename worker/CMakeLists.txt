@@ -1,5 +1,6 @@
-# The training library: games, Alice, Bob, exact evaluation. Links Eigen and absl's
-# status types only (no gRPC, SQLite or logging) so it runs anywhere, including tests.
+# The training library: games, Alice, Bob, exact evaluation. Links Eigen, absl's status
+# types and OpenSSL's libcrypto (SHA-256) only (no gRPC, SQLite or logging) so it runs
+# anywhere, including tests.
 add_library(tells_train
   train/rng.cc
   train/game.cc
@@ -17,7 +18,7 @@ add_library(tells_train
 target_include_directories(tells_train PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_train
   PUBLIC Eigen3::Eigen absl::status absl::statusor
-  PRIVATE tells_warnings tells_fp)
+  PRIVATE OpenSSL::Crypto tells_warnings tells_fp)
 target_compile_options(tells_train PRIVATE -O3)
 target_compile_definitions(tells_train PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 

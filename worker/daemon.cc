@@ -71,6 +71,14 @@ class Daemon {
     std::vector<std::thread> runners;
     runners.reserve(o_.slots);
     for (int i = 0; i < o_.slots; ++i) runners.emplace_back([this] { RunnerLoop(); });
+    // The stop flag is set by a signal handler, which can neither notify nor cancel:
+    // this thread does both as soon as it sees the flag, so a worker stops in milliseconds.
+    while (!stopping()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    {
+      std::lock_guard lock(mu_);
+      if (lease_ctx_ != nullptr) lease_ctx_->TryCancel();  // the long poll would hold us
+    }
+    cv_.notify_all();
     for (auto& t : runners) t.join();
     cv_.notify_all();
     leaser.join();
@@ -170,7 +178,16 @@ class Daemon {
       req.set_wait_ms(500);  // short, so that a stopping worker is not held by a long poll
       v1::LeaseReply reply;
       auto ctx = Context(10000);
+      {
+        std::lock_guard lock(mu_);
+        if (stopping()) break;
+        lease_ctx_ = ctx.get();
+      }
       const grpc::Status st = stub_->Lease(ctx.get(), req, &reply);
+      {
+        std::lock_guard lock(mu_);
+        lease_ctx_ = nullptr;
+      }
       if (!st.ok()) {
         if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
           Reregister();
@@ -253,10 +270,7 @@ class Daemon {
       running_.erase(leased.job_id());
     }
     if (result.ok()) {
-      {
-        std::lock_guard lock(deliver_mu_);
-        Spool(leased, *result);
-      }
+      Spool(leased, *result);  // not under deliver_mu_: a slot never waits for a delivery
       {
         std::lock_guard lock(mu_);
         deliver_now_ = true;
@@ -293,7 +307,6 @@ class Daemon {
   }
 
   // Writes the result to the spool (temporary name, then rename) and returns its path.
-  // REQUIRES: deliver_mu_ held.
   fs::path Spool(const v1::LeasedJob& leased, const std::string& result) {
     fs::path file = fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
     json meta = {{"job_id", leased.job_id()}, {"lease_id", leased.lease_id()}, {"key", leased.key()}};
@@ -307,14 +320,23 @@ class Daemon {
     fs::rename(file.string() + ".tmp", file, ec);
     if (ec) {
       // Keep it in memory: deliver now, once.
+      std::lock_guard lock(memory_mu_);
       pending_memory_[file.string()] = meta.dump() + "\n" + result;
     }
     return file;
   }
 
-  // Tries to deliver one spooled result. Returns true when the file is settled (gone).
-  // REQUIRES: deliver_mu_ held (also guards pending_memory_).
-  bool Deliver(const fs::path& file) {
+  // One spooled result read back for delivery.
+  struct Delivery {
+    fs::path file;
+    v1::CompleteRequest req;
+    v1::CompleteReply reply;
+    std::unique_ptr<grpc::ClientContext> ctx;
+  };
+
+  // Reads a spooled result (or its in-memory copy). Returns false when there is nothing
+  // to deliver (gone, or unreadable and dropped).
+  bool ReadSpooled(const fs::path& file, Delivery* d) {
     std::string text;
     {
       std::ifstream in(file, std::ios::binary);
@@ -323,8 +345,9 @@ class Daemon {
         ss << in.rdbuf();
         text = ss.str();
       } else {
+        std::lock_guard lock(memory_mu_);
         auto it = pending_memory_.find(file.string());
-        if (it == pending_memory_.end()) return true;
+        if (it == pending_memory_.end()) return false;
         text = it->second;
       }
     }
@@ -332,45 +355,87 @@ class Daemon {
     const json meta = json::parse(text.substr(0, nl), nullptr, false);
     if (nl == std::string::npos || meta.is_discarded()) {
       Log(Cat("dropping unreadable spool file ", file.string()));
-      fs::remove(file);
-      return true;
+      Settle(file);
+      return false;
     }
-    v1::CompleteRequest req;
-    req.set_worker_id(WorkerId());
-    req.set_job_id(meta.value("job_id", int64_t{0}));
-    req.set_lease_id(meta.value("lease_id", int64_t{0}));
-    req.set_key(meta.value("key", ""));
-    req.set_result_json(text.substr(nl + 1));
-    v1::CompleteReply reply;
-    auto ctx = Context(20000);
-    const grpc::Status st = stub_->Complete(ctx.get(), req, &reply);
+    d->file = file;
+    d->req.set_worker_id(WorkerId());
+    d->req.set_job_id(meta.value("job_id", int64_t{0}));
+    d->req.set_lease_id(meta.value("lease_id", int64_t{0}));
+    d->req.set_key(meta.value("key", ""));
+    d->req.set_result_json(text.substr(nl + 1));
+    d->ctx = Context(20000);
+    return true;
+  }
+
+  void Settle(const fs::path& file) {
+    std::error_code ec;
+    fs::remove(file, ec);
+    std::lock_guard lock(memory_mu_);
+    pending_memory_.erase(file.string());
+  }
+
+  // What a delivery's answer means for its file. Returns false if the coordinator is
+  // away (the file is kept and delivered later).
+  bool Delivered(const Delivery& d, const grpc::Status& st) {
     if (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
         st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
         st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
         st.error_code() == grpc::StatusCode::UNKNOWN) {
-      return false;  // keep it; the delivery thread retries
+      return false;
     }
     if (st.ok()) {
-      Log(Cat("job ", req.job_id(), reply.accepted() ? " delivered" : " was already done: result dropped"));
+      Log(Cat("job ", d.req.job_id(),
+              d.reply.accepted() ? " delivered" : " was already done: result dropped"));
     } else {
-      Log(Cat("job ", req.job_id(), ": result refused (", st.error_message(), "); dropped"));
+      Log(Cat("job ", d.req.job_id(), ": result refused (", st.error_message(), "); dropped"));
     }
-    std::error_code ec;
-    fs::remove(file, ec);
-    pending_memory_.erase(file.string());
+    Settle(d.file);
     return true;
   }
 
+  // Delivers everything spooled, up to kInFlight results at a time: the coordinator
+  // commits results in groups, so one worker's backlog goes in one or two commits
+  // instead of one round trip each.
   void DeliverSpool() {
+    constexpr int kInFlight = 16;
     std::error_code ec;
     std::vector<fs::path> files;
     for (const auto& e : fs::directory_iterator(o_.spool_dir, ec)) {
       if (e.path().extension() == ".json") files.push_back(e.path());
     }
-    std::lock_guard lock(deliver_mu_);
-    for (const auto& f : files) {
-      if (!Deliver(f)) return;  // coordinator away: try again later
+    {
+      std::lock_guard lock(memory_mu_);  // results that could not be written to the spool
+      for (const auto& [name, text] : pending_memory_) files.emplace_back(name);
     }
+    std::lock_guard deliver(deliver_mu_);
+    std::mutex m;
+    std::condition_variable cv;
+    int in_flight = 0;
+    bool away = false;
+    std::deque<Delivery> calls;  // stable addresses while their calls run
+    for (const auto& f : files) {
+      {
+        std::unique_lock lock(m);
+        cv.wait(lock, [&] { return in_flight < kInFlight; });
+        if (away) break;  // coordinator away: try again later
+      }
+      Delivery& d = calls.emplace_back();
+      if (!ReadSpooled(f, &d)) continue;
+      {
+        std::lock_guard lock(m);
+        ++in_flight;
+      }
+      stub_->async()->Complete(d.ctx.get(), &d.req, &d.reply, [&, dp = &d](grpc::Status st) {
+        const bool ok = Delivered(*dp, st);
+        std::lock_guard lock(m);
+        if (!ok) away = true;
+        --in_flight;
+        cv.notify_all();
+      });
+    }
+    std::unique_lock lock(m);
+    cv.wait(lock, [&] { return in_flight == 0; });
   }
 
   void DeliveryLoop() {
@@ -424,16 +489,18 @@ class Daemon {
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;
-  std::mutex deliver_mu_;
+  std::mutex deliver_mu_;  // one delivery at a time
+  std::mutex memory_mu_;   // pending_memory_
   std::condition_variable cv_;
   std::mt19937 rng_;  // jitter only; never used for training
   std::string worker_id_;
   int heartbeat_ms_ = 1000;
   std::map<int64_t, std::shared_ptr<Running>> running_;
   std::map<std::string, std::string> pending_memory_;
-  std::deque<v1::LeasedJob> queue_;  // leased, not started (guarded by mu_)
-  int busy_ = 0;                     // slots running a job (guarded by mu_)
-  bool deliver_now_ = false;         // a result is in the spool (guarded by mu_)
+  std::deque<v1::LeasedJob> queue_;           // leased, not started (guarded by mu_)
+  grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
+  int busy_ = 0;                              // slots running a job (guarded by mu_)
+  bool deliver_now_ = false;                  // a result is in the spool (guarded by mu_)
   std::atomic<bool> done_{false};
 };
 

@@ -1,4 +1,4 @@
-// SHA-256 (FIPS 180-4), for job keys and content-addressed policies.
+// SHA-256 (FIPS 180-4), for job keys, result digests and content-addressed policies.
 #pragma once
 
 #include <string>
