@@ -71,7 +71,7 @@ int Local(const LocalOptions& o) {
     return 1;
   }
   std::string port;
-  for (int i = 0; i < 200 && port.empty(); ++i) {
+  for (int i = 0; i < 2000 && port.empty(); ++i) {
     int status = 0;
     if (Exited(coord, &status)) {
       std::cerr << "tells: local: the coordinator exited; see " << (logs / "coordinator.log").string()
@@ -80,7 +80,7 @@ int Local(const LocalOptions& o) {
     }
     std::ifstream in(port_file);
     if (in) in >> port;
-    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   if (port.empty()) {
     Stop(coord, 2000);

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
+#include "absl/synchronization/mutex.h"
 #include "server/auth.h"
 #include "server/rpc.h"
 #include "server/scheduler.h"
@@ -33,6 +34,9 @@ void OnSignal(int sig) { g_signal.store(sig); }
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Debian builds abseil without NDEBUG, which turns on deadlock detection in every
+  // absl::Mutex that gRPC locks: a graph update per lock, measurable per request.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   CLI::App app{"tells-coordinator: schedules Alice and Bob jobs and keeps their results in SQLite"};
   std::string listen = "127.0.0.1:7070";
   std::string db = "tells.db";
@@ -108,7 +112,7 @@ int main(int argc, char** argv) {
   tells::ServiceHub hub(scheduler->get());
   (*scheduler)->SetOnPending([&hub] { hub.Wake(); });
   tells::TellsService client_service(scheduler->get(), &auth, &hub);
-  tells::CompletionWriter writer(scheduler->get());
+  tells::CompletionWriter writer(scheduler->get(), [&hub] { hub.WakeWatches(); });
   tells::WorkerService worker_service(scheduler->get(), &auth, &hub, &writer);
 
   std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();

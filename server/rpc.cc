@@ -296,6 +296,15 @@ void ServiceHub::Wake() {
   cv_.notify_all();
 }
 
+void ServiceHub::WakeWatches() {
+  {
+    std::lock_guard lock(mu_);
+    if (watches_.empty()) return;
+    wake_watches_ = true;
+  }
+  cv_.notify_all();
+}
+
 void ServiceHub::Park(LeaseCall* call) {
   {
     std::lock_guard lock(mu_);
@@ -325,10 +334,11 @@ void ServiceHub::Loop() {
   auto last_tick = Clock::now();
   std::unique_lock lock(mu_);
   while (true) {
-    cv_.wait_for(lock, std::chrono::milliseconds(50), [&] { return stop_ || wake_; });
+    cv_.wait_for(lock, std::chrono::milliseconds(50), [&] { return stop_ || wake_ || wake_watches_; });
     const bool stopping = stop_;
     const bool woken = wake_;
     wake_ = false;
+    wake_watches_ = false;
     const auto now = Clock::now();
     for (auto it = leases_.begin(); it != leases_.end();) {
       LeaseCall* call = *it;
@@ -368,8 +378,8 @@ constexpr auto kGatherFor = std::chrono::milliseconds(20);
 constexpr size_t kGroupSize = 32;
 }  // namespace
 
-CompletionWriter::CompletionWriter(Scheduler* scheduler)
-    : scheduler_(scheduler), thread_([this] { Loop(); }) {}
+CompletionWriter::CompletionWriter(Scheduler* scheduler, std::function<void()> on_written)
+    : scheduler_(scheduler), on_written_(std::move(on_written)), thread_([this] { Loop(); }) {}
 
 CompletionWriter::~CompletionWriter() { Stop(); }
 
@@ -448,6 +458,7 @@ void CompletionWriter::Write(std::vector<Item> items) {
     item.reply->set_accepted(*outcome);
     item.reactor->Finish(grpc::Status::OK);
   }
+  if (on_written_) on_written_();
 }
 
 // ------------------------------------------------------------------ client service

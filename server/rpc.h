@@ -7,6 +7,7 @@
 #pragma once
 
 #include <condition_variable>
+#include <functional>
 #include <list>
 #include <memory>
 #include <mutex>
@@ -32,6 +33,9 @@ class ServiceHub {
   void Stop();
   // Jobs may be available: serve parked leases now.
   void Wake();
+  // Sweeps may have changed: update Watch streams now (a finished sweep's last update
+  // goes out at once instead of at the next interval).
+  void WakeWatches();
   void Park(LeaseCall* call);
   void Add(WatchCall* call);
   void WatchWriteDone(WatchCall* call, bool ok);
@@ -45,6 +49,7 @@ class ServiceHub {
   std::list<WatchCall*> watches_;
   bool stop_ = false;
   bool wake_ = false;
+  bool wake_watches_ = false;
   std::thread thread_;
 };
 
@@ -55,7 +60,8 @@ class ServiceHub {
 // during the previous write, so the cost of a commit is shared by many completions.
 class CompletionWriter {
  public:
-  explicit CompletionWriter(Scheduler* scheduler);
+  // `on_written` runs after each group is recorded and answered.
+  CompletionWriter(Scheduler* scheduler, std::function<void()> on_written);
   ~CompletionWriter();
   // Answers what is queued, then stops the thread. Idempotent; Add after it answers at once.
   void Stop();
@@ -72,6 +78,7 @@ class CompletionWriter {
   void Loop();
   void Write(std::vector<Item> items);
   Scheduler* scheduler_;
+  std::function<void()> on_written_;
   std::mutex mu_;
   std::condition_variable cv_;
   std::vector<Item> queue_;

@@ -1,10 +1,15 @@
-// SqliteStore: the coordinator's database. WAL mode, one connection (the coordinator is
-// the only writer), foreign keys on, schema version in PRAGMA user_version with ordered
-// migrations, prepared statements reused, one transaction per Batch.
+// SqliteStore: the coordinator's database. WAL mode, one writing connection (the
+// coordinator is the only writer), foreign keys on, schema version in PRAGMA user_version
+// with ordered migrations, prepared statements reused, one transaction per Batch.
+// Checkpoints (copying the WAL into the database file, with its fsync) run on a second
+// connection and thread, so that no write waits for one.
 #include <sqlite3.h>
 
+#include <chrono>
+#include <condition_variable>
 #include <map>
 #include <mutex>
+#include <thread>
 
 #include "server/store.h"
 #include "worker/train/strings.h"
@@ -100,9 +105,16 @@ class StmtUse {
 class SqliteStore final : public Store {
  public:
   ~SqliteStore() override {
+    {
+      std::lock_guard lock(checkpoint_mu_);
+      stop_ = true;
+    }
+    checkpoint_cv_.notify_all();
+    if (checkpointer_.joinable()) checkpointer_.join();
+    if (checkpoint_db_ != nullptr) sqlite3_close_v2(checkpoint_db_);
     stmts_.clear();
     cache_.clear();
-    if (db_ != nullptr) sqlite3_close_v2(db_);
+    if (db_ != nullptr) sqlite3_close_v2(db_);  // the last connection: checkpoints and removes the WAL
   }
 
   absl::Status Open(const std::string& path) {
@@ -137,7 +149,9 @@ class SqliteStore final : public Store {
       }
       if (auto c = Exec("COMMIT"); !c.ok()) return c;
     }
-    return Prepare();
+    if (auto st = Prepare(); !st.ok()) return st;
+    StartCheckpointer(path);
+    return absl::OkStatus();
   }
 
   absl::Status Apply(const Batch& b) override {
@@ -427,8 +441,35 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
+  // Passive checkpoints every kCheckpointEvery on a connection of their own: they copy
+  // what readers no longer need and never block the writer. If the second connection
+  // cannot be opened, the writer keeps SQLite's automatic checkpoints.
+  void StartCheckpointer(const std::string& path) {
+    if (sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
+                        nullptr) != SQLITE_OK) {
+      sqlite3_close_v2(checkpoint_db_);
+      checkpoint_db_ = nullptr;
+      return;
+    }
+    sqlite3_busy_timeout(checkpoint_db_, 1000);
+    sqlite3_wal_autocheckpoint(db_, 0);
+    checkpointer_ = std::thread([this] {
+      constexpr auto kCheckpointEvery = std::chrono::milliseconds(250);
+      std::unique_lock lock(checkpoint_mu_);
+      while (!checkpoint_cv_.wait_for(lock, kCheckpointEvery, [&] { return stop_; })) {
+        int wal_frames = 0, copied = 0;
+        sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames, &copied);
+      }
+    });
+  }
+
   std::mutex mu_;
   sqlite3* db_ = nullptr;
+  sqlite3* checkpoint_db_ = nullptr;
+  std::thread checkpointer_;
+  std::mutex checkpoint_mu_;
+  std::condition_variable checkpoint_cv_;
+  bool stop_ = false;  // guarded by checkpoint_mu_
   std::vector<std::unique_ptr<Stmt>> stmts_;
   std::map<std::string, std::unique_ptr<Stmt>> cache_;
 };

@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
+#include "absl/synchronization/mutex.h"
 #include "worker/daemon.h"
 #include "worker/job/job.h"
 
@@ -85,6 +86,9 @@ bool ReadToken(const std::string& auth_file, std::string* token) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Debian builds abseil without NDEBUG, which turns on deadlock detection in every
+  // absl::Mutex that gRPC locks: a graph update per lock, measurable per request.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
   tells::DaemonOptions d;
   std::string auth_file;

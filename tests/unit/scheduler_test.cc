@@ -278,5 +278,50 @@ TEST_F(SchedulerTest, BadCompletionsAreRefused) {
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 0);
 }
 
+TEST_F(SchedulerTest, AGroupOfCompletionsIsOneWriteWithAnOutcomeEach) {
+  const SweepInfo s =
+      *scheduler_->Submit("name: three\ngame: nav5x5\nalice:\n  seeds: 3\n  steps: 200\n", "t", 0, {});
+  const std::string w = Worker();
+  auto leases = *scheduler_->TryLease(w, 3);
+  ASSERT_EQ(leases.size(), 3u);
+  auto read = [&](const Lease& l, const std::string& doc) {
+    auto c = Scheduler::ReadCompletion(w, l.job_id, l.lease_id, l.key, doc);
+    EXPECT_TRUE(c.ok()) << c.status();
+    return *c;
+  };
+  std::vector<std::string> docs;
+  for (const auto& l : leases) docs.push_back(Run(l));
+
+  // A failed write fails the whole group and changes nothing.
+  flaky_.fail_next = 1;
+  std::vector<Completion> group;
+  for (size_t i = 0; i < 3; ++i) group.push_back(read(leases[i], docs[i]));
+  auto failed = scheduler_->CompleteGroup(group);
+  ASSERT_EQ(failed.size(), 3u);
+  for (const auto& r : failed) EXPECT_EQ(r.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 3);
+
+  // Retried with a duplicate inside the group and a job that does not exist: the first
+  // completion of each job wins, the duplicate is dropped, the unknown job is NotFound.
+  Completion unknown = read(leases[0], docs[0]);
+  unknown.job_id = 999;
+  group.push_back(read(leases[1], docs[1]));
+  group.push_back(unknown);
+  auto outcomes = scheduler_->CompleteGroup(group);
+  ASSERT_EQ(outcomes.size(), 5u);
+  EXPECT_TRUE(*outcomes[0]);
+  EXPECT_TRUE(*outcomes[1]);
+  EXPECT_TRUE(*outcomes[2]);
+  EXPECT_FALSE(*outcomes[3]);
+  EXPECT_EQ(outcomes[4].status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(Count(s.row.id, JobState::kDone), 3);
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
+  // Every result is stored once, and the worker is credited once per job.
+  const auto workers = scheduler_->Workers();
+  ASSERT_EQ(workers.size(), 1u);
+  EXPECT_EQ(workers[0].row.completed, 3);
+  for (const auto& l : leases) EXPECT_TRUE(*memory_->HasResult(l.key));
+}
+
 }  // namespace
 }  // namespace tells
