@@ -35,6 +35,7 @@ add_library(tells_fp INTERFACE)
 target_compile_options(tells_fp INTERFACE -ffp-contract=off -fno-math-errno)
 
 add_subdirectory(proto)
+add_subdirectory(common)
 add_subdirectory(worker)
 add_subdirectory(server)
 add_subdirectory(client)

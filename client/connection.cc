@@ -12,13 +12,9 @@ Connection::Connection(const ConnectionOptions& o) : o_(o) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(256 << 20);
   args.SetMaxSendMessageSize(64 << 20);
-  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  if (!o.tls_ca.empty()) {
-    grpc::SslCredentialsOptions ssl;
-    ReadWholeFile(o.tls_ca, &ssl.pem_root_certs);
-    creds = grpc::SslCredentials(ssl);
-  }
-  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));
+  auto creds = MakeChannelCredentials(o.tls);  // checked by the caller (tells' main)
+  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(
+      o.coordinator, creds.ok() ? *creds : grpc::InsecureChannelCredentials(), args));
 }
 
 std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {

@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "common/channel.h"
 #include "tells/v1/tells.grpc.pb.h"
 
 namespace tells {
@@ -14,7 +15,7 @@ namespace tells {
 struct ConnectionOptions {
   std::string coordinator = "127.0.0.1:7070";
   std::string token;
-  std::string tls_ca;
+  TlsFiles tls;
   int timeout_s = 30;
 };
 

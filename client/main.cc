@@ -18,7 +18,9 @@ int main(int argc, char** argv) {
   if (const char* env = std::getenv("TELLS_TOKEN")) co.token = env;
   app.add_option("--coordinator", co.coordinator, "coordinator HOST:PORT (or TELLS_COORDINATOR)");
   app.add_option("--token", co.token, "bearer token (or TELLS_TOKEN)");
-  app.add_option("--tls-ca", co.tls_ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--tls-ca", co.tls.ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--tls-cert", co.tls.cert, "client certificate (PEM), for a coordinator that asks for one");
+  app.add_option("--tls-key", co.tls.key, "the client certificate's private key (PEM)");
   app.add_option("--timeout", co.timeout_s, "deadline of each call, in seconds")->check(CLI::Range(1, 3600));
 
   SubmitOptions submit;
@@ -89,6 +91,10 @@ int main(int argc, char** argv) {
   if (c_local->parsed()) {
     local.group_by = split(local_group_by);
     return Local(local);
+  }
+  if (auto creds = MakeChannelCredentials(co.tls); !creds.ok()) {
+    std::cerr << "tells: " << creds.status().message() << "\n";
+    return 2;
   }
   Connection c(co);
   if (c_submit->parsed()) return Submit(c, submit);

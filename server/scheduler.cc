@@ -128,7 +128,7 @@ absl::Status Scheduler::ApplyLocked(Batch& batch) {
   return absl::OkStatus();
 }
 
-void Scheduler::SetJobLocked(Job& job, const JobRow& row) {
+void Scheduler::SetJobLocked(Job& job, JobRow row) {
   Sweep& s = sweeps_.at(row.sweep_id);
   const JobState old = job.row.state;
   if (old != row.state || job.row.id == 0) {
@@ -150,7 +150,7 @@ void Scheduler::SetJobLocked(Job& job, const JobRow& row) {
   }
   if (row.reused && !job.row.reused) s.reused++;
   if (row.state != JobState::kLeased) job.progress = IsTerminal(row.state) ? 1.0 : 0.0;
-  job.row = row;
+  job.row = std::move(row);
 }
 
 SweepInfo Scheduler::InfoLocked(const Sweep& s) const {
@@ -212,6 +212,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     SweepRow sweep{next_sweep_id_, plan->name, source, yaml, priority != 0 ? priority : plan->priority,
                    false,          now};
     batch.sweeps.push_back(sweep);
+    batch.jobs.reserve(plan->size());
     int64_t next = next_job_id_;
     std::vector<int64_t> alice_ids;
     for (auto& a : plan->alices) {
@@ -244,6 +245,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       bob_rows.push_back(batch.jobs.size());
       batch.jobs.push_back(std::move(r));
     }
+    *plan = SweepPlan();  // its documents were moved into the batch; the rest goes now
     // Commit the sweep before resolving Bobs of reused Alices: they need the Alices in memory.
     if (auto st = ApplyLocked(batch); !st.ok()) return st;
     next_sweep_id_ = sweep.id + 1;
@@ -251,12 +253,13 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     Sweep s;
     s.row = sweep;
     sweeps_.emplace(sweep.id, std::move(s));
+    jobs_.reserve(jobs_.size() + batch.jobs.size());
     for (auto& r : batch.jobs) {
       std::string().swap(r.config_json);  // lives in the store only (clear() would keep the buffer)
       sweeps_.at(sweep.id).jobs.push_back(r.id);
       if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
       Job& j = jobs_[r.id];
-      SetJobLocked(j, r);
+      SetJobLocked(j, std::move(r));  // only the ids of the batch's rows are read after this
     }
     // Bobs of Alices that were already done: key them now, reusing their results too.
     Batch unblock;

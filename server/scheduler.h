@@ -160,7 +160,7 @@ class Scheduler {
   SweepInfo InfoLocked(const Sweep& s) const;
   Sweep* FindSweepLocked(int64_t id, const std::string& name);
   // Moves a job (in memory) to a new row, keeping the sweep's indexes in step.
-  void SetJobLocked(Job& job, const JobRow& row);
+  void SetJobLocked(Job& job, JobRow row);
   // For a Bob whose Alice is done: the job document with the policy, and its key.
   absl::StatusOr<std::pair<std::string, std::string>> BobDocumentLocked(const Job& bob);
   absl::StatusOr<std::string> AlicePolicyDigestLocked(const Job& alice);

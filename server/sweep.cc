@@ -133,6 +133,14 @@ class Expander {
                       limits_.max_jobs));
     }
 
+    // Sized once and shrunk to fit: a 100,000-job sweep is held whole until it is stored.
+    plan.alices.reserve(alice_count);
+    plan.bobs.reserve(alice_count * bob_count);
+    auto fitted = [](const json& j) {
+      std::string s = j.dump();
+      s.shrink_to_fit();
+      return s;
+    };
     for (const auto& config : Grid(alice_axes)) {
       for (const auto& [seed, node] : seeds) {
         json job = BaseJob(true);
@@ -140,13 +148,13 @@ class Expander {
         job["seed"] = seed;
         auto spec = ParseJob(job, Where(source_, node.Mark()), ".");
         if (!spec.ok()) return spec.status();
-        plan.alices.push_back(PlannedAlice{spec->normalized.dump(), spec->key});
+        plan.alices.push_back(PlannedAlice{fitted(spec->normalized), spec->key});
         for (const auto& bconfig : Grid(bob_axes)) {
           for (const auto& [bseed, bnode] : bob_seeds) {
             json b = BaseJob(false);
             for (const auto& [k, v] : bconfig.items()) b[k] = v;
             b["seed"] = bseed;
-            plan.bobs.push_back(PlannedBob{plan.alices.size() - 1, b.dump()});
+            plan.bobs.push_back(PlannedBob{plan.alices.size() - 1, fitted(b)});
           }
         }
       }

@@ -48,13 +48,9 @@ class Daemon {
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
     args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
-    std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-    if (!o.tls_ca.empty()) {
-      grpc::SslCredentialsOptions ssl;
-      ReadWholeFile(o.tls_ca, &ssl.pem_root_certs);
-      creds = grpc::SslCredentials(ssl);
-    }
-    stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(o.coordinator, creds, args));
+    auto creds = MakeChannelCredentials(o.tls);  // checked by the caller (tells-worker's main)
+    stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(
+        o.coordinator, creds.ok() ? *creds : grpc::InsecureChannelCredentials(), args));
   }
 
   int Run() {

@@ -14,12 +14,14 @@
 #include <atomic>
 #include <string>
 
+#include "common/channel.h"
+
 namespace tells {
 
 struct DaemonOptions {
   std::string coordinator;  // host:port
   std::string token;        // bearer token, may be empty
-  std::string tls_ca;       // PEM file: use TLS and trust this CA
+  TlsFiles tls;             // TLS: the CA to trust, and a client certificate if asked for
   std::string name;
   int slots = 1;
   std::string spool_dir;

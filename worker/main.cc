@@ -101,7 +101,9 @@ int main(int argc, char** argv) {
                  "file whose first line starts with this worker's token (else TELLS_TOKEN)");
   app.add_option("--name", d.name, "worker name shown by `tells workers` (default: the host name)");
   app.add_option("--spool", d.spool_dir, "where finished results wait until delivered");
-  app.add_option("--tls-ca", d.tls_ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--tls-ca", d.tls.ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--tls-cert", d.tls.cert, "client certificate (PEM), for a coordinator that asks for one");
+  app.add_option("--tls-key", d.tls.key, "the client certificate's private key (PEM)");
   app.add_flag("--drain", d.drain, "on SIGTERM finish running jobs instead of handing them back");
   app.add_option("--health-file", d.health_file,
                  "touch this file after every answered heartbeat (for probes)");
@@ -120,6 +122,10 @@ int main(int argc, char** argv) {
 
   if (d.coordinator.empty()) {
     std::cerr << "tells-worker: --coordinator (or TELLS_COORDINATOR) is required\n";
+    return 2;
+  }
+  if (auto creds = tells::MakeChannelCredentials(d.tls); !creds.ok()) {
+    std::cerr << "tells-worker: " << creds.status().message() << "\n";
     return 2;
   }
   if (!ReadToken(auth_file, &d.token)) {

@@ -1,0 +1,4 @@
+# What the CLI and the worker share: how they connect to the coordinator.
+add_library(tells_channel channel.cc)
+target_include_directories(tells_channel PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(tells_channel PUBLIC gRPC::grpc++ absl::statusor PRIVATE tells_train tells_warnings)
