@@ -2,7 +2,9 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
@@ -154,17 +156,30 @@ class Daemon {
     Register();
   }
 
-  // Keeps a local queue of leased jobs one ahead of every slot, so that a slot never
-  // waits for a lease round trip between jobs. Queued jobs are heartbeated like running ones.
+  // How many jobs to hold (running or queued): per slot, enough for ~50 ms of work at
+  // the jobs' recent pace, at least 2 (one ahead, so a slot never waits for a lease
+  // round trip) and at most 16. Short jobs then come several to a lease call; long ones
+  // are not hoarded while other workers idle. REQUIRES: mu_ held.
+  int HoldLocked() const {
+    int per_slot = 2;
+    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(50.0 / job_ms_)), 2, 16);
+    return per_slot * o_.slots;
+  }
+
+  // Keeps a local queue of leased jobs ahead of the slots (HoldLocked), refilled in
+  // batches of half of it. Queued jobs are heartbeated like running ones.
   void LeaserLoop() {
     int failures = 0;
     while (!stopping()) {
       int want = 0;
       {
         std::unique_lock lock(mu_);
-        cv_.wait_for(lock, std::chrono::milliseconds(200),
-                     [&] { return stopping() || static_cast<int>(queue_.size()) + busy_ < 2 * o_.slots; });
-        want = 2 * o_.slots - static_cast<int>(queue_.size()) - busy_;
+        auto held = [&] { return static_cast<int>(queue_.size()) + busy_; };
+        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] {
+          const int hold = HoldLocked();
+          return stopping() || held() <= hold - std::max(1, hold / 2);
+        });
+        want = HoldLocked() - held();
       }
       if (stopping()) break;
       if (want <= 0) continue;
@@ -228,10 +243,13 @@ class Daemon {
         queue_.pop_front();
         ++busy_;
       }
+      const auto started = Clock::now();
       RunJobLeased(job);
+      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - started).count();
       {
         std::lock_guard lock(mu_);
         --busy_;
+        job_ms_ = job_ms_ > 0.0 ? 0.8 * job_ms_ + 0.2 * ms : ms;
       }
       cv_.notify_all();
     }
@@ -496,6 +514,7 @@ class Daemon {
   std::deque<v1::LeasedJob> queue_;           // leased, not started (guarded by mu_)
   grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
   int busy_ = 0;                              // slots running a job (guarded by mu_)
+  double job_ms_ = 0.0;  // moving average of job run times, 0 until one ran (guarded by mu_)
   bool deliver_now_ = false;                  // a result is in the spool (guarded by mu_)
   std::atomic<bool> done_{false};
 };
