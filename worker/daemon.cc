@@ -440,7 +440,7 @@ class Daemon {
         std::lock_guard lock(m);
         ++in_flight;
       }
-      stub_->async()->Complete(d.ctx.get(), &d.req, &d.reply, [&, dp = &d](grpc::Status st) {
+      stub_->async()->Complete(d.ctx.get(), &d.req, &d.reply, [&, dp = &d](const grpc::Status& st) {
         const bool ok = Delivered(*dp, st);
         std::lock_guard lock(m);
         if (!ok) away = true;
