@@ -514,8 +514,8 @@ class Daemon {
   std::deque<v1::LeasedJob> queue_;           // leased, not started (guarded by mu_)
   grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
   int busy_ = 0;                              // slots running a job (guarded by mu_)
-  double job_ms_ = 0.0;  // moving average of job run times, 0 until one ran (guarded by mu_)
-  bool deliver_now_ = false;                  // a result is in the spool (guarded by mu_)
+  double job_ms_ = 0.0;       // moving average of job run times, 0 until one ran (guarded by mu_)
+  bool deliver_now_ = false;  // a result is in the spool (guarded by mu_)
   std::atomic<bool> done_{false};
 };
 
