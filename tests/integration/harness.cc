@@ -136,7 +136,8 @@ std::vector<std::string> Query(const std::string& db, const std::string& sql) {
       std::string row;
       for (int c = 0; c < sqlite3_column_count(st); ++c) {
         const auto* t = reinterpret_cast<const char*>(sqlite3_column_text(st, c));
-        row += (c ? "|" : "") + std::string(t ? t : "NULL");
+        if (c > 0) row += '|';
+        row += t ? t : "NULL";
       }
       rows.push_back(row);
     }

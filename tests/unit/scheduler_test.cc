@@ -267,7 +267,7 @@ TEST_F(SchedulerTest, BadCompletionsAreRefused) {
   EXPECT_EQ(scheduler_->Complete(w, leases[1].job_id, leases[1].lease_id, leases[0].key, r0).status().code(),
             absl::StatusCode::kInvalidArgument);  // another job's key
   std::string tampered = r0;
-  tampered.replace(tampered.find("\"mean_reward\":") + 14, 1, "7");
+  tampered[tampered.find("\"mean_reward\":") + 14] = '7';
   EXPECT_EQ(
       scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, tampered).status().code(),
       absl::StatusCode::kDataLoss);
