@@ -160,7 +160,15 @@ class SqliteStore final : public Store {
     if (auto st = Exec("BEGIN IMMEDIATE"); !st.ok()) return st;
     absl::Status st = ApplyLocked(b);
     if (st.ok()) st = Exec("COMMIT");
-    if (!st.ok()) Exec("ROLLBACK").IgnoreError();
+    if (!st.ok()) {
+      Exec("ROLLBACK").IgnoreError();
+      return st;
+    }
+    {
+      std::lock_guard c(checkpoint_mu_);
+      ++commits_;
+    }
+    checkpoint_cv_.notify_one();
     return st;
   }
 
@@ -441,9 +449,12 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
-  // Passive checkpoints every kCheckpointEvery on a connection of their own: they copy
-  // what readers no longer need and never block the writer. If the second connection
-  // cannot be opened, the writer keeps SQLite's automatic checkpoints.
+  // Passive checkpoints on a connection of their own: they copy what readers no longer
+  // need and never block the writer. One runs once writes pause for kQuiet, or kEvery
+  // after the first commit it would cover while they go on: so the WAL is already copied
+  // (and fsynced) when a sweep's last result is in, and closing the database has nothing
+  // left to do. If the second connection cannot be opened, the writer keeps SQLite's
+  // automatic checkpoints.
   void StartCheckpointer(const std::string& path) {
     if (sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
                         nullptr) != SQLITE_OK) {
@@ -452,13 +463,37 @@ class SqliteStore final : public Store {
       return;
     }
     sqlite3_busy_timeout(checkpoint_db_, 1000);
+    // A connection checkpoints only once it has read the database and so knows it is in
+    // WAL mode; until then sqlite3_wal_checkpoint_v2 succeeds and does nothing.
+    if (sqlite3_exec(checkpoint_db_, "PRAGMA journal_mode", nullptr, nullptr, nullptr) != SQLITE_OK) {
+      sqlite3_close_v2(checkpoint_db_);
+      checkpoint_db_ = nullptr;
+      return;
+    }
     sqlite3_wal_autocheckpoint(db_, 0);
     checkpointer_ = std::thread([this] {
-      constexpr auto kCheckpointEvery = std::chrono::milliseconds(250);
+      constexpr auto kQuiet = std::chrono::milliseconds(100);
+      constexpr auto kEvery = std::chrono::milliseconds(1000);
       std::unique_lock lock(checkpoint_mu_);
-      while (!checkpoint_cv_.wait_for(lock, kCheckpointEvery, [&] { return stop_; })) {
+      while (true) {
+        checkpoint_cv_.wait(lock, [&] { return stop_ || commits_ > checkpointed_; });
+        const auto first = std::chrono::steady_clock::now();
+        while (!stop_) {
+          const int64_t seen = commits_;
+          checkpoint_cv_.wait_for(lock, kQuiet, [&] { return stop_; });
+          if (commits_ == seen || std::chrono::steady_clock::now() - first >= kEvery) break;
+        }
+        if (stop_) return;
+        checkpointed_ = commits_;
+        lock.unlock();
         int wal_frames = 0, copied = 0;
-        sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames, &copied);
+        const int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE,
+                                                 &wal_frames, &copied);
+        if (rc != SQLITE_OK || wal_frames < 0) {  // -1: not in WAL mode after all
+          sqlite3_wal_autocheckpoint(db_, 1000);  // the writer checkpoints again, as by default
+          return;
+        }
+        lock.lock();
       }
     });
   }
@@ -469,7 +504,9 @@ class SqliteStore final : public Store {
   std::thread checkpointer_;
   std::mutex checkpoint_mu_;
   std::condition_variable checkpoint_cv_;
-  bool stop_ = false;  // guarded by checkpoint_mu_
+  bool stop_ = false;         // guarded by checkpoint_mu_
+  int64_t commits_ = 0;       // guarded by checkpoint_mu_
+  int64_t checkpointed_ = 0;  // commits_ when the last checkpoint started; checkpoint_mu_
   std::vector<std::unique_ptr<Stmt>> stmts_;
   std::map<std::string, std::unique_ptr<Stmt>> cache_;
 };

@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 namespace tells {
 namespace {
@@ -159,6 +161,24 @@ TEST(SqliteStore, BackupIsAConsistentCopy) {
   ASSERT_TRUE(s->Backup(copy).ok());
   auto c = *OpenSqliteStore(copy);
   EXPECT_EQ(c->Load()->jobs.size(), 5u);
+}
+
+TEST(SqliteStore, TheWalIsCheckpointedInTheBackgroundWhileTheStoreIsOpen) {
+  // The writer does not checkpoint (the checkpointer thread does): without it the WAL
+  // would grow forever and the database file would stay at its first page.
+  const std::string path = ::testing::TempDir() + "/store_checkpoint.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  auto s = *OpenSqliteStore(path);
+  const auto before = std::filesystem::file_size(path);
+  for (int i = 0; i < 20; ++i) ASSERT_TRUE(s->Apply(SweepWithJobs(i + 1, 1000 * i + 1, 200)).ok());
+  // Checked for up to 10 s; a checkpoint runs 100 ms after writes pause.
+  bool copied = false;
+  for (int i = 0; i < 200 && !copied; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    copied = std::filesystem::file_size(path) > before + 100 * 1024;
+  }
+  EXPECT_TRUE(copied) << "database file still " << std::filesystem::file_size(path) << " bytes";
+  EXPECT_EQ(s->Load()->jobs.size(), 4000u);
 }
 
 }  // namespace
