@@ -24,7 +24,6 @@ class Scanner {
  public:
   explicit Scanner(std::string_view s) : p_(s.data()), end_(s.data() + s.size()) {}
 
-  const char* pos() const { return p_; }
   bool AtEnd() const { return p_ == end_; }
   void SkipSpace() {
     while (p_ < end_ && (*p_ == ' ' || *p_ == '\n' || *p_ == '\r' || *p_ == '\t')) ++p_;
@@ -182,23 +181,51 @@ absl::Status NotAResult(std::string_view why) {
   return absl::InvalidArgumentError(std::string("result is not a result document: ") + std::string(why));
 }
 
-// Metrics are the few numbers of a small object; non-numbers are ignored, as ever.
-absl::Status ReadMetrics(const ojson& m, ResultParts* out) {
-  if (!m.is_object()) return NotAResult("metrics is not an object");
-  for (const auto& [name, v] : m.items()) {
-    if (v.is_number()) out->metrics[name] = v.get<double>();
+// The parts of a result document from the members of its canonical bytes without the
+// digest member (already checked against `digest`). Both readers end here, so they give
+// the same parts by construction.
+absl::StatusOr<ResultParts> PartsOf(const std::vector<Member>& members, std::string_view digest) {
+  ResultParts out;
+  out.digest = std::string(digest);
+  out.curves_json = "{}";
+  bool has_key = false, has_metrics = false, has_curves = false, has_policy = false;
+  for (const auto& [name, value] : members) {
+    bool* seen = name == "key"       ? &has_key
+                 : name == "metrics" ? &has_metrics
+                 : name == "curves"  ? &has_curves
+                 : name == "policy"  ? &has_policy
+                                     : nullptr;
+    if (seen == nullptr) continue;
+    if (*seen) return NotAResult("duplicate member " + std::string(name));
+    *seen = true;
+    if (name == "key") {
+      const ojson k = ojson::parse(value, nullptr, false);
+      if (!k.is_string()) return NotAResult("key is not a string");
+      out.key = k.get<std::string>();
+    } else if (name == "metrics") {
+      // The few numbers of a small object; non-numbers are ignored, as ever.
+      const ojson m = ojson::parse(value, nullptr, false);
+      if (!m.is_object()) return NotAResult("metrics is not an object");
+      for (const auto& [metric, v] : m.items()) {
+        if (v.is_number()) out.metrics[metric] = v.get<double>();
+      }
+    } else if (name == "curves") {
+      if (value.front() != '{') return NotAResult("curves is not an object");
+      out.curves_json = std::string(value);
+    } else {
+      auto policy = Members(value);
+      if (!policy) return NotAResult("policy is not an object");
+      for (const auto& [pname, pvalue] : *policy) {
+        if (pname != "digest") continue;
+        const ojson d = ojson::parse(pvalue, nullptr, false);
+        if (!d.is_string()) return NotAResult("policy digest is not a string");
+        out.policy_digest = d.get<std::string>();
+      }
+      out.policy_json = std::string(value);
+    }
   }
-  return absl::OkStatus();
-}
-
-absl::Status ReadPolicyDigest(const ojson& policy, ResultParts* out) {
-  if (!policy.is_object()) return NotAResult("policy is not an object");
-  auto it = policy.find("digest");
-  if (it != policy.end()) {
-    if (!it->is_string()) return NotAResult("policy digest is not a string");
-    out->policy_digest = it->get<std::string>();
-  }
-  return absl::OkStatus();
+  if (!has_metrics) return NotAResult("no metrics");
+  return out;
 }
 
 // Canonical form: `{...,"digest":"<64 hex digits>"}` whose digest is that of the same
@@ -218,75 +245,29 @@ std::optional<absl::StatusOr<ResultParts>> ReadCanonical(std::string_view doc) {
   }
   std::string body(doc.substr(0, cut));
   body += '}';
-  if (Sha256Hex(body) != digest) return std::nullopt;  // the slow path says what is wrong
-
+  if (Sha256Hex(body) != digest) return std::nullopt;  // the DOM path says what is wrong
   auto members = Members(body);
   if (!members) return std::nullopt;
-  ResultParts out;
-  out.canonical = true;
-  out.digest = std::string(digest);
-  out.curves_json = "{}";
-  bool has_key = false, has_metrics = false, has_curves = false, has_policy = false;
-  for (const auto& [name, value] : *members) {
-    bool* seen = name == "key"       ? &has_key
-                 : name == "metrics" ? &has_metrics
-                 : name == "curves"  ? &has_curves
-                 : name == "policy"  ? &has_policy
-                                     : nullptr;
-    if (seen == nullptr) continue;
-    if (*seen) return absl::StatusOr<ResultParts>(NotAResult("duplicate member " + std::string(name)));
-    *seen = true;
-    if (name == "key") {
-      const ojson k = ojson::parse(value, nullptr, false);
-      if (!k.is_string()) return absl::StatusOr<ResultParts>(NotAResult("key is not a string"));
-      out.key = k.get<std::string>();
-    } else if (name == "metrics") {
-      if (auto st = ReadMetrics(ojson::parse(value, nullptr, false), &out); !st.ok()) return st;
-    } else if (name == "curves") {
-      if (value.front() != '{') return absl::StatusOr<ResultParts>(NotAResult("curves is not an object"));
-      out.curves_json = std::string(value);
-    } else {
-      auto policy = Members(value);
-      if (!policy) return absl::StatusOr<ResultParts>(NotAResult("policy is not an object"));
-      for (const auto& [pname, pvalue] : *policy) {
-        if (pname != "digest") continue;
-        const ojson d = ojson::parse(pvalue, nullptr, false);
-        if (!d.is_string()) return absl::StatusOr<ResultParts>(NotAResult("policy digest is not a string"));
-        out.policy_digest = d.get<std::string>();
-      }
-      out.policy_json = std::string(value);
-    }
-  }
-  if (!has_metrics) return absl::StatusOr<ResultParts>(NotAResult("no metrics"));
-  return absl::StatusOr<ResultParts>(std::move(out));
+  auto parts = PartsOf(*members, digest);
+  if (parts.ok()) parts->canonical = true;
+  return parts;
 }
 
+// Any other form: parsed, the digest member taken out, re-serialised compactly (the
+// canonical bytes) and hashed.
 absl::StatusOr<ResultParts> ReadAnyForm(std::string_view text) {
   ojson doc = ojson::parse(text, nullptr, false);
   if (doc.is_discarded() || !doc.is_object()) return NotAResult("not a JSON object");
   if (!doc.contains("metrics")) return NotAResult("no metrics");
-  ResultParts out;
-  if (auto st = ReadMetrics(doc["metrics"], &out); !st.ok()) return st;
-  if (doc.contains("key")) {
-    if (!doc["key"].is_string()) return NotAResult("key is not a string");
-    out.key = doc["key"].get<std::string>();
-  }
-  if (!doc.contains("digest") || !doc["digest"].is_string()) return NotAResult("no digest");
-  out.digest = doc["digest"].get<std::string>();
+  auto digest = doc.find("digest");
+  if (digest == doc.end() || !digest->is_string()) return NotAResult("no digest");
+  const std::string want = digest->get<std::string>();
   doc.erase("digest");
-  if (Sha256Hex(doc.dump()) != out.digest) {
-    return absl::DataLossError("result digest does not match its content");
-  }
-  out.curves_json = "{}";
-  if (doc.contains("curves")) {
-    if (!doc["curves"].is_object()) return NotAResult("curves is not an object");
-    out.curves_json = doc["curves"].dump();
-  }
-  if (doc.contains("policy")) {
-    if (auto st = ReadPolicyDigest(doc["policy"], &out); !st.ok()) return st;
-    out.policy_json = doc["policy"].dump();
-  }
-  return out;
+  const std::string body = doc.dump();
+  if (Sha256Hex(body) != want) return absl::DataLossError("result digest does not match its content");
+  auto members = Members(body);
+  if (!members) return NotAResult("nested deeper than 64 levels");
+  return PartsOf(*members, want);
 }
 
 }  // namespace
