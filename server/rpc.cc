@@ -395,15 +395,18 @@ void CompletionWriter::Stop() {
 
 void CompletionWriter::Add(grpc::ServerUnaryReactor* reactor, Completion completion,
                            v1::CompleteReply* reply) {
+  const int64_t job_id = completion.job_id;
+  std::string worker_id = completion.worker_id;
+  Item item{reactor, reply, std::move(completion), job_id, std::move(worker_id)};
   std::unique_lock lock(mu_);
   if (stop_) {
     lock.unlock();
     std::vector<Item> one;
-    one.push_back(Item{reactor, std::move(completion), reply, 0, ""});
+    one.push_back(std::move(item));
     Write(std::move(one));
     return;
   }
-  queue_.push_back(Item{reactor, std::move(completion), reply, 0, ""});
+  queue_.push_back(std::move(item));
   lock.unlock();
   cv_.notify_one();
 }
@@ -428,11 +431,7 @@ void CompletionWriter::Loop() {
 void CompletionWriter::Write(std::vector<Item> items) {
   std::vector<Completion> group;
   group.reserve(items.size());
-  for (auto& item : items) {
-    item.job_id = item.completion.job_id;
-    item.worker_id = item.completion.worker_id;
-    group.push_back(std::move(item.completion));
-  }
+  for (auto& item : items) group.push_back(std::move(item.completion));
   std::vector<absl::StatusOr<bool>> outcomes;
   try {
     outcomes = scheduler_->CompleteGroup(std::move(group));

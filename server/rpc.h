@@ -70,8 +70,8 @@ class CompletionWriter {
  private:
   struct Item {
     grpc::ServerUnaryReactor* reactor;
-    Completion completion;  // moved into the group when written
     v1::CompleteReply* reply;
+    Completion completion;  // moved into the group when written; its ids are kept for the log
     int64_t job_id;
     std::string worker_id;
   };

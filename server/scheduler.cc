@@ -577,7 +577,7 @@ absl::StatusOr<Completion> Scheduler::ReadCompletion(const std::string& worker_i
   if (parts->key != key) {
     return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
   }
-  return Completion{worker_id, job_id, lease_id, key, *std::move(parts)};
+  return Completion{worker_id, job_id, lease_id, *std::move(parts)};
 }
 
 std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completion> group) {
@@ -587,8 +587,7 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
     std::lock_guard lock(mu_);
     const int64_t now = Now();
     Batch batch;
-    std::vector<size_t> accepted;                 // indexes into group, recorded by this batch
-    std::vector<JobRow> done_rows;                // parallel to accepted
+    std::vector<size_t> accepted;                 // indexes into group; batch.jobs[k] is accepted[k]'s row
     std::map<std::string, int64_t> completed_by;  // worker id -> completions in this group
     std::set<int64_t> in_group;
     for (size_t i = 0; i < group.size(); ++i) {
@@ -607,13 +606,13 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
         out[i] = absl::FailedPreconditionError(Cat("job ", c.job_id, " was never leased"));
         continue;
       }
-      if (c.key != job.row.key) {
+      if (c.result.key != job.row.key) {
         out[i] = absl::InvalidArgumentError(
-            Cat("job ", c.job_id, ": result key ", c.key, " is not the job's key ", job.row.key));
+            Cat("job ", c.job_id, ": result key ", c.result.key, " is not the job's key ", job.row.key));
         continue;
       }
       ResultRow result;
-      result.key = c.key;
+      result.key = c.result.key;
       result.digest = c.result.digest;
       result.metrics = std::move(c.result.metrics);
       result.curves_json = std::move(c.result.curves_json);
@@ -628,8 +627,7 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
       done.error.clear();
       done.updated_ms = now;
       if (done.lease_id != c.lease_id) done.worker = c.worker_id;  // a late but valid result
-      batch.jobs.push_back(done);
-      done_rows.push_back(std::move(done));
+      batch.jobs.push_back(std::move(done));
       if (wit != workers_.end()) completed_by[c.worker_id]++;
       in_group.insert(c.job_id);
       accepted.push_back(i);
@@ -645,8 +643,8 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
       return out;
     }
     for (const auto& [id, n] : completed_by) workers_.at(id).row.completed += n;
-    for (size_t k = 0; k < accepted.size(); ++k) {
-      SetJobLocked(jobs_.at(done_rows[k].id), done_rows[k]);
+    for (size_t k = 0; k < accepted.size(); ++k) {  // ApplyLocked leaves the batch's own rows as they were
+      SetJobLocked(jobs_.at(batch.jobs[k].id), std::move(batch.jobs[k]));
       out[accepted[k]] = true;
     }
 

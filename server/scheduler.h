@@ -86,8 +86,7 @@ struct Completion {
   std::string worker_id;
   int64_t job_id = 0;
   int64_t lease_id = 0;
-  std::string key;
-  ResultParts result;
+  ResultParts result;  // result.key is the key the worker claims (checked against the job's)
 };
 
 struct HeartbeatResult {
