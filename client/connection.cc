@@ -8,13 +8,12 @@
 
 namespace tells {
 
-Connection::Connection(const ConnectionOptions& o) : o_(o) {
+Connection::Connection(const ConnectionOptions& o, std::shared_ptr<grpc::ChannelCredentials> credentials)
+    : o_(o) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(256 << 20);
   args.SetMaxSendMessageSize(64 << 20);
-  auto creds = MakeChannelCredentials(o.tls);  // checked by the caller (tells' main)
-  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(
-      o.coordinator, creds.ok() ? *creds : grpc::InsecureChannelCredentials(), args));
+  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, std::move(credentials), args));
 }
 
 std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {

@@ -21,7 +21,8 @@ struct ConnectionOptions {
 
 class Connection {
  public:
-  explicit Connection(const ConnectionOptions& o);
+  // `credentials` from MakeChannelCredentials(o.tls), built and checked once by the caller.
+  Connection(const ConnectionOptions& o, std::shared_ptr<grpc::ChannelCredentials> credentials);
   v1::Tells::Stub& stub() { return *stub_; }
   // A context with the deadline and the token.
   std::unique_ptr<grpc::ClientContext> Context(int timeout_s = 0) const;

@@ -104,7 +104,7 @@ int Local(const LocalOptions& o) {
   {
     ConnectionOptions co;
     co.coordinator = address;
-    Connection c(co);
+    Connection c(co, grpc::InsecureChannelCredentials());  // its own loopback stack
     std::vector<int64_t> sweep_ids;
     rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
     for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {

@@ -92,11 +92,12 @@ int main(int argc, char** argv) {
     local.group_by = split(local_group_by);
     return Local(local);
   }
-  if (auto creds = MakeChannelCredentials(co.tls); !creds.ok()) {
+  auto creds = MakeChannelCredentials(co.tls);
+  if (!creds.ok()) {
     std::cerr << "tells: " << creds.status().message() << "\n";
     return 2;
   }
-  Connection c(co);
+  Connection c(co, *std::move(creds));
   if (c_submit->parsed()) return Submit(c, submit);
   if (c_list->parsed()) return List(c);
   if (c_status->parsed()) return Status(c, sweep);

@@ -50,9 +50,8 @@ class Daemon {
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
     args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
-    auto creds = MakeChannelCredentials(o.tls);  // checked by the caller (tells-worker's main)
     stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(
-        o.coordinator, creds.ok() ? *creds : grpc::InsecureChannelCredentials(), args));
+        o.coordinator, o.credentials ? o.credentials : grpc::InsecureChannelCredentials(), args));
   }
 
   int Run() {

@@ -11,17 +11,20 @@
 // finished and delivered), then Run() returns.
 #pragma once
 
-#include <atomic>
-#include <string>
+#include <grpcpp/security/credentials.h>
 
-#include "common/channel.h"
+#include <atomic>
+#include <memory>
+#include <string>
 
 namespace tells {
 
 struct DaemonOptions {
   std::string coordinator;  // host:port
   std::string token;        // bearer token, may be empty
-  TlsFiles tls;             // TLS: the CA to trust, and a client certificate if asked for
+  // From MakeChannelCredentials (common/channel.h), built and checked once by the caller;
+  // null means plaintext.
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
   std::string name;
   int slots = 1;
   std::string spool_dir;

@@ -19,6 +19,7 @@
 
 #include "CLI/CLI.hpp"
 #include "absl/synchronization/mutex.h"
+#include "common/channel.h"
 #include "worker/daemon.h"
 #include "worker/job/job.h"
 
@@ -101,9 +102,10 @@ int main(int argc, char** argv) {
                  "file whose first line starts with this worker's token (else TELLS_TOKEN)");
   app.add_option("--name", d.name, "worker name shown by `tells workers` (default: the host name)");
   app.add_option("--spool", d.spool_dir, "where finished results wait until delivered");
-  app.add_option("--tls-ca", d.tls.ca, "use TLS, trusting this CA certificate (PEM)");
-  app.add_option("--tls-cert", d.tls.cert, "client certificate (PEM), for a coordinator that asks for one");
-  app.add_option("--tls-key", d.tls.key, "the client certificate's private key (PEM)");
+  tells::TlsFiles tls;
+  app.add_option("--tls-ca", tls.ca, "use TLS, trusting this CA certificate (PEM)");
+  app.add_option("--tls-cert", tls.cert, "client certificate (PEM), for a coordinator that asks for one");
+  app.add_option("--tls-key", tls.key, "the client certificate's private key (PEM)");
   app.add_flag("--drain", d.drain, "on SIGTERM finish running jobs instead of handing them back");
   app.add_option("--health-file", d.health_file,
                  "touch this file after every answered heartbeat (for probes)");
@@ -124,10 +126,12 @@ int main(int argc, char** argv) {
     std::cerr << "tells-worker: --coordinator (or TELLS_COORDINATOR) is required\n";
     return 2;
   }
-  if (auto creds = tells::MakeChannelCredentials(d.tls); !creds.ok()) {
+  auto creds = tells::MakeChannelCredentials(tls);
+  if (!creds.ok()) {
     std::cerr << "tells-worker: " << creds.status().message() << "\n";
     return 2;
   }
+  d.credentials = *std::move(creds);
   if (!ReadToken(auth_file, &d.token)) {
     std::cerr << "tells-worker: cannot read a token from " << auth_file << "\n";
     return 2;
