@@ -8,12 +8,13 @@
 
 namespace tells {
 
-Connection::Connection(const ConnectionOptions& o, std::shared_ptr<grpc::ChannelCredentials> credentials)
+Connection::Connection(const ConnectionOptions& o,
+                       const std::shared_ptr<grpc::ChannelCredentials>& credentials)
     : o_(o) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(256 << 20);
   args.SetMaxSendMessageSize(64 << 20);
-  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, std::move(credentials), args));
+  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, credentials, args));
 }
 
 std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {

@@ -22,7 +22,7 @@ struct ConnectionOptions {
 class Connection {
  public:
   // `credentials` from MakeChannelCredentials(o.tls), built and checked once by the caller.
-  Connection(const ConnectionOptions& o, std::shared_ptr<grpc::ChannelCredentials> credentials);
+  Connection(const ConnectionOptions& o, const std::shared_ptr<grpc::ChannelCredentials>& credentials);
   v1::Tells::Stub& stub() { return *stub_; }
   // A context with the deadline and the token.
   std::unique_ptr<grpc::ClientContext> Context(int timeout_s = 0) const;
