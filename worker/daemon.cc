@@ -13,7 +13,6 @@
 #include <map>
 #include <mutex>
 #include <random>
-#include <sstream>
 #include <thread>
 #include <vector>
 
@@ -351,18 +350,11 @@ class Daemon {
   // to deliver (gone, or unreadable and dropped).
   bool ReadSpooled(const fs::path& file, Delivery* d) {
     std::string text;
-    {
-      std::ifstream in(file, std::ios::binary);
-      if (in) {
-        std::stringstream ss;
-        ss << in.rdbuf();
-        text = ss.str();
-      } else {
-        std::lock_guard lock(memory_mu_);
-        auto it = pending_memory_.find(file.string());
-        if (it == pending_memory_.end()) return false;
-        text = it->second;
-      }
+    if (!ReadWholeFile(file.string(), &text)) {
+      std::lock_guard lock(memory_mu_);
+      auto it = pending_memory_.find(file.string());
+      if (it == pending_memory_.end()) return false;
+      text = it->second;
     }
     const auto nl = text.find('\n');
     const json meta = json::parse(text.substr(0, nl), nullptr, false);

@@ -8,24 +8,20 @@
 
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <thread>
 
 #include "client/process.h"
+#include "worker/train/strings.h"
 
 namespace tells::testing {
-namespace {
 
 namespace fs = std::filesystem;
 
 std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
+  std::string text;
+  ReadWholeFile(path, &text);
+  return text;
 }
-
-}  // namespace
 
 Stack::Stack(const std::string& name) {
   dir_ = ::testing::TempDir() + "/tells-it-" + name + "-" + std::to_string(getpid());

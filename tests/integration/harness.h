@@ -12,6 +12,9 @@
 
 namespace tells::testing {
 
+// A file's whole text (ReadWholeFile), or "" if it cannot be read.
+std::string Slurp(const std::string& path);
+
 struct CliResult {
   int code = -1;
   std::string out;

@@ -5,7 +5,6 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include "tests/integration/harness.h"
 
@@ -13,13 +12,6 @@ namespace tells::testing {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 // Width and height from a PNG's IHDR chunk, or {0, 0} if the file is not a PNG.
 std::pair<uint32_t, uint32_t> PngSize(const std::string& b) {

@@ -9,17 +9,12 @@
 #include <sstream>
 #include <thread>
 
+#include "worker/train/strings.h"
+
 namespace tells {
 namespace {
 
 using json = nlohmann::json;
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 std::string Error(const json& j) {
   auto spec = ParseJob(j, "job.json", ".");
@@ -144,8 +139,11 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
   const std::string out1 = dir + "/once_r1.json", out2 = dir + "/once_r2.json";
   ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out1).c_str()), 0);
   ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out2).c_str()), 0);
-  EXPECT_EQ(ReadAll(out1), ReadAll(out2));
-  EXPECT_EQ(ReadAll(out1), *RunJob(*ParseJob(SmallAlice(), "a", ".")));
+  std::string r1, r2, err;
+  ASSERT_TRUE(ReadWholeFile(out1, &r1));
+  ASSERT_TRUE(ReadWholeFile(out2, &r2));
+  EXPECT_EQ(r1, r2);
+  EXPECT_EQ(r1, *RunJob(*ParseJob(SmallAlice(), "a", ".")));
 
   // Bad input: exit code 2 and a message naming the field; nothing written.
   const std::string bad = dir + "/once_bad.json";
@@ -155,7 +153,8 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
       (std::string(TELLS_WORKER_BIN) + " once " + bad + " --out " + out3 + " 2>" + dir + "/once_err.txt")
           .c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 2);
-  EXPECT_NE(ReadAll(dir + "/once_err.txt").find("steps: must be in"), std::string::npos);
+  ASSERT_TRUE(ReadWholeFile(dir + "/once_err.txt", &err));
+  EXPECT_NE(err.find("steps: must be in"), std::string::npos);
   EXPECT_FALSE(std::ifstream(out3).good());
 }
 
