@@ -7,9 +7,11 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <mutex>
 #include <thread>
 
 #include "client/commands.h"
@@ -110,14 +112,28 @@ int Local(const LocalOptions& o) {
     for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
       const int64_t sweep_id = sweep_ids[i];
       // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
-      std::atomic<bool> finished{false};
-      std::atomic<int> watch_rc{0};
+      std::mutex mu;
+      std::condition_variable cv;
+      bool finished = false;  // guarded by mu
+      int watch_rc = 0;
       std::thread watcher([&] {
-        watch_rc = Watch(c, std::to_string(sweep_id));
+        const int r = Watch(c, std::to_string(sweep_id));
+        std::lock_guard lock(mu);
+        watch_rc = r;
         finished = true;
+        cv.notify_all();
       });
-      while (!finished && !g_interrupted) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      if (g_interrupted && !finished) {
+      {
+        // A signal handler cannot notify: the interrupt flag is polled, the end is not.
+        std::unique_lock lock(mu);
+        while (!finished && !g_interrupted) cv.wait_for(lock, std::chrono::milliseconds(20));
+      }
+      bool cancel = false;
+      {
+        std::lock_guard lock(mu);
+        cancel = g_interrupted && !finished;
+      }
+      if (cancel) {
         std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
         Cancel(c, std::to_string(sweep_id));
       }
@@ -136,7 +152,14 @@ int Local(const LocalOptions& o) {
     }
   }
   std::cout << std::flush;
+  // After an interrupt the workers stop first, so that they can hand their jobs back. A
+  // finished sweep leaves them nothing to hand back, so then everything stops at once.
   for (pid_t w : workers) kill(w, SIGTERM);
+  if (g_interrupted) {
+    for (pid_t w : workers) Stop(w, 10000);
+  } else {
+    kill(coord, SIGTERM);
+  }
   for (pid_t w : workers) Stop(w, 10000);
   Stop(coord, 10000);
   return g_interrupted ? 1 : rc;

@@ -4,6 +4,8 @@
 //                     [--tls-cert C --tls-key K [--tls-client-ca CA]]
 //
 // Exit codes: 0 after a clean shutdown (SIGTERM/SIGINT), 1 when it cannot start, 2 bad usage.
+#include <sys/resource.h>
+
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/sinks/stdout_sinks.h>
@@ -171,7 +173,10 @@ int main(int argc, char** argv) {
   // save. Every result was committed before it was acknowledged.
   scheduler->reset();
   store->reset();
-  spdlog::info("stopped");
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  spdlog::info("stopped ({} ms of CPU used)", 1000 * (usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+                                                  (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) / 1000);
   spdlog::shutdown();
   std::fflush(nullptr);
   std::_Exit(0);

@@ -95,6 +95,18 @@ class MemoryStore final : public Store {
     return out;
   }
 
+  absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
+      int64_t sweep_id) override {
+    std::lock_guard lock(mu_);
+    std::map<std::string, std::map<std::string, double>> out;
+    for (const auto& [id, j] : jobs_) {
+      if (j.sweep_id != sweep_id) continue;
+      auto it = results_.find(j.key);
+      if (it != results_.end()) out[j.key] = it->second.metrics;
+    }
+    return out;
+  }
+
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {
     std::lock_guard lock(mu_);
     auto it = policies_.find(digest);

@@ -326,6 +326,7 @@ void ServiceHub::WatchWriteDone(WatchCall* call, bool ok) {
   {
     std::lock_guard lock(mu_);
     call->WriteDone(ok);
+    wake_watches_ = true;  // an update held back while this write ran may be due (the last one)
   }
   cv_.notify_all();
 }
@@ -376,6 +377,7 @@ void ServiceHub::Loop() {
 namespace {
 constexpr auto kGatherFor = std::chrono::milliseconds(20);
 constexpr size_t kGroupSize = 32;
+constexpr int kMaxBatch = 256;  // results in one CompleteBatch call
 }  // namespace
 
 CompletionWriter::CompletionWriter(Scheduler* scheduler, std::function<void()> on_written)
@@ -395,9 +397,21 @@ void CompletionWriter::Stop() {
 
 void CompletionWriter::Add(grpc::ServerUnaryReactor* reactor, Completion completion,
                            v1::CompleteReply* reply) {
-  const int64_t job_id = completion.job_id;
-  std::string worker_id = completion.worker_id;
-  Item item{reactor, reply, std::move(completion), job_id, std::move(worker_id)};
+  Item item{reactor, reply, nullptr, {}, {}, {completion.job_id}, completion.worker_id};
+  item.completions.push_back(std::move(completion));
+  Enqueue(std::move(item));
+}
+
+void CompletionWriter::AddBatch(grpc::ServerUnaryReactor* reactor, std::vector<Completion> completions,
+                                std::vector<int> slots, v1::CompleteBatchReply* reply) {
+  Item item{reactor, nullptr, reply, std::move(completions), std::move(slots), {}, {}};
+  item.job_ids.reserve(item.completions.size());
+  for (const auto& c : item.completions) item.job_ids.push_back(c.job_id);
+  if (!item.completions.empty()) item.worker_id = item.completions.front().worker_id;
+  Enqueue(std::move(item));
+}
+
+void CompletionWriter::Enqueue(Item item) {
   std::unique_lock lock(mu_);
   if (stop_) {
     lock.unlock();
@@ -406,6 +420,7 @@ void CompletionWriter::Add(grpc::ServerUnaryReactor* reactor, Completion complet
     Write(std::move(one));
     return;
   }
+  queued_ += item.completions.size();
   queue_.push_back(std::move(item));
   lock.unlock();
   cv_.notify_one();
@@ -419,9 +434,10 @@ void CompletionWriter::Loop() {
     // Let a group gather for a moment: workers deliver results on their own thread while
     // the next job runs, so a few milliseconds here cost no one anything, and one commit
     // of many results is far cheaper than many commits (WAL frames, index pages).
-    cv_.wait_for(lock, kGatherFor, [&] { return stop_ || queue_.size() >= kGroupSize; });
+    cv_.wait_for(lock, kGatherFor, [&] { return stop_ || queued_ >= kGroupSize; });
     std::vector<Item> items;
     items.swap(queue_);
+    queued_ = 0;
     lock.unlock();
     Write(std::move(items));
     lock.lock();
@@ -430,32 +446,47 @@ void CompletionWriter::Loop() {
 
 void CompletionWriter::Write(std::vector<Item> items) {
   std::vector<Completion> group;
-  group.reserve(items.size());
-  for (auto& item : items) group.push_back(std::move(item.completion));
+  for (auto& item : items) {
+    for (auto& c : item.completions) group.push_back(std::move(c));
+  }
+  const size_t n = group.size();
   std::vector<absl::StatusOr<bool>> outcomes;
   try {
     outcomes = scheduler_->CompleteGroup(std::move(group));
   } catch (const std::exception& e) {
     // A bug must not take the coordinator down; the calls fail and the state is unchanged.
     spdlog::error("internal error: {}", e.what());
-    outcomes.assign(items.size(), absl::InternalError(Cat("internal error: ", e.what())));
+    outcomes.assign(n, absl::InternalError(Cat("internal error: ", e.what())));
   }
-  for (size_t i = 0; i < items.size(); ++i) {
-    const Item& item = items[i];
-    const auto& outcome = outcomes[i];
-    if (!outcome.ok()) {
-      spdlog::warn("completion of job {} from {} refused: {}", item.job_id, item.worker_id,
-                   std::string(outcome.status().message()));
-      item.reactor->Finish(ToGrpc(outcome.status()));
-      continue;
+  size_t next = 0;
+  for (const Item& item : items) {
+    grpc::Status call_status = grpc::Status::OK;
+    for (size_t k = 0; k < item.job_ids.size(); ++k) {
+      const int64_t job_id = item.job_ids[k];
+      const auto& outcome = outcomes[next++];
+      if (!outcome.ok()) {
+        spdlog::warn("completion of job {} from {} refused: {}", job_id, item.worker_id,
+                     std::string(outcome.status().message()));
+      } else if (*outcome) {
+        spdlog::info("job {} done by {}", job_id, item.worker_id);
+      } else {
+        spdlog::info("job {}: duplicate completion from {} dropped", job_id, item.worker_id);
+      }
+      if (item.batch != nullptr) {
+        auto* o = item.batch->mutable_outcomes(item.slots[k]);
+        if (outcome.ok()) {
+          o->set_accepted(*outcome);
+        } else {
+          o->set_code(static_cast<int32_t>(outcome.status().code()));
+          o->set_error(std::string(outcome.status().message()));
+        }
+      } else if (outcome.ok()) {
+        item.reply->set_accepted(*outcome);
+      } else {
+        call_status = ToGrpc(outcome.status());
+      }
     }
-    if (*outcome) {
-      spdlog::info("job {} done by {}", item.job_id, item.worker_id);
-    } else {
-      spdlog::info("job {}: duplicate completion from {} dropped", item.job_id, item.worker_id);
-    }
-    item.reply->set_accepted(*outcome);
-    item.reactor->Finish(grpc::Status::OK);
+    item.reactor->Finish(call_status);
   }
   if (on_written_) on_written_();
 }
@@ -678,6 +709,48 @@ grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* c
     st = ToGrpc(c.status());
   }
   reactor->Finish(st);
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerContext* ctx,
+                                                       const v1::CompleteBatchRequest* req,
+                                                       v1::CompleteBatchReply* reply) {
+  auto* reactor = ctx->DefaultReactor();
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
+  if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
+  if (st.ok() && (req->results_size() < 1 || req->results_size() > kMaxBatch))
+    st = Invalid("results", Cat("must hold 1 to ", kMaxBatch, " results"));
+  if (!st.ok()) {
+    reactor->Finish(st);
+    return reactor;
+  }
+  // Each result is checked on its own: a damaged one is refused, the others are recorded.
+  std::vector<Completion> completions;
+  std::vector<int> slots;
+  completions.reserve(req->results_size());
+  slots.reserve(req->results_size());
+  for (int i = 0; i < req->results_size(); ++i) {
+    const v1::CompletedJob& r = req->results(i);
+    auto* outcome = reply->add_outcomes();
+    outcome->set_job_id(r.job_id());
+    absl::StatusOr<Completion> c = absl::InvalidArgumentError("job_id: must be positive");
+    if (r.job_id() > 0)
+      c = Scheduler::ReadCompletion(req->worker_id(), r.job_id(), r.lease_id(), r.key(), r.result_json());
+    if (!c.ok()) {
+      spdlog::warn("completion of job {} from {} refused: {}", r.job_id(), req->worker_id(),
+                   std::string(c.status().message()));
+      outcome->set_code(static_cast<int32_t>(c.status().code()));
+      outcome->set_error(std::string(c.status().message()));
+      continue;
+    }
+    completions.push_back(*std::move(c));
+    slots.push_back(i);
+  }
+  if (completions.empty()) {
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+  writer_->AddBatch(reactor, std::move(completions), std::move(slots), reply);
   return reactor;
 }
 

@@ -53,11 +53,12 @@ class ServiceHub {
   std::thread thread_;
 };
 
-// Group commit of completions. A Complete handler reads and checks the result document
-// on its own gRPC thread, then queues it here; one thread records everything queued with
-// one transaction (Scheduler::CompleteGroup) and only then answers each call, so every
-// acknowledged result is in the database. Under load a group holds whatever arrived
-// during the previous write, so the cost of a commit is shared by many completions.
+// Group commit of completions. A Complete or CompleteBatch handler reads and checks the
+// result documents on its own gRPC thread, then queues them here; one thread records
+// everything queued with one transaction (Scheduler::CompleteGroup) and only then
+// answers each call, so every acknowledged result is in the database. Under load a group
+// holds whatever arrived during the previous write, so the cost of a commit is shared by
+// many completions.
 class CompletionWriter {
  public:
   // `on_written` runs after each group is recorded and answered.
@@ -65,16 +66,24 @@ class CompletionWriter {
   ~CompletionWriter();
   // Answers what is queued, then stops the thread. Idempotent; Add after it answers at once.
   void Stop();
+  // One Complete call: answered with the completion's status.
   void Add(grpc::ServerUnaryReactor* reactor, Completion completion, v1::CompleteReply* reply);
+  // One CompleteBatch call: `completions[k]` answers `reply->outcomes(slots[k])`; the
+  // call finishes OK once all of them are written (outcomes already set stay as they are).
+  void AddBatch(grpc::ServerUnaryReactor* reactor, std::vector<Completion> completions,
+                std::vector<int> slots, v1::CompleteBatchReply* reply);
 
  private:
   struct Item {
     grpc::ServerUnaryReactor* reactor;
-    v1::CompleteReply* reply;
-    Completion completion;  // moved into the group when written; its ids are kept for the log
-    int64_t job_id;
+    v1::CompleteReply* reply;             // a Complete call, or
+    v1::CompleteBatchReply* batch;        // a CompleteBatch call
+    std::vector<Completion> completions;  // moved into the group when written
+    std::vector<int> slots;               // batch: the outcome of each completion
+    std::vector<int64_t> job_ids;         // kept for the log
     std::string worker_id;
   };
+  void Enqueue(Item item);
   void Loop();
   void Write(std::vector<Item> items);
   Scheduler* scheduler_;
@@ -82,6 +91,7 @@ class CompletionWriter {
   std::mutex mu_;
   std::condition_variable cv_;
   std::vector<Item> queue_;
+  size_t queued_ = 0;  // completions in queue_ (guarded by mu_)
   bool stop_ = false;
   std::thread thread_;
 };
@@ -131,6 +141,9 @@ class WorkerService final : public tells::v1::Workers::CallbackService {
                                       v1::HeartbeatReply* reply) override;
   grpc::ServerUnaryReactor* Complete(grpc::CallbackServerContext* ctx, const v1::CompleteRequest* req,
                                      v1::CompleteReply* reply) override;
+  grpc::ServerUnaryReactor* CompleteBatch(grpc::CallbackServerContext* ctx,
+                                          const v1::CompleteBatchRequest* req,
+                                          v1::CompleteBatchReply* reply) override;
   grpc::ServerUnaryReactor* Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,
                                  v1::FailReply* reply) override;
 

@@ -302,16 +302,21 @@ absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with
   if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
   auto configs = store_->GetSweepJobConfigs(sweep_id);
   if (!configs.ok()) return configs.status();
+  std::map<std::string, std::map<std::string, double>> metrics;
+  if (with_metrics) {
+    auto m = store_->GetSweepMetrics(sweep_id);
+    if (!m.ok()) return m.status();
+    metrics = *std::move(m);
+  }
   std::vector<JobInfo> out;
   out.reserve(it->second.jobs.size());
   for (int64_t id : it->second.jobs) {
     const Job& j = jobs_.at(id);
     JobInfo info{j.row, j.progress, {}};
-    info.row.config_json = (*configs)[id];
-    if (with_metrics && j.row.state == JobState::kDone) {
-      auto r = store_->GetResult(j.row.key);
-      if (!r.ok()) return r.status();
-      if (r->has_value()) info.metrics = (*r)->metrics;
+    info.row.config_json = std::move((*configs)[id]);
+    if (j.row.state == JobState::kDone) {
+      auto m = metrics.find(j.row.key);
+      if (m != metrics.end()) info.metrics = m->second;
     }
     out.push_back(std::move(info));
   }

@@ -283,6 +283,21 @@ class SqliteStore final : public Store {
     return out;
   }
 
+  absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
+      int64_t sweep_id) override {
+    std::lock_guard lock(mu_);
+    Stmt q(db_,
+           "SELECT m.key, m.name, m.value FROM metrics m WHERE m.key IN "
+           "(SELECT key FROM jobs WHERE sweep_id = ?)");
+    sqlite3_bind_int64(q.get(), 1, sweep_id);
+    std::map<std::string, std::map<std::string, double>> out;
+    int rc = 0;
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW)
+      out[Text(q.get(), 0)][Text(q.get(), 1)] = sqlite3_column_double(q.get(), 2);
+    if (rc != SQLITE_DONE) return Error("reading metrics");
+    return out;
+  }
+
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) override {
     std::lock_guard lock(mu_);
     auto q = Cached("SELECT json FROM policies WHERE digest = ?");

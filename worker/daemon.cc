@@ -2,10 +2,14 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <sys/resource.h>
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdio>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -29,10 +33,22 @@ using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
 void Log(const std::string& msg) {
-  const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", std::localtime(&now));
+  const auto now = std::chrono::system_clock::now();
+  const auto t = std::chrono::system_clock::to_time_t(now);
+  const auto ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
+  char buf[48];
+  tm local{};
+  localtime_r(&t, &local);
+  const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &local);
+  std::snprintf(buf + n, sizeof buf - n, ".%03d", static_cast<int>(ms));
   std::cerr << buf << " tells-worker " << msg << std::endl;
+}
+
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
 struct Running {
@@ -78,12 +94,21 @@ class Daemon {
     for (auto& t : runners) t.join();
     cv_.notify_all();
     leaser.join();
-    done_ = true;
+    {
+      std::scoped_lock lock(mu_, out_mu_);  // neither waiting thread can miss it
+      done_ = true;
+    }
     cv_.notify_all();
+    out_cv_.notify_all();
     heartbeat.join();
     delivery.join();
-    DeliverSpool();  // a last try for anything finished while stopping
-    Log("stopped");
+    DeliverSpool();  // a last try for anything kept while stopping
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    const int64_t process_ms = 1000 * (usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+                               (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) / 1000;
+    Log(Cat("stopped: ran ", jobs_run_, " jobs in ", static_cast<int64_t>(run_ms_), " ms (",
+            static_cast<int64_t>(cpu_ms_), " ms of CPU); the process used ", process_ms, " ms of CPU"));
     return 0;
   }
 
@@ -217,6 +242,7 @@ class Daemon {
         running_[job.job_id()] = running;
         queue_.push_back(job);
       }
+      held_ = static_cast<int>(queue_.size()) + busy_;
       cv_.notify_all();
     }
     // Hand back whatever was leased but not started.
@@ -225,6 +251,7 @@ class Daemon {
       std::lock_guard lock(mu_);
       left.swap(queue_);
       for (const auto& j : left) running_.erase(j.job_id());
+      held_ = busy_;
     }
     for (const auto& j : left) Release(j, absl::CancelledError("worker stopping"), true);
   }
@@ -242,14 +269,26 @@ class Daemon {
         ++busy_;
       }
       const auto started = Clock::now();
+      const double cpu0 = ThreadCpuMs();
       RunJobLeased(job);
       const double ms = std::chrono::duration<double, std::milli>(Clock::now() - started).count();
+      const double cpu = ThreadCpuMs() - cpu0;
+      bool idle = false;
       {
         std::lock_guard lock(mu_);
         --busy_;
+        held_ = static_cast<int>(queue_.size()) + busy_;
+        idle = held_ == 0;
         job_ms_ = job_ms_ > 0.0 ? 0.8 * job_ms_ + 0.2 * ms : ms;
+        ++jobs_run_;
+        run_ms_ += ms;
+        cpu_ms_ += cpu;
       }
       cv_.notify_all();
+      if (idle) {  // nothing more is coming: what is finished goes now
+        std::lock_guard lock(out_mu_);
+        out_cv_.notify_one();
+      }
     }
   }
 
@@ -282,12 +321,8 @@ class Daemon {
       running_.erase(leased.job_id());
     }
     if (result.ok()) {
-      Spool(leased, *result);  // not under deliver_mu_: a slot never waits for a delivery
-      {
-        std::lock_guard lock(mu_);
-        deliver_now_ = true;
-      }
-      cv_.notify_all();  // the delivery thread sends it while this slot starts the next job
+      // The delivery thread sends it while this slot starts the next job.
+      Post(Outgoing{leased.job_id(), leased.lease_id(), leased.key(), *std::move(result), {}, Clock::now()});
       return;
     }
     if (result.status().code() == absl::StatusCode::kCancelled && running->cancel.load()) {
@@ -318,137 +353,214 @@ class Daemon {
     }
   }
 
-  // Writes the result to the spool (temporary name, then rename) and returns its path.
-  fs::path Spool(const v1::LeasedJob& leased, const std::string& result) {
-    fs::path file = fs::path(o_.spool_dir) / Cat("job-", leased.job_id(), "-", leased.lease_id(), ".json");
-    json meta = {{"job_id", leased.job_id()}, {"lease_id", leased.lease_id()}, {"key", leased.key()}};
-    {
-      std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
-      out << meta.dump() << "\n" << result;
-      out.flush();
-      if (!out) Log(Cat("cannot write ", file.string(), ".tmp (disk full?); delivering from memory"));
-    }
-    std::error_code ec;
-    fs::rename(file.string() + ".tmp", file, ec);
-    if (ec) {
-      // Keep it in memory: deliver now, once.
-      std::lock_guard lock(memory_mu_);
-      pending_memory_[file.string()] = meta.dump() + "\n" + result;
-    }
-    return file;
-  }
-
-  // One spooled result read back for delivery.
-  struct Delivery {
-    fs::path file;
-    v1::CompleteRequest req;
-    v1::CompleteReply reply;
-    std::unique_ptr<grpc::ClientContext> ctx;
+  // A finished result on its way to the coordinator. It stays in memory until the
+  // coordinator has recorded it; only a delivery that fails (coordinator away, or unable
+  // to write) puts it in the spool on disk, from which it is delivered later, also after
+  // a restart of the worker.
+  struct Outgoing {
+    int64_t job_id = 0;
+    int64_t lease_id = 0;
+    std::string key;
+    std::string result;
+    fs::path file;  // its spool file, once it has one
+    Clock::time_point finished;
   };
 
-  // Reads a spooled result (or its in-memory copy). Returns false when there is nothing
-  // to deliver (gone, or unreadable and dropped).
-  bool ReadSpooled(const fs::path& file, Delivery* d) {
-    std::string text;
-    if (!ReadWholeFile(file.string(), &text)) {
-      std::lock_guard lock(memory_mu_);
-      auto it = pending_memory_.find(file.string());
-      if (it == pending_memory_.end()) return false;
-      text = it->second;
+  static constexpr size_t kBatch = 32;             // results per CompleteBatch call
+  static constexpr size_t kBatchBytes = 8u << 20;  // and bytes (the coordinator takes 16 MB)
+  // How long a finished result may wait for others to share its call. Not at the end:
+  // a worker with nothing left to run sends at once.
+  static constexpr auto kGather = std::chrono::milliseconds(40);
+
+  void Post(Outgoing o) {
+    bool wake = false;
+    {
+      std::lock_guard lock(out_mu_);
+      outbox_.push_back(std::move(o));
+      // Wake the delivery thread only when it has a decision to make: the first result
+      // starts a gathering period, a full batch ends it.
+      wake = outbox_.size() == 1 || outbox_.size() >= kBatch;
     }
-    const auto nl = text.find('\n');
-    const json meta = json::parse(text.substr(0, nl), nullptr, false);
-    if (nl == std::string::npos || meta.is_discarded()) {
-      Log(Cat("dropping unreadable spool file ", file.string()));
-      Settle(file);
-      return false;
+    if (wake) out_cv_.notify_one();
+  }
+
+  // True when this worker runs nothing and holds no leased job: no result will follow soon.
+  bool Idle() const { return held_.load() == 0; }
+
+  void DeliveryLoop() {
+    while (true) {
+      std::vector<Outgoing> batch;
+      {
+        std::unique_lock lock(out_mu_);
+        out_cv_.wait_for(lock, std::chrono::seconds(2), [&] { return done_.load() || !outbox_.empty(); });
+        if (!outbox_.empty()) {
+          out_cv_.wait_until(lock, outbox_.front().finished + kGather,
+                             [&] { return done_.load() || outbox_.size() >= kBatch || Idle(); });
+          size_t bytes = 0;
+          while (!outbox_.empty() && batch.size() < kBatch && bytes < kBatchBytes) {
+            bytes += outbox_.front().result.size();
+            batch.push_back(std::move(outbox_.front()));
+            outbox_.pop_front();
+          }
+        } else if (done_) {
+          return;
+        }
+      }
+      const bool reached = batch.empty() || Send(&batch);
+      if (reached && spool_dirty_.load()) DeliverSpool();
     }
-    d->file = file;
-    d->req.set_worker_id(WorkerId());
-    d->req.set_job_id(meta.value("job_id", int64_t{0}));
-    d->req.set_lease_id(meta.value("lease_id", int64_t{0}));
-    d->req.set_key(meta.value("key", ""));
-    d->req.set_result_json(text.substr(nl + 1));
-    d->ctx = Context(20000);
+  }
+
+  static bool KeepFor(grpc::StatusCode code) {
+    // Not recorded, but not refused either: the coordinator is away, overloaded, could
+    // not write (disk full) or predates CompleteBatch, or we were not let in.
+    return code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::DEADLINE_EXCEEDED ||
+           code == grpc::StatusCode::RESOURCE_EXHAUSTED || code == grpc::StatusCode::UNKNOWN ||
+           code == grpc::StatusCode::UNIMPLEMENTED || code == grpc::StatusCode::UNAUTHENTICATED ||
+           code == grpc::StatusCode::PERMISSION_DENIED;
+  }
+
+  // Sends a batch in one CompleteBatch call and settles each result by its outcome: a
+  // recorded, duplicate or refused result is done with; one the coordinator did not
+  // record for a passing reason is kept (spooled). Returns false if the call did not
+  // reach the coordinator.
+  bool Send(std::vector<Outgoing>* batch) {
+    v1::CompleteBatchRequest req;
+    req.set_worker_id(WorkerId());
+    for (auto& o : *batch) {
+      auto* r = req.add_results();
+      r->set_job_id(o.job_id);
+      r->set_lease_id(o.lease_id);
+      r->set_key(o.key);
+      r->mutable_result_json()->swap(o.result);  // lent to the request, taken back below
+    }
+    v1::CompleteBatchReply reply;
+    auto ctx = Context(20000);
+    const grpc::Status st = stub_->CompleteBatch(ctx.get(), req, &reply);
+    for (int i = 0; i < req.results_size(); ++i)
+      (*batch)[i].result.swap(*req.mutable_results(i)->mutable_result_json());
+    if (!st.ok() || reply.outcomes_size() != req.results_size()) {
+      const grpc::StatusCode code = st.ok() ? grpc::StatusCode::UNKNOWN : st.error_code();
+      if (KeepFor(code)) {
+        if (code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED)
+          Log(Cat("delivery of ", batch->size(), " results failed (", st.error_message(), "); kept"));
+        for (auto& o : *batch) Keep(std::move(o));
+        return code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED;
+      }
+      Log(Cat(batch->size(), " results refused (", st.error_message(), "); dropped"));
+      for (auto& o : *batch) Settle(o);
+      return true;
+    }
+    for (int i = 0; i < reply.outcomes_size(); ++i) {
+      const v1::CompleteOutcome& out = reply.outcomes(i);
+      Outgoing& o = (*batch)[i];
+      const auto code = static_cast<grpc::StatusCode>(out.code());
+      if (code == grpc::StatusCode::OK) {
+        Log(Cat("job ", o.job_id, out.accepted() ? " delivered" : " was already done: result dropped"));
+        Settle(o);
+      } else if (KeepFor(code)) {
+        Log(Cat("job ", o.job_id, ": result not recorded (", out.error(), "); kept"));
+        Keep(std::move(o));
+      } else {
+        Log(Cat("job ", o.job_id, ": result refused (", out.error(), "); dropped"));
+        Settle(o);
+      }
+    }
     return true;
   }
 
-  void Settle(const fs::path& file) {
+  // Puts an undelivered result in the spool (temporary name, then rename). If even that
+  // fails (disk full), it waits in memory for the next try.
+  void Keep(Outgoing o) {
+    if (o.file.empty()) {
+      const fs::path file = fs::path(o_.spool_dir) / Cat("job-", o.job_id, "-", o.lease_id, ".json");
+      const json meta = {{"job_id", o.job_id}, {"lease_id", o.lease_id}, {"key", o.key}};
+      bool written = false;
+      {
+        std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
+        out << meta.dump() << "\n" << o.result;
+        out.flush();
+        written = static_cast<bool>(out);
+      }
+      std::error_code ec;
+      if (written) fs::rename(file.string() + ".tmp", file, ec);
+      if (!written || ec) {
+        Log(Cat("cannot write ", file.string(), " (disk full?); keeping the result in memory"));
+        fs::remove(file.string() + ".tmp", ec);
+        std::lock_guard lock(out_mu_);
+        stranded_.push_back(std::move(o));
+        spool_dirty_ = true;
+        return;
+      }
+      o.file = file;
+    }
+    spool_dirty_ = true;
+  }
+
+  static void Settle(const Outgoing& o) {
+    if (o.file.empty()) return;
     std::error_code ec;
-    fs::remove(file, ec);
-    std::lock_guard lock(memory_mu_);
-    pending_memory_.erase(file.string());
+    fs::remove(o.file, ec);
   }
 
-  // What a delivery's answer means for its file. Returns false if the coordinator is
-  // away (the file is kept and delivered later).
-  bool Delivered(const Delivery& d, const grpc::Status& st) {
-    if (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
-        st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-        st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ||
-        st.error_code() == grpc::StatusCode::UNKNOWN) {
+  // Reads a spooled result back. Returns false when there is nothing to deliver (gone,
+  // or unreadable and dropped).
+  static bool ReadSpooled(const fs::path& file, Outgoing* o) {
+    std::string text;
+    if (!ReadWholeFile(file.string(), &text)) return false;
+    const auto nl = text.find('\n');
+    const json meta = nl == std::string::npos ? json() : json::parse(text.substr(0, nl), nullptr, false);
+    if (!meta.is_object()) {
+      Log(Cat("dropping unreadable spool file ", file.string()));
+      std::error_code ec;
+      fs::remove(file, ec);
       return false;
     }
-    if (st.ok()) {
-      Log(Cat("job ", d.req.job_id(),
-              d.reply.accepted() ? " delivered" : " was already done: result dropped"));
-    } else {
-      Log(Cat("job ", d.req.job_id(), ": result refused (", st.error_message(), "); dropped"));
-    }
-    Settle(d.file);
+    o->job_id = meta.value("job_id", int64_t{0});
+    o->lease_id = meta.value("lease_id", int64_t{0});
+    o->key = meta.value("key", "");
+    o->result = text.substr(nl + 1);
+    o->file = file;
     return true;
   }
 
-  // Delivers everything spooled, up to kInFlight results at a time: the coordinator
-  // commits results in groups, so one worker's backlog goes in one or two commits
-  // instead of one round trip each.
+  // Delivers everything in the spool (and any result that could not be written to it), a
+  // batch at a time, until done or the coordinator is away.
   void DeliverSpool() {
-    constexpr int kInFlight = 16;
+    spool_dirty_ = false;
+    std::vector<Outgoing> pending;
+    {
+      std::lock_guard lock(out_mu_);
+      pending.swap(stranded_);
+    }
     std::error_code ec;
     std::vector<fs::path> files;
     for (const auto& e : fs::directory_iterator(o_.spool_dir, ec)) {
       if (e.path().extension() == ".json") files.push_back(e.path());
     }
-    {
-      std::lock_guard lock(memory_mu_);  // results that could not be written to the spool
-      for (const auto& [name, text] : pending_memory_) files.emplace_back(name);
-    }
-    std::lock_guard deliver(deliver_mu_);
-    std::mutex m;
-    std::condition_variable cv;
-    int in_flight = 0;
-    bool away = false;
-    std::deque<Delivery> calls;  // stable addresses while their calls run
-    for (const auto& f : files) {
-      {
-        std::unique_lock lock(m);
-        cv.wait(lock, [&] { return in_flight < kInFlight; });
-        if (away) break;  // coordinator away: try again later
+    size_t next_file = 0;
+    while (!pending.empty() || next_file < files.size()) {
+      std::vector<Outgoing> batch;
+      size_t bytes = 0;
+      while (batch.size() < kBatch && bytes < kBatchBytes && !pending.empty()) {
+        bytes += pending.back().result.size();
+        batch.push_back(std::move(pending.back()));
+        pending.pop_back();
       }
-      Delivery& d = calls.emplace_back();
-      if (!ReadSpooled(f, &d)) continue;
-      {
-        std::lock_guard lock(m);
-        ++in_flight;
+      while (batch.size() < kBatch && bytes < kBatchBytes && next_file < files.size()) {
+        Outgoing o;
+        if (ReadSpooled(files[next_file++], &o)) {
+          bytes += o.result.size();
+          batch.push_back(std::move(o));
+        }
       }
-      stub_->async()->Complete(d.ctx.get(), &d.req, &d.reply, [&, dp = &d](const grpc::Status& st) {
-        const bool ok = Delivered(*dp, st);
-        std::lock_guard lock(m);
-        if (!ok) away = true;
-        --in_flight;
-        cv.notify_all();
-      });
-    }
-    std::unique_lock lock(m);
-    cv.wait(lock, [&] { return in_flight == 0; });
-  }
-
-  void DeliveryLoop() {
-    while (!done_) {
-      DeliverSpool();
-      std::unique_lock lock(mu_);
-      cv_.wait_for(lock, std::chrono::seconds(2), [&] { return done_.load() || deliver_now_; });
-      deliver_now_ = false;
+      if (batch.empty()) continue;
+      if (!Send(&batch)) {  // away: all of it waits for the next try
+        spool_dirty_ = true;
+        std::lock_guard lock(out_mu_);
+        for (auto& o : pending) stranded_.push_back(std::move(o));
+        return;
+      }
     }
   }
 
@@ -494,19 +606,24 @@ class Daemon {
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;
-  std::mutex deliver_mu_;  // one delivery at a time
-  std::mutex memory_mu_;   // pending_memory_
+  std::mutex out_mu_;  // outbox_, stranded_
+  std::condition_variable out_cv_;
   std::condition_variable cv_;
   std::mt19937 rng_;  // jitter only; never used for training
   std::string worker_id_;
   int heartbeat_ms_ = 1000;
   std::map<int64_t, std::shared_ptr<Running>> running_;
-  std::map<std::string, std::string> pending_memory_;
-  std::deque<v1::LeasedJob> queue_;           // leased, not started (guarded by mu_)
+  std::deque<Outgoing> outbox_;          // finished, not yet sent (guarded by out_mu_)
+  std::vector<Outgoing> stranded_;       // not delivered and not spooled (guarded by out_mu_)
+  std::atomic<bool> spool_dirty_{true};  // the spool may hold results: try it (at start: from a previous run)
+  std::atomic<int> held_{0};             // queue_.size() + busy_, for Idle()
+  std::deque<v1::LeasedJob> queue_;      // leased, not started (guarded by mu_)
   grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
   int busy_ = 0;                              // slots running a job (guarded by mu_)
-  double job_ms_ = 0.0;       // moving average of job run times, 0 until one ran (guarded by mu_)
-  bool deliver_now_ = false;  // a result is in the spool (guarded by mu_)
+  int64_t jobs_run_ = 0;                      // guarded by mu_, as is run_ms_
+  double run_ms_ = 0.0;
+  double cpu_ms_ = 0.0;
+  double job_ms_ = 0.0;  // moving average of job run times, 0 until one ran (guarded by mu_)
   std::atomic<bool> done_{false};
 };
 

@@ -3,6 +3,7 @@
 // slots: the same jobs run in one process on 2 threads (which is the back-to-back time
 // divided by 2, within a percent or two, when nothing else runs).
 //   build/tests/bench/sched_bench [--jobs 1000] [--steps 20000] [--repeat 3]
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,6 +15,7 @@
 #include <fstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "nlohmann/json.hpp"
@@ -29,6 +31,15 @@ int main(int argc, char** argv) {
     if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
   }
   using Clock = std::chrono::steady_clock;
+  // CPU seconds (user + system) of this process, or of its finished children.
+  auto cpu_seconds = [](int who) {
+    rusage u{};
+    getrusage(who, &u);
+    auto sec = [](const timeval& t) {
+      return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+    };
+    return sec(u.ru_utime) + sec(u.ru_stime);
+  };
   auto seconds_since = [](Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
   };
@@ -43,6 +54,7 @@ int main(int argc, char** argv) {
   auto own_on_two_threads = [&] {
     std::atomic<int> next{1};
     const auto t = Clock::now();
+    const double cpu0 = cpu_seconds(RUSAGE_SELF);
     std::vector<std::thread> slots;
     for (int k = 0; k < 2; ++k) {
       slots.emplace_back([&] {
@@ -50,7 +62,7 @@ int main(int argc, char** argv) {
       });
     }
     for (auto& th : slots) th.join();
-    return seconds_since(t);
+    return std::make_pair(seconds_since(t), cpu_seconds(RUSAGE_SELF) - cpu0);
   };
   const std::string dir =
       std::filesystem::temp_directory_path() / ("tells-sched-" + std::to_string(getpid()));
@@ -64,14 +76,27 @@ int main(int argc, char** argv) {
     const std::string cmd = std::string(TELLS_CLI_BIN) + " local " + sweep + " --workers 2 --db " + dir +
                             "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
     const auto t = Clock::now();
+    const double cpu0 = cpu_seconds(RUSAGE_CHILDREN);
     const int rc = std::system(cmd.c_str());
     const double wall = seconds_since(t);
+    const double cpu = cpu_seconds(RUSAGE_CHILDREN) - cpu0;  // tells, the coordinator and the workers
+    // What the workers' slots spent inside the jobs, from their last log lines.
+    double slot_cpu = 0.0;
+    for (int w = 0; w < 2; ++w) {
+      std::ifstream log(dir + "/overhead.db.logs/worker" + std::to_string(w) + ".log");
+      std::string line;
+      while (std::getline(log, line)) {
+        const auto at = line.find(" ms (");
+        if (line.find("stopped: ran") != std::string::npos && at != std::string::npos)
+          slot_cpu += std::atof(line.c_str() + at + 5) / 1000.0;
+      }
+    }
     std::filesystem::remove_all(dir);
     if (rc != 0) {
       std::fprintf(stderr, "tells local failed\n");
       std::exit(1);
     }
-    return wall;
+    return std::make_tuple(wall, cpu, slot_cpu);
   };
 
   const auto t0 = Clock::now();
@@ -84,14 +109,15 @@ int main(int argc, char** argv) {
   // measured in turns and compared pairwise; the median pair is the figure.
   std::vector<double> overheads;
   for (int r = 0; r < repeat; ++r) {
-    const double ideal = own_on_two_threads();
+    const auto [ideal, ideal_cpu] = own_on_two_threads();
     if (failed) return 1;
-    const double wall = through_tells_local();
+    const auto [wall, cpu, slot_cpu] = through_tells_local();
     overheads.push_back(100.0 * (wall / ideal - 1.0));
     std::printf(
-        "round %d: own time on 2 threads %.2f s, tells local --workers 2 %.2f s wall (starting and stopping "
-        "the stack included) = %+.1f%%\n",
-        r + 1, ideal, wall, overheads.back());
+        "round %d: own time on 2 threads %.2f s (%.2f s CPU); tells local --workers 2 %.2f s wall, starting "
+        "and "
+        "stopping the stack included (%.2f s CPU: %.2f s in the jobs, %.2f s the rest) = %+.1f%%\n",
+        r + 1, ideal, ideal_cpu, wall, cpu, slot_cpu, cpu - slot_cpu, overheads.back());
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());

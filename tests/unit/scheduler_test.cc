@@ -44,6 +44,9 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s) override {
     return inner_->GetSweepJobConfigs(s);
   }
+  absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(int64_t s) override {
+    return inner_->GetSweepMetrics(s);
+  }
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
 

@@ -109,6 +109,23 @@ TEST_P(StoreContract, ResultsAreInsertedOnce) {
   EXPECT_FALSE(store_->GetPolicy("nope")->has_value());
 }
 
+TEST_P(StoreContract, SweepMetricsComeByResultKeyForThatSweepOnly) {
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 3)).ok());
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(2, 4, 1)).ok());
+  Batch b;
+  b.results.push_back(ResultRow{"k1", "d1", {{"a", 1.0}, {"b", 2.0}}, "{}", "", 5});
+  b.results.push_back(ResultRow{"k3", "d3", {{"a", 3.0}}, "{}", "", 5});
+  b.results.push_back(ResultRow{"k4", "d4", {{"a", 4.0}}, "{}", "", 5});  // sweep 2's
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Reopen();
+  auto m = store_->GetSweepMetrics(1);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->size(), 2u);  // k2 has no result, k4 is another sweep's
+  EXPECT_EQ(m->at("k1"), (std::map<std::string, double>{{"a", 1.0}, {"b", 2.0}}));
+  EXPECT_EQ(m->at("k3").at("a"), 3.0);
+  EXPECT_TRUE(store_->GetSweepMetrics(7)->empty());
+}
+
 TEST_P(StoreContract, BatchIsAtomic) {
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
   Batch bad = SweepWithJobs(2, 10, 2);
