@@ -105,6 +105,23 @@ grpc::Status ToGrpc(const absl::Status& s) {
   return grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(s.code())), std::string(s.message()));
 }
 
+namespace {
+
+// Puts leased jobs into a reply, one log line each.
+void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
+               google::protobuf::RepeatedPtrField<v1::LeasedJob>* out) {
+  for (const auto& l : leases) {
+    auto* j = out->Add();
+    j->set_job_id(l.job_id);
+    j->set_lease_id(l.lease_id);
+    j->set_job_json(l.job_json);
+    j->set_key(l.key);
+    spdlog::info("job {} leased to {} (lease {})", l.job_id, worker_id, l.lease_id);
+  }
+}
+
+}  // namespace
+
 // ------------------------------------------------------------------ parked calls
 
 class LeaseCall final : public grpc::ServerUnaryReactor {
@@ -132,15 +149,8 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
       return true;
     }
     if (leases->empty() && !final_try) return false;
-    for (const auto& l : *leases) {
-      auto* j = reply_->add_jobs();
-      j->set_job_id(l.job_id);
-      j->set_lease_id(l.lease_id);
-      j->set_job_json(l.job_json);
-      j->set_key(l.key);
-      granted_.emplace_back(l.job_id, l.lease_id);
-      spdlog::info("job {} leased to {} (lease {})", l.job_id, req_.worker_id(), l.lease_id);
-    }
+    AddLeases(*leases, req_.worker_id(), reply_->mutable_jobs());
+    for (const auto& l : *leases) granted_.emplace_back(l.job_id, l.lease_id);
     lock.unlock();
     Finish(grpc::Status::OK);
     return true;
@@ -397,14 +407,15 @@ void CompletionWriter::Stop() {
 
 void CompletionWriter::Add(grpc::ServerUnaryReactor* reactor, Completion completion,
                            v1::CompleteReply* reply) {
-  Item item{reactor, reply, nullptr, {}, {}, {completion.job_id}, completion.worker_id};
+  Item item{reactor, reply, nullptr, {}, {}, {completion.job_id}, completion.worker_id, nullptr, 0};
   item.completions.push_back(std::move(completion));
   Enqueue(std::move(item));
 }
 
-void CompletionWriter::AddBatch(grpc::ServerUnaryReactor* reactor, std::vector<Completion> completions,
-                                std::vector<int> slots, v1::CompleteBatchReply* reply) {
-  Item item{reactor, nullptr, reply, std::move(completions), std::move(slots), {}, {}};
+void CompletionWriter::AddBatch(grpc::CallbackServerContext* ctx, grpc::ServerUnaryReactor* reactor,
+                                std::vector<Completion> completions, std::vector<int> slots,
+                                int lease_max_jobs, v1::CompleteBatchReply* reply) {
+  Item item{reactor, nullptr, reply, std::move(completions), std::move(slots), {}, {}, ctx, lease_max_jobs};
   item.job_ids.reserve(item.completions.size());
   for (const auto& c : item.completions) item.job_ids.push_back(c.job_id);
   if (!item.completions.empty()) item.worker_id = item.completions.front().worker_id;
@@ -484,6 +495,17 @@ void CompletionWriter::Write(std::vector<Item> items) {
         item.reply->set_accepted(*outcome);
       } else {
         call_status = ToGrpc(outcome.status());
+      }
+    }
+    // Leases asked for with the results go out only once the results are recorded (a
+    // Bob of one of these Alices may be among them). A call given up on leases nothing.
+    if (item.batch != nullptr && item.lease_max_jobs > 0 && !item.ctx->IsCancelled()) {
+      auto leases = scheduler_->TryLease(item.worker_id, item.lease_max_jobs);
+      if (leases.ok()) {
+        AddLeases(*leases, item.worker_id, item.batch->mutable_jobs());
+      } else {
+        spdlog::warn("leasing to {} with its results: {}", item.worker_id,
+                     std::string(leases.status().message()));
       }
     }
     item.reactor->Finish(call_status);
@@ -720,6 +742,8 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
   if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
   if (st.ok() && (req->results_size() < 1 || req->results_size() > kMaxBatch))
     st = Invalid("results", Cat("must hold 1 to ", kMaxBatch, " results"));
+  if (st.ok() && (req->lease_max_jobs() < 0 || req->lease_max_jobs() > 64))
+    st = Invalid("lease_max_jobs", "must be in [0, 64]");
   if (!st.ok()) {
     reactor->Finish(st);
     return reactor;
@@ -750,7 +774,7 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
-  writer_->AddBatch(reactor, std::move(completions), std::move(slots), reply);
+  writer_->AddBatch(ctx, reactor, std::move(completions), std::move(slots), req->lease_max_jobs(), reply);
   return reactor;
 }
 

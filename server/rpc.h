@@ -70,8 +70,10 @@ class CompletionWriter {
   void Add(grpc::ServerUnaryReactor* reactor, Completion completion, v1::CompleteReply* reply);
   // One CompleteBatch call: `completions[k]` answers `reply->outcomes(slots[k])`; the
   // call finishes OK once all of them are written (outcomes already set stay as they are).
-  void AddBatch(grpc::ServerUnaryReactor* reactor, std::vector<Completion> completions,
-                std::vector<int> slots, v1::CompleteBatchReply* reply);
+  // With `lease_max_jobs` > 0 the call then leases up to that many jobs into the reply.
+  void AddBatch(grpc::CallbackServerContext* ctx, grpc::ServerUnaryReactor* reactor,
+                std::vector<Completion> completions, std::vector<int> slots, int lease_max_jobs,
+                v1::CompleteBatchReply* reply);
 
  private:
   struct Item {
@@ -82,6 +84,8 @@ class CompletionWriter {
     std::vector<int> slots;               // batch: the outcome of each completion
     std::vector<int64_t> job_ids;         // kept for the log
     std::string worker_id;
+    grpc::CallbackServerContext* ctx = nullptr;  // batch: its call, and
+    int lease_max_jobs = 0;                      // how many jobs to lease with it
   };
   void Enqueue(Item item);
   void Loop();

@@ -459,6 +459,20 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
+  // Near the end of the work no worker takes more than its share of what is pending (by
+  // slots, among workers seen within a lease period), so that none sits idle while
+  // another holds a queue of the last jobs (guided self-scheduling).
+  int64_t pending = 0;
+  for (const auto& [id, s] : sweeps_) {
+    if (!s.row.cancelled) pending += static_cast<int64_t>(s.pending.size());
+  }
+  int64_t live_slots = 0;
+  for (const auto& [id, w] : workers_) {
+    if (now - w.row.last_seen_ms <= options_.lease_ms) live_slots += w.row.slots;
+  }
+  const int64_t slots = std::max<int64_t>(1, wit->second.row.slots);
+  const int64_t share = (pending * slots + std::max(live_slots, slots) - 1) / std::max(live_slots, slots);
+  max_jobs = static_cast<int>(std::min<int64_t>(max_jobs, std::max<int64_t>(1, share)));
   std::vector<Lease> out;
   Batch batch;
   std::vector<int64_t> taken;

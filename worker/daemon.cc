@@ -179,33 +179,63 @@ class Daemon {
     Register();
   }
 
-  // How many jobs to hold (running or queued): per slot, enough for ~50 ms of work at
+  // How many jobs to hold (running or queued): per slot, enough for ~80 ms of work at
   // the jobs' recent pace, at least 2 (one ahead, so a slot never waits for a lease
-  // round trip) and at most 16. Short jobs then come several to a lease call; long ones
-  // are not hoarded while other workers idle. REQUIRES: mu_ held.
+  // round trip) and at most 32. Short jobs then come several to a call; long ones are
+  // not hoarded while other workers idle (and the coordinator shares out the last jobs
+  // of a sweep evenly). REQUIRES: mu_ held.
   int HoldLocked() const {
     int per_slot = 2;
-    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(50.0 / job_ms_)), 2, 16);
+    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(80.0 / job_ms_)), 2, 32);
     return per_slot * o_.slots;
   }
+  // How many more jobs to ask for, counted as asked for. REQUIRES: mu_ held.
+  int AskLocked() {
+    const int want = HoldLocked() - static_cast<int>(queue_.size()) - busy_ - asking_;
+    if (want <= 0 || stopping()) return 0;
+    asking_ += std::min(want, 64);
+    return std::min(want, 64);
+  }
+  // Takes jobs leased by a Lease or CompleteBatch call into the local queue, or, if the
+  // worker is stopping, returns them to be handed back. REQUIRES: mu_ held.
+  std::vector<v1::LeasedJob> QueueLocked(google::protobuf::RepeatedPtrField<v1::LeasedJob>* jobs) {
+    std::vector<v1::LeasedJob> refused;
+    for (auto& job : *jobs) {
+      if (stopping()) {  // the leaser has handed back its queue already, or is about to
+        refused.push_back(std::move(job));
+        continue;
+      }
+      auto running = std::make_shared<Running>();
+      running->lease_id = job.lease_id();
+      running_[job.job_id()] = running;
+      queue_.push_back(std::move(job));
+    }
+    held_ = static_cast<int>(queue_.size()) + busy_;
+    return refused;
+  }
 
-  // Keeps a local queue of leased jobs ahead of the slots (HoldLocked), refilled in
-  // batches of half of it. Queued jobs are heartbeated like running ones.
+  // Keeps a local queue of leased jobs ahead of the slots (HoldLocked). Results going
+  // back top it up (CompleteBatch leases with them); this loop leases on its own only
+  // when the queue runs low anyway: at the start, or when results are rare. Queued jobs
+  // are heartbeated like running ones.
   void LeaserLoop() {
     int failures = 0;
     while (!stopping()) {
       int want = 0;
       {
         std::unique_lock lock(mu_);
-        auto held = [&] { return static_cast<int>(queue_.size()) + busy_; };
         cv_.wait_for(lock, std::chrono::milliseconds(200), [&] {
-          const int hold = HoldLocked();
-          return stopping() || held() <= hold - std::max(1, hold / 2);
+          const int low = std::max(o_.slots, HoldLocked() / 4);
+          return stopping() || static_cast<int>(queue_.size()) + busy_ + asking_ <= low;
         });
-        want = HoldLocked() - held();
+        want = AskLocked();
       }
-      if (stopping()) break;
-      if (want <= 0) continue;
+      if (stopping() || want <= 0) {
+        std::lock_guard lock(mu_);
+        asking_ -= want;
+        if (stopping()) break;
+        continue;
+      }
       v1::LeaseRequest req;
       req.set_worker_id(WorkerId());
       req.set_max_jobs(std::min(want, 64));
@@ -214,14 +244,22 @@ class Daemon {
       auto ctx = Context(10000);
       {
         std::lock_guard lock(mu_);
-        if (stopping()) break;
+        if (stopping()) {
+          asking_ -= want;
+          break;
+        }
         lease_ctx_ = ctx.get();
       }
-      const grpc::Status st = stub_->Lease(ctx.get(), req, &reply);
+      grpc::Status st = stub_->Lease(ctx.get(), req, &reply);
+      std::vector<v1::LeasedJob> refused;
       {
         std::lock_guard lock(mu_);
         lease_ctx_ = nullptr;
+        asking_ -= want;
+        if (st.ok()) refused = QueueLocked(reply.mutable_jobs());
       }
+      cv_.notify_all();
+      for (const auto& j : refused) Release(j, absl::CancelledError("worker stopping"), true);
       if (!st.ok()) {
         if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
           Reregister();
@@ -235,15 +273,6 @@ class Daemon {
         continue;
       }
       failures = 0;
-      std::lock_guard lock(mu_);
-      for (const auto& job : reply.jobs()) {
-        auto running = std::make_shared<Running>();
-        running->lease_id = job.lease_id();
-        running_[job.job_id()] = running;
-        queue_.push_back(job);
-      }
-      held_ = static_cast<int>(queue_.size()) + busy_;
-      cv_.notify_all();
     }
     // Hand back whatever was leased but not started.
     std::deque<v1::LeasedJob> left;
@@ -406,7 +435,7 @@ class Daemon {
           return;
         }
       }
-      const bool reached = batch.empty() || Send(&batch);
+      const bool reached = batch.empty() || Send(&batch, /*lease=*/true);
       if (reached && spool_dirty_.load()) DeliverSpool();
     }
   }
@@ -422,11 +451,17 @@ class Daemon {
 
   // Sends a batch in one CompleteBatch call and settles each result by its outcome: a
   // recorded, duplicate or refused result is done with; one the coordinator did not
-  // record for a passing reason is kept (spooled). Returns false if the call did not
-  // reach the coordinator.
-  bool Send(std::vector<Outgoing>* batch) {
+  // record for a passing reason is kept (spooled). With `lease`, the call also tops up
+  // the local queue of jobs. Returns false if the call did not reach the coordinator.
+  bool Send(std::vector<Outgoing>* batch, bool lease) {
     v1::CompleteBatchRequest req;
     req.set_worker_id(WorkerId());
+    int asked = 0;
+    if (lease) {
+      std::lock_guard lock(mu_);
+      asked = AskLocked();
+    }
+    req.set_lease_max_jobs(asked);
     for (auto& o : *batch) {
       auto* r = req.add_results();
       r->set_job_id(o.job_id);
@@ -437,6 +472,14 @@ class Daemon {
     v1::CompleteBatchReply reply;
     auto ctx = Context(20000);
     const grpc::Status st = stub_->CompleteBatch(ctx.get(), req, &reply);
+    std::vector<v1::LeasedJob> refused;
+    {
+      std::lock_guard lock(mu_);
+      asking_ -= asked;
+      if (st.ok()) refused = QueueLocked(reply.mutable_jobs());
+    }
+    if (st.ok() && reply.jobs_size() > 0) cv_.notify_all();
+    for (const auto& j : refused) Release(j, absl::CancelledError("worker stopping"), true);
     for (int i = 0; i < req.results_size(); ++i)
       (*batch)[i].result.swap(*req.mutable_results(i)->mutable_result_json());
     if (!st.ok() || reply.outcomes_size() != req.results_size()) {
@@ -555,7 +598,7 @@ class Daemon {
         }
       }
       if (batch.empty()) continue;
-      if (!Send(&batch)) {  // away: all of it waits for the next try
+      if (!Send(&batch, /*lease=*/false)) {  // away: all of it waits for the next try
         spool_dirty_ = true;
         std::lock_guard lock(out_mu_);
         for (auto& o : pending) stranded_.push_back(std::move(o));
@@ -620,6 +663,7 @@ class Daemon {
   std::deque<v1::LeasedJob> queue_;      // leased, not started (guarded by mu_)
   grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
   int busy_ = 0;                              // slots running a job (guarded by mu_)
+  int asking_ = 0;                            // jobs asked for by lease requests in flight (guarded by mu_)
   int64_t jobs_run_ = 0;                      // guarded by mu_, as is run_ms_
   double run_ms_ = 0.0;
   double cpu_ms_ = 0.0;

@@ -225,6 +225,21 @@ TEST_F(SchedulerTest, PriorityFirstThenFairShare) {
   EXPECT_EQ(per_sweep[b.row.id], 2);
 }
 
+TEST_F(SchedulerTest, TheLastJobsAreSharedOutByWorkerSlots) {
+  scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 12\n  steps: 100\n", "a", 0, {}).IgnoreError();
+  const std::string one = Worker("one");
+  const std::string two = scheduler_->Register("two", 3)->worker_id;
+  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 3u);  // 12 pending, its 1 slot of 4
+  EXPECT_EQ(scheduler_->TryLease(two, 64)->size(), 7u);  // 9 pending, 3 slots of 4 (rounded up)
+  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 1u);  // 2 pending: never less than one
+  EXPECT_EQ(scheduler_->TryLease(two, 64)->size(), 1u);
+  EXPECT_TRUE(scheduler_->TryLease(one, 64)->empty());
+  // A worker not seen for a lease period has no share: the one left may take everything.
+  scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 6\n  steps: 100\n", "b", 0, {}).IgnoreError();
+  now_ += 1500;
+  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 6u);
+}
+
 TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
