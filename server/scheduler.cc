@@ -701,6 +701,12 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
       for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
       unblocked_any = !unblock.jobs.empty();
     }
+    // Nothing left to run: the database may as well be made whole now, while clients read
+    // their results, rather than when the coordinator closes it.
+    if (leased_.empty() &&
+        std::all_of(sweeps_.begin(), sweeps_.end(), [](const auto& s) { return s.second.pending.empty(); })) {
+      store_->CheckpointSoon();
+    }
   }
   if (unblocked_any) Notify();
   return out;

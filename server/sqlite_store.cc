@@ -172,6 +172,14 @@ class SqliteStore final : public Store {
     return st;
   }
 
+  void CheckpointSoon() override {
+    {
+      std::lock_guard c(checkpoint_mu_);
+      soon_ = true;
+    }
+    checkpoint_cv_.notify_one();
+  }
+
   absl::StatusOr<Snapshot> Load() override {
     std::lock_guard lock(mu_);
     Snapshot snap;
@@ -495,15 +503,27 @@ class SqliteStore final : public Store {
         const auto first = std::chrono::steady_clock::now();
         while (!stop_) {
           const int64_t seen = commits_;
-          checkpoint_cv_.wait_for(lock, kQuiet, [&] { return stop_; });
-          if (commits_ == seen || std::chrono::steady_clock::now() - first >= kEvery) break;
+          if (soon_) break;
+          checkpoint_cv_.wait_for(lock, kQuiet, [&] { return stop_ || soon_; });
+          if (soon_ || commits_ == seen || std::chrono::steady_clock::now() - first >= kEvery) break;
         }
         if (stop_) return;
+        soon_ = false;
         checkpointed_ = commits_;
         lock.unlock();
+        // The bulk is copied while the writer goes on. But the WAL starts over from its
+        // beginning only if a write transaction begins with every frame copied, which,
+        // under steady writes, never happens by itself: the WAL would grow without end.
+        // So the few frames written meanwhile are copied with writes held (every use of
+        // db_ is under mu_), and the next transaction rewinds the WAL.
         int wal_frames = 0, copied = 0;
-        const int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE,
-                                                 &wal_frames, &copied);
+        int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
+                                           &copied);
+        if (rc == SQLITE_OK && wal_frames >= 0) {
+          std::lock_guard writes(mu_);
+          rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
+                                         &copied);
+        }
         if (rc != SQLITE_OK || wal_frames < 0) {  // -1: not in WAL mode after all
           sqlite3_wal_autocheckpoint(db_, 1000);  // the writer checkpoints again, as by default
           return;
@@ -520,6 +540,7 @@ class SqliteStore final : public Store {
   std::mutex checkpoint_mu_;
   std::condition_variable checkpoint_cv_;
   bool stop_ = false;         // guarded by checkpoint_mu_
+  bool soon_ = false;         // CheckpointSoon was called; checkpoint_mu_
   int64_t commits_ = 0;       // guarded by checkpoint_mu_
   int64_t checkpointed_ = 0;  // commits_ when the last checkpoint started; checkpoint_mu_
   std::vector<std::unique_ptr<Stmt>> stmts_;

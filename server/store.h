@@ -115,6 +115,8 @@ class Store {
   virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs
   // A consistent copy of the whole database into `path` (SQLite's online backup).
   virtual absl::Status Backup(const std::string& path) = 0;
+  // A hint that writes have stopped for a while: fold the journal into the database now.
+  virtual void CheckpointSoon() {}
 };
 
 // Opens (creating or migrating) the SQLite database at `path`.

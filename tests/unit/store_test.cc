@@ -198,5 +198,26 @@ TEST(SqliteStore, TheWalIsCheckpointedInTheBackgroundWhileTheStoreIsOpen) {
   EXPECT_EQ(s->Load()->jobs.size(), 4000u);
 }
 
+TEST(SqliteStore, UnderSteadyWritesTheWalStartsOverInsteadOfGrowing) {
+  // A checkpoint that runs beside the writer never finds every frame copied, and the WAL
+  // rewinds only then: the checkpointer copies the last frames with writes held.
+  const std::string path = ::testing::TempDir() + "/store_steady.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  auto s = *OpenSqliteStore(path);
+  ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 1)).ok());
+  const std::string curves(40 * 1024, 'x');  // ~40 KB a result: ~24 MB in 3 s
+  uintmax_t largest = 0;
+  for (int i = 0; i < 600; ++i) {
+    Batch b;
+    b.results.push_back(ResultRow{"r" + std::to_string(i), "d", {{"m", 1.0}}, "\"" + curves + "\"", "", 5});
+    ASSERT_TRUE(s->Apply(b).ok());
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));  // never quiet for 100 ms
+    std::error_code ec;
+    largest = std::max(largest, std::filesystem::file_size(path + "-wal", ec));
+  }
+  EXPECT_LT(largest, 12u << 20) << "the WAL grew to " << largest << " bytes";
+  EXPECT_TRUE(*s->HasResult("r599"));
+}
+
 }  // namespace
 }  // namespace tells
