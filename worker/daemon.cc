@@ -186,7 +186,7 @@ class Daemon {
   // of a sweep evenly). REQUIRES: mu_ held.
   int HoldLocked() const {
     int per_slot = 2;
-    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(80.0 / job_ms_)), 2, 32);
+    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(160.0 / job_ms_)), 2, 32);
     return per_slot * o_.slots;
   }
   // How many more jobs to ask for, counted as asked for. REQUIRES: mu_ held.
@@ -399,7 +399,7 @@ class Daemon {
   static constexpr size_t kBatchBytes = 8u << 20;  // and bytes (the coordinator takes 16 MB)
   // How long a finished result may wait for others to share its call. Not at the end:
   // a worker with nothing left to run sends at once.
-  static constexpr auto kGather = std::chrono::milliseconds(40);
+  static constexpr auto kGather = std::chrono::milliseconds(100);
 
   void Post(Outgoing o) {
     bool wake = false;

@@ -42,7 +42,10 @@ absl::StatusOr<GamePtr> Game::Builtin(std::string_view name) {
     return absl::InvalidArgumentError(
         Cat("unknown game '", name, "' (built-in: nav5x5, keydoor; or a path to a map file)"));
   }
-  return FromMap(BuiltinMap(name), Cat("<builtin ", name, ">"));
+  // Built once: a Game is immutable, and every job and every submitted sweep asks for one.
+  static const absl::StatusOr<GamePtr> nav = FromMap(kNav5x5, "<builtin nav5x5>");
+  static const absl::StatusOr<GamePtr> keydoor = FromMap(kKeyDoor, "<builtin keydoor>");
+  return name == "nav5x5" ? nav : keydoor;
 }
 
 }  // namespace tells
