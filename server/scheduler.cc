@@ -459,20 +459,29 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
-  // Near the end of the work no worker takes more than its share of what is pending (by
-  // slots, among workers seen within a lease period), so that none sits idle while
-  // another holds a queue of the last jobs (guided self-scheduling).
-  int64_t pending = 0;
+  // Near the end of the work no worker holds more than its share (by slots, among the
+  // workers seen within a lease period) of what is left, pending or leased to them, so
+  // that none sits idle while another still has a queue of the last jobs.
+  int64_t left = 0;
   for (const auto& [id, s] : sweeps_) {
-    if (!s.row.cancelled) pending += static_cast<int64_t>(s.pending.size());
+    if (!s.row.cancelled) left += static_cast<int64_t>(s.pending.size());
   }
+  auto live = [&](const Worker& w) { return now - w.row.last_seen_ms <= options_.lease_ms; };
   int64_t live_slots = 0;
   for (const auto& [id, w] : workers_) {
-    if (now - w.row.last_seen_ms <= options_.lease_ms) live_slots += w.row.slots;
+    if (live(w)) live_slots += w.row.slots;
+  }
+  int64_t mine = 0;
+  for (int64_t id : leased_) {
+    const std::string& holder = jobs_.at(id).row.worker;
+    if (holder == worker_id) ++mine;
+    auto h = workers_.find(holder);
+    if (h != workers_.end() && live(h->second)) ++left;
   }
   const int64_t slots = std::max<int64_t>(1, wit->second.row.slots);
-  const int64_t share = (pending * slots + std::max(live_slots, slots) - 1) / std::max(live_slots, slots);
-  max_jobs = static_cast<int>(std::min<int64_t>(max_jobs, std::max<int64_t>(1, share)));
+  live_slots = std::max(live_slots, slots);
+  const int64_t share = (left * slots + live_slots - 1) / live_slots - mine;
+  max_jobs = static_cast<int>(std::min<int64_t>(max_jobs, std::max<int64_t>(mine == 0 ? 1 : 0, share)));
   std::vector<Lease> out;
   Batch batch;
   std::vector<int64_t> taken;

@@ -42,7 +42,7 @@ void Log(const std::string& msg) {
   localtime_r(&t, &local);
   const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &local);
   std::snprintf(buf + n, sizeof buf - n, ".%03d", static_cast<int>(ms));
-  std::cerr << buf << " tells-worker " << msg << std::endl;
+  std::cerr << Cat(buf, " tells-worker ", msg, "\n") << std::flush;  // one write: stderr is unbuffered
 }
 
 double ThreadCpuMs() {
@@ -90,15 +90,15 @@ class Daemon {
       std::lock_guard lock(mu_);
       if (lease_ctx_ != nullptr) lease_ctx_->TryCancel();  // the long poll would hold us
     }
-    cv_.notify_all();
+    jobs_cv_.notify_all();
+    low_cv_.notify_all();
     for (auto& t : runners) t.join();
-    cv_.notify_all();
     leaser.join();
     {
       std::scoped_lock lock(mu_, out_mu_);  // neither waiting thread can miss it
       done_ = true;
     }
-    cv_.notify_all();
+    beat_cv_.notify_all();
     out_cv_.notify_all();
     heartbeat.join();
     delivery.join();
@@ -189,6 +189,11 @@ class Daemon {
     if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(160.0 / job_ms_)), 2, 32);
     return per_slot * o_.slots;
   }
+  // The queue runs low: the leaser asks on its own, without waiting for results to ride
+  // on. REQUIRES: mu_ held.
+  bool LowLocked() const {
+    return static_cast<int>(queue_.size()) + busy_ + asking_ <= std::max(o_.slots, HoldLocked() / 4);
+  }
   // How many more jobs to ask for, counted as asked for. REQUIRES: mu_ held.
   int AskLocked() {
     const int want = HoldLocked() - static_cast<int>(queue_.size()) - busy_ - asking_;
@@ -224,10 +229,7 @@ class Daemon {
       int want = 0;
       {
         std::unique_lock lock(mu_);
-        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] {
-          const int low = std::max(o_.slots, HoldLocked() / 4);
-          return stopping() || static_cast<int>(queue_.size()) + busy_ + asking_ <= low;
-        });
+        low_cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping() || LowLocked(); });
         want = AskLocked();
       }
       if (stopping() || want <= 0) {
@@ -258,7 +260,7 @@ class Daemon {
         asking_ -= want;
         if (st.ok()) refused = QueueLocked(reply.mutable_jobs());
       }
-      cv_.notify_all();
+      jobs_cv_.notify_all();
       for (const auto& j : refused) Release(j, absl::CancelledError("worker stopping"), true);
       if (!st.ok()) {
         if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
@@ -290,7 +292,8 @@ class Daemon {
       v1::LeasedJob job;
       {
         std::unique_lock lock(mu_);
-        cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping() || !queue_.empty(); });
+        jobs_cv_.wait_for(lock, std::chrono::milliseconds(200),
+                          [&] { return stopping() || !queue_.empty(); });
         if (stopping()) return;
         if (queue_.empty()) continue;
         job = std::move(queue_.front());
@@ -303,18 +306,20 @@ class Daemon {
       const double ms = std::chrono::duration<double, std::milli>(Clock::now() - started).count();
       const double cpu = ThreadCpuMs() - cpu0;
       bool idle = false;
+      bool low = false;
       {
         std::lock_guard lock(mu_);
         --busy_;
         held_ = static_cast<int>(queue_.size()) + busy_;
         idle = held_ == 0;
+        low = LowLocked();
         job_ms_ = job_ms_ > 0.0 ? 0.8 * job_ms_ + 0.2 * ms : ms;
         ++jobs_run_;
         run_ms_ += ms;
         cpu_ms_ += cpu;
       }
-      cv_.notify_all();
-      if (idle) {  // nothing more is coming: what is finished goes now
+      if (low) low_cv_.notify_one();  // only then: a wake-up costs a training slot its core
+      if (idle) {                     // nothing more is coming: what is finished goes now
         std::lock_guard lock(out_mu_);
         out_cv_.notify_one();
       }
@@ -473,12 +478,15 @@ class Daemon {
     auto ctx = Context(20000);
     const grpc::Status st = stub_->CompleteBatch(ctx.get(), req, &reply);
     std::vector<v1::LeasedJob> refused;
+    bool low = false;
     {
       std::lock_guard lock(mu_);
       asking_ -= asked;
       if (st.ok()) refused = QueueLocked(reply.mutable_jobs());
+      low = asked > 0 && LowLocked();  // fewer came than asked for: the leaser may wait for more
     }
-    if (st.ok() && reply.jobs_size() > 0) cv_.notify_all();
+    if (st.ok() && reply.jobs_size() > 0) jobs_cv_.notify_all();
+    if (low) low_cv_.notify_one();
     for (const auto& j : refused) Release(j, absl::CancelledError("worker stopping"), true);
     for (int i = 0; i < req.results_size(); ++i)
       (*batch)[i].result.swap(*req.mutable_results(i)->mutable_result_json());
@@ -613,7 +621,7 @@ class Daemon {
       {
         std::unique_lock lock(mu_);
         interval = heartbeat_ms_;
-        cv_.wait_for(lock, std::chrono::milliseconds(interval), [&] { return done_.load(); });
+        beat_cv_.wait_for(lock, std::chrono::milliseconds(interval), [&] { return done_.load(); });
         if (done_) return;
       }
       v1::HeartbeatRequest req;
@@ -651,8 +659,10 @@ class Daemon {
   std::mutex register_mu_;
   std::mutex out_mu_;  // outbox_, stranded_
   std::condition_variable out_cv_;
-  std::condition_variable cv_;
-  std::mt19937 rng_;  // jitter only; never used for training
+  std::condition_variable jobs_cv_;  // for runners: jobs queued, or stopping
+  std::condition_variable low_cv_;   // for the leaser: the queue runs low, or stopping
+  std::condition_variable beat_cv_;  // for the heartbeat: done
+  std::mt19937 rng_;                 // jitter only; never used for training
   std::string worker_id_;
   int heartbeat_ms_ = 1000;
   std::map<int64_t, std::shared_ptr<Running>> running_;

@@ -226,16 +226,19 @@ TEST_F(SchedulerTest, PriorityFirstThenFairShare) {
 }
 
 TEST_F(SchedulerTest, TheLastJobsAreSharedOutByWorkerSlots) {
-  scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 12\n  steps: 100\n", "a", 0, {}).IgnoreError();
+  scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 14\n  steps: 100\n", "a", 0, {}).IgnoreError();
   const std::string one = Worker("one");
   const std::string two = scheduler_->Register("two", 3)->worker_id;
-  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 3u);  // 12 pending, its 1 slot of 4
-  EXPECT_EQ(scheduler_->TryLease(two, 64)->size(), 7u);  // 9 pending, 3 slots of 4 (rounded up)
-  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 1u);  // 2 pending: never less than one
-  EXPECT_EQ(scheduler_->TryLease(two, 64)->size(), 1u);
-  EXPECT_TRUE(scheduler_->TryLease(one, 64)->empty());
+  auto first = *scheduler_->TryLease(one, 64);
+  EXPECT_EQ(first.size(), 4u);                            // 14 left, its 1 slot of 4 (rounded up)
+  EXPECT_TRUE(scheduler_->TryLease(one, 64)->empty());    // it holds its share already
+  EXPECT_EQ(scheduler_->TryLease(two, 64)->size(), 10u);  // the rest: 3 slots of 4 would be 11
+  for (const auto& l : first) ASSERT_TRUE(*scheduler_->Complete(one, l.job_id, l.lease_id, l.key, Run(l)));
+  scheduler_->Submit("name: c\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 101\n", "c", 0, {}).IgnoreError();
+  EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 2u);  // 12 left: its share is 3, only 2 pending
+  EXPECT_TRUE(scheduler_->TryLease(two, 64)->empty());
   // A worker not seen for a lease period has no share: the one left may take everything.
-  scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 6\n  steps: 100\n", "b", 0, {}).IgnoreError();
+  scheduler_->Submit("name: b\ngame: nav5x5\nalice:\n  seeds: 6\n  steps: 102\n", "b", 0, {}).IgnoreError();
   now_ += 1500;
   EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 6u);
 }
