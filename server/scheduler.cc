@@ -316,7 +316,7 @@ absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with
     info.row.config_json = std::move((*configs)[id]);
     if (j.row.state == JobState::kDone) {
       auto m = metrics.find(j.row.key);
-      if (m != metrics.end()) info.metrics = m->second;
+      if (m != metrics.end()) info.metrics = m->second;  // copied: jobs may share a key
     }
     out.push_back(std::move(info));
   }

@@ -299,9 +299,19 @@ class SqliteStore final : public Store {
            "(SELECT key FROM jobs WHERE sweep_id = ?)");
     sqlite3_bind_int64(q.get(), 1, sweep_id);
     std::map<std::string, std::map<std::string, double>> out;
+    std::map<std::string, double>* last = nullptr;  // rows come grouped by key
+    std::string_view last_key;
     int rc = 0;
-    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW)
-      out[Text(q.get(), 0)][Text(q.get(), 1)] = sqlite3_column_double(q.get(), 2);
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      const std::string_view key(reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0)),
+                                 static_cast<size_t>(sqlite3_column_bytes(q.get(), 0)));
+      if (last == nullptr || key != last_key) {
+        auto it = out.try_emplace(std::string(key)).first;
+        last = &it->second;
+        last_key = it->first;
+      }
+      last->emplace(Text(q.get(), 1), sqlite3_column_double(q.get(), 2));
+    }
     if (rc != SQLITE_DONE) return Error("reading metrics");
     return out;
   }

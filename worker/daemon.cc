@@ -65,6 +65,12 @@ class Daemon {
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
     args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
+    // gRPC's reconnect backoff grows to two minutes by default: a restarted coordinator
+    // would wait that long for its workers and their spooled results. Capped at 3 s
+    // (gRPC adds its own jitter).
+    args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+    args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+    args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 3000);
     stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(
         o.coordinator, o.credentials ? o.credentials : grpc::InsecureChannelCredentials(), args));
   }
@@ -493,8 +499,8 @@ class Daemon {
     if (!st.ok() || reply.outcomes_size() != req.results_size()) {
       const grpc::StatusCode code = st.ok() ? grpc::StatusCode::UNKNOWN : st.error_code();
       if (KeepFor(code)) {
-        if (code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED)
-          Log(Cat("delivery of ", batch->size(), " results failed (", st.error_message(), "); kept"));
+        Log(Cat("delivery of ", batch->size(), " results failed (", st.error_message(), "); kept in ",
+                o_.spool_dir));
         for (auto& o : *batch) Keep(std::move(o));
         return code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED;
       }

@@ -3,10 +3,15 @@
 #include <signal.h>
 #include <sys/wait.h>
 
+#include <grpcpp/grpcpp.h>
+
+#include <filesystem>
 #include <thread>
 
 #include "nlohmann/json.hpp"
+#include "tells/v1/tells.grpc.pb.h"
 #include "tests/integration/harness.h"
+#include "worker/job/job.h"
 
 namespace tells::testing {
 namespace {
@@ -272,6 +277,123 @@ TEST(Service, TlsWithClientCertificates) {
       client, {"submit", "--wait", s.Write("t.yaml", "name: t\ngame: nav5x5\nalice:\n  steps: 2000\n")}));
   EXPECT_EQ(r.code, 0) << r.out << r.err;
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"1"});
+}
+
+// The worker-facing CompleteBatch, called directly: each result is judged on its own,
+// and the jobs asked for with the results are leased once they are recorded.
+TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
+  Stack s("batch");
+  s.StartCoordinator();
+  ASSERT_EQ(s.Tells({"submit", s.Write("three.yaml",
+                                       "name: three\ngame: nav5x5\nalice:\n  seeds: 3\n  steps: "
+                                       "200\n")})
+                .code,
+            0);
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  auto ctx = [] {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    return c;
+  };
+  v1::RegisterRequest reg;
+  reg.set_name("probe");
+  reg.set_slots(1);
+  v1::RegisterReply me;
+  ASSERT_TRUE(stub->Register(ctx().get(), reg, &me).ok());
+  v1::LeaseRequest lease;
+  lease.set_worker_id(me.worker_id());
+  lease.set_max_jobs(2);
+  lease.set_wait_ms(1000);
+  v1::LeaseReply leased;
+  ASSERT_TRUE(stub->Lease(ctx().get(), lease, &leased).ok());
+  ASSERT_EQ(leased.jobs_size(), 2);
+  const v1::LeasedJob& a = leased.jobs(0);
+  const v1::LeasedJob& b = leased.jobs(1);
+  auto spec = ParseJobText(a.job_json(), "job", ".");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  const auto result = RunJob(*spec);
+  ASSERT_TRUE(result.ok()) << result.status();
+
+  v1::CompleteBatchRequest req;
+  req.set_worker_id(me.worker_id());
+  req.set_lease_max_jobs(5);
+  auto* good = req.add_results();
+  good->set_job_id(a.job_id());
+  good->set_lease_id(a.lease_id());
+  good->set_key(a.key());
+  good->set_result_json(*result);
+  auto* damaged = req.add_results();
+  damaged->set_job_id(b.job_id());
+  damaged->set_lease_id(b.lease_id());
+  damaged->set_key(b.key());
+  damaged->set_result_json(result->substr(0, result->size() / 2));
+  v1::CompleteBatchReply reply;
+  ASSERT_TRUE(stub->CompleteBatch(ctx().get(), req, &reply).ok());
+  ASSERT_EQ(reply.outcomes_size(), 2);
+  EXPECT_EQ(reply.outcomes(0).job_id(), a.job_id());
+  EXPECT_EQ(reply.outcomes(0).code(), 0) << reply.outcomes(0).error();
+  EXPECT_TRUE(reply.outcomes(0).accepted());
+  EXPECT_EQ(reply.outcomes(1).code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_NE(reply.outcomes(1).error().find("not a result document"), std::string::npos)
+      << reply.outcomes(1).error();
+  ASSERT_EQ(reply.jobs_size(), 1);  // the third job; the damaged one is still leased to us
+  EXPECT_NE(reply.jobs(0).job_id(), a.job_id());
+  EXPECT_NE(reply.jobs(0).job_id(), b.job_id());
+  EXPECT_EQ(Query(s.db(), "SELECT id FROM jobs WHERE state = 4"),
+            std::vector<std::string>{std::to_string(a.job_id())});
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"1"});
+
+  // The same result again: acknowledged and dropped, recorded once.
+  req.mutable_results()->DeleteSubrange(1, 1);
+  req.set_lease_max_jobs(0);
+  v1::CompleteBatchReply again;
+  ASSERT_TRUE(stub->CompleteBatch(ctx().get(), req, &again).ok());
+  ASSERT_EQ(again.outcomes_size(), 1);
+  EXPECT_EQ(again.outcomes(0).code(), 0);
+  EXPECT_FALSE(again.outcomes(0).accepted());
+  EXPECT_EQ(again.jobs_size(), 0);
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"1"});
+
+  // Malformed calls are refused as a whole.
+  v1::CompleteBatchRequest empty;
+  empty.set_worker_id(me.worker_id());
+  const grpc::Status none = stub->CompleteBatch(ctx().get(), empty, &again);
+  EXPECT_EQ(none.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(none.error_message().find("results"), std::string::npos) << none.error_message();
+  req.set_lease_max_jobs(65);
+  const grpc::Status greedy = stub->CompleteBatch(ctx().get(), req, &again);
+  EXPECT_EQ(greedy.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(greedy.error_message().find("lease_max_jobs"), std::string::npos) << greedy.error_message();
+}
+
+// Results stay in the worker's memory until recorded; one finished while the coordinator
+// is down goes to the spool on disk, and from there to the restarted coordinator.
+TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
+  Stack s("away");
+  s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"});
+  const int port = s.port();
+  s.StartWorker("w");
+  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
+  ASSERT_TRUE(
+      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
+              std::chrono::seconds(30)));
+  s.KillCoordinator(SIGKILL);
+  const std::string spool = s.dir() + "/spool-w";
+  auto spooled = [&] {
+    size_t n = 0;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(spool, ec)) n += e.path().extension() == ".json";
+    return n;
+  };
+  ASSERT_TRUE(WaitFor([&] { return spooled() > 0; }, std::chrono::seconds(20)))
+      << "nothing spooled; worker log:\n"
+      << Slurp(s.dir() + "/worker-w.log");
+  s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"}, port);
+  const auto watch = s.Tells({"watch", "long"});
+  ASSERT_EQ(watch.code, 0) << watch.out << watch.err;
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"4"});
+  EXPECT_TRUE(WaitFor([&] { return spooled() == 0; }, std::chrono::seconds(5)));
+  EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
 }
 
 TEST(Service, SigtermedWorkerHandsItsJobBack) {
