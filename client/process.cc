@@ -13,10 +13,17 @@
 namespace tells {
 
 pid_t Spawn(const std::vector<std::string>& argv, const std::string& log_path) {
+  // Everything the child needs is made before fork: between fork and exec a child of a
+  // threaded process may only make async-signal-safe calls (no malloc).
+  std::vector<char*> args;
+  args.reserve(argv.size() + 1);
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
   const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid != 0) return pid;
-  // Child.
+  // Child. The death signal comes when the *thread* that forked ends, so call Spawn from
+  // a thread that lives as long as the child should.
   prctl(PR_SET_PDEATHSIG, SIGTERM);
   if (getppid() != parent) _exit(127);
   const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
@@ -26,10 +33,6 @@ pid_t Spawn(const std::vector<std::string>& argv, const std::string& log_path) {
   }
   const int devnull = open("/dev/null", O_RDONLY);
   if (devnull >= 0) dup2(devnull, STDIN_FILENO);
-  std::vector<char*> args;
-  args.reserve(argv.size() + 1);
-  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
   execv(args[0], args.data());
   _exit(127);
 }
