@@ -108,11 +108,13 @@ int main(int argc, char** argv) {
   // This machine's speed drifts by 10-20% over minutes (a shared host), so the two are
   // measured in turns and compared pairwise; the median pair is the figure.
   std::vector<double> overheads;
+  std::vector<double> same_run;  // against the jobs' CPU time measured in the same run
   for (int r = 0; r < repeat; ++r) {
     const auto [ideal, ideal_cpu] = own_on_two_threads();
     if (failed) return 1;
     const auto [wall, cpu, slot_cpu] = through_tells_local();
     overheads.push_back(100.0 * (wall / ideal - 1.0));
+    same_run.push_back(100.0 * (wall / (slot_cpu / 2.0) - 1.0));
     std::printf(
         "round %d: own time on 2 threads %.2f s (%.2f s CPU); tells local --workers 2 %.2f s wall, starting "
         "and "
@@ -121,6 +123,12 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());
-  std::printf("scheduling overhead, median of %d rounds: %+.1f%%\n", repeat, overheads[overheads.size() / 2]);
+  std::sort(same_run.begin(), same_run.end());
+  std::printf("scheduling overhead, median of %d rounds: %+.1f%% against the same jobs on 2 threads alone\n",
+              repeat, overheads[overheads.size() / 2]);
+  // Immune to the machine's drift between the two measurements: both sides come from one run.
+  std::printf(
+      "                                        %+.1f%% against the jobs' own CPU time in the same run / 2\n",
+      same_run[same_run.size() / 2]);
   return 0;
 }
