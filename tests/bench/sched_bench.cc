@@ -56,6 +56,7 @@ int main(int argc, char** argv) {
     const auto t = Clock::now();
     const double cpu0 = cpu_seconds(RUSAGE_SELF);
     std::vector<std::thread> slots;
+    slots.reserve(2);
     for (int k = 0; k < 2; ++k) {
       slots.emplace_back([&] {
         for (int seed = next++; seed <= jobs; seed = next++) run(seed);
