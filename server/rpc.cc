@@ -500,12 +500,16 @@ void CompletionWriter::Write(std::vector<Item> items) {
     // Leases asked for with the results go out only once the results are recorded (a
     // Bob of one of these Alices may be among them). A call given up on leases nothing.
     if (item.batch != nullptr && item.lease_max_jobs > 0 && !item.ctx->IsCancelled()) {
-      auto leases = scheduler_->TryLease(item.worker_id, item.lease_max_jobs);
-      if (leases.ok()) {
-        AddLeases(*leases, item.worker_id, item.batch->mutable_jobs());
-      } else {
-        spdlog::warn("leasing to {} with its results: {}", item.worker_id,
-                     std::string(leases.status().message()));
+      try {
+        auto leases = scheduler_->TryLease(item.worker_id, item.lease_max_jobs);
+        if (leases.ok()) {
+          AddLeases(*leases, item.worker_id, item.batch->mutable_jobs());
+        } else {
+          spdlog::warn("leasing to {} with its results: {}", item.worker_id,
+                       std::string(leases.status().message()));
+        }
+      } catch (const std::exception& e) {  // the results are recorded; the worker leases again
+        spdlog::error("internal error: {}", e.what());
       }
     }
     item.reactor->Finish(call_status);
