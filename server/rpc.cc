@@ -711,6 +711,10 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
     std::vector<RunningJob> running;
     for (const auto& p : req->running())
       running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
+    if (req->stopping()) {
+      scheduler_->Leaving(req->worker_id());
+      spdlog::info("worker {} is stopping", req->worker_id());
+    }
     const HeartbeatResult r = scheduler_->Heartbeat(req->worker_id(), running);
     for (int64_t id : r.cancel) reply->add_cancel(id);
     reply->set_reregister(r.reregister);
@@ -786,6 +790,8 @@ grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, 
                                               v1::FailReply* /*reply*/) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    // A worker hands jobs back only when it stops: it gets no new ones meanwhile.
+    if (req->hand_back()) scheduler_->Leaving(req->worker_id());
     auto st =
         scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
     if (st.ok()) {

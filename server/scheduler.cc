@@ -457,6 +457,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   auto wit = workers_.find(worker_id);
   if (wit == workers_.end())
     return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
+  if (wit->second.leaving) return absl::FailedPreconditionError(Cat("worker ", worker_id, " is stopping"));
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
   // Near the end of the work no worker holds more than its share (by slots, among the
@@ -466,7 +467,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   for (const auto& [id, s] : sweeps_) {
     if (!s.row.cancelled) left += static_cast<int64_t>(s.pending.size());
   }
-  auto live = [&](const Worker& w) { return now - w.row.last_seen_ms <= options_.lease_ms; };
+  auto live = [&](const Worker& w) { return !w.leaving && now - w.row.last_seen_ms <= options_.lease_ms; };
   int64_t live_slots = 0;
   for (const auto& [id, w] : workers_) {
     if (live(w)) live_slots += w.row.slots;
@@ -543,6 +544,16 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     dirty_.insert(r.id);  // written behind, with the next batch or tick
   }
   return out;
+}
+
+void Scheduler::Leaving(const std::string& worker_id) {
+  {
+    std::lock_guard lock(mu_);
+    auto it = workers_.find(worker_id);
+    if (it == workers_.end() || it->second.leaving) return;
+    it->second.leaving = true;
+  }
+  Notify();  // parked lease calls try again, and this worker's end
 }
 
 HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running) {

@@ -115,6 +115,9 @@ class Scheduler {
   // Non-blocking: the jobs available now, at most max_jobs.
   absl::StatusOr<std::vector<Lease>> TryLease(const std::string& worker_id, int max_jobs);
   HeartbeatResult Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running);
+  // The worker is stopping (it said so, or handed a job back): from now on TryLease gives
+  // it nothing, with FAILED_PRECONDITION, and its parked lease calls end.
+  void Leaving(const std::string& worker_id);
   // Returns true if this completion was recorded, false for a duplicate or late one.
   absl::StatusOr<bool> Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                 const std::string& key, const std::string& result_json);
@@ -151,6 +154,7 @@ class Scheduler {
   struct Worker {
     WorkerRow row;
     std::set<int64_t> running;
+    bool leaving = false;  // in memory only: a restarted worker registers anew
   };
 
   Scheduler(Store* store, SchedulerOptions options) : store_(store), options_(std::move(options)) {}

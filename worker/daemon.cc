@@ -92,9 +92,22 @@ class Daemon {
     // The stop flag is set by a signal handler, which can neither notify nor cancel:
     // this thread does both as soon as it sees the flag, so a worker stops in milliseconds.
     while (!stopping()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    {
-      std::lock_guard lock(mu_);
-      if (lease_ctx_ != nullptr) lease_ctx_->TryCancel();  // the long poll would hold us
+    // The coordinator hears first that this worker is leaving: it then leases it nothing
+    // more and ends its parked lease call at once. Cancelling that call instead could lose
+    // jobs leased to it in the instant before the cancel (until their leases expired).
+    // Only if the coordinator does not answer is the call cancelled.
+    const bool told = SayStopping();
+    const auto give_up = Clock::now() + std::chrono::milliseconds(told ? 500 : 0);
+    while (true) {
+      {
+        std::lock_guard lock(mu_);
+        if (lease_ctx_ == nullptr) break;
+        if (Clock::now() >= give_up) {
+          lease_ctx_->TryCancel();  // the long poll would hold us
+          break;
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     jobs_cv_.notify_all();
     low_cv_.notify_all();
@@ -621,6 +634,29 @@ class Daemon {
     }
   }
 
+  // A heartbeat: the jobs held (running or queued) and their progress.
+  v1::HeartbeatRequest HeartbeatRequest() {
+    v1::HeartbeatRequest req;
+    req.set_worker_id(WorkerId());
+    std::lock_guard lock(mu_);
+    for (const auto& [id, r] : running_) {
+      auto* p = req.add_running();
+      p->set_job_id(id);
+      p->set_lease_id(r->lease_id);
+      p->set_fraction(r->fraction.load());
+    }
+    return req;
+  }
+
+  // A heartbeat saying the worker is stopping. Returns whether the coordinator heard it.
+  bool SayStopping() {
+    v1::HeartbeatRequest req = HeartbeatRequest();
+    req.set_stopping(true);
+    v1::HeartbeatReply reply;
+    auto ctx = Context(1000);
+    return stub_->Heartbeat(ctx.get(), req, &reply).ok();
+  }
+
   void HeartbeatLoop() {
     while (!done_) {
       int interval = 0;
@@ -630,17 +666,7 @@ class Daemon {
         beat_cv_.wait_for(lock, std::chrono::milliseconds(interval), [&] { return done_.load(); });
         if (done_) return;
       }
-      v1::HeartbeatRequest req;
-      req.set_worker_id(WorkerId());
-      {
-        std::lock_guard lock(mu_);
-        for (const auto& [id, r] : running_) {
-          auto* p = req.add_running();
-          p->set_job_id(id);
-          p->set_lease_id(r->lease_id);
-          p->set_fraction(r->fraction.load());
-        }
-      }
+      v1::HeartbeatRequest req = HeartbeatRequest();
       v1::HeartbeatReply reply;
       auto ctx = Context(std::max(1000, interval));
       const grpc::Status st = stub_->Heartbeat(ctx.get(), req, &reply);

@@ -413,8 +413,14 @@ TEST(Service, SigtermedWorkerHandsItsJobBack) {
       },
       std::chrono::seconds(2)));
   EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
+  // It told the coordinator first, so no job was leased to it while it left (such a job
+  // would wait for its 60 s lease to expire).
+  EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("worker leaving-1 is stopping"), std::string::npos);
+  const auto t = std::chrono::steady_clock::now();
   s.StartWorker("next", 2);
   EXPECT_EQ(s.Tells({"watch", "long"}).code, 0);
+  EXPECT_LT(std::chrono::steady_clock::now() - t, std::chrono::seconds(30));
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
 }
 
 }  // namespace

@@ -243,6 +243,18 @@ TEST_F(SchedulerTest, TheLastJobsAreSharedOutByWorkerSlots) {
   EXPECT_EQ(scheduler_->TryLease(one, 64)->size(), 6u);
 }
 
+TEST_F(SchedulerTest, AStoppingWorkerIsLeasedNothingAndHasNoShare) {
+  scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 100\n", "a", 0, {}).IgnoreError();
+  const std::string leaving = Worker("leaving");
+  const std::string staying = Worker("staying");
+  scheduler_->Leaving(leaving);
+  const auto refused = scheduler_->TryLease(leaving, 4);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(refused.status().message().find("stopping"), std::string::npos) << refused.status();
+  EXPECT_EQ(scheduler_->TryLease(staying, 64)->size(), 4u);  // the only live worker: all of it
+  scheduler_->Leaving("nobody");                             // unknown workers are ignored
+}
+
 TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
