@@ -6,5 +6,5 @@ target_link_libraries(tells_client PUBLIC tells_proto tells_channel nlohmann_jso
 set_source_files_properties(commands.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)
 
 add_executable(tells main.cc)
-target_link_libraries(tells PRIVATE tells_client CLI11::CLI11 tells_warnings)
+target_link_libraries(tells PRIVATE tells_client tells_runtime CLI11::CLI11 tells_warnings)
 install(TARGETS tells RUNTIME DESTINATION bin)

@@ -1,7 +1,9 @@
-// `tells local`: a whole stack on one machine. Starts tells-coordinator on a free
-// loopback port with an SQLite file, N tells-worker processes, submits the sweep,
-// watches it, prints the results, and stops everything (also on Ctrl-C).
+// `tells local`: a whole stack on one machine. Starts tells-coordinator on a Unix
+// socket (or a free loopback port) with an SQLite file, N tells-worker processes,
+// submits the sweep, watches it, prints the results, and stops everything (also on
+// Ctrl-C).
 #include <signal.h>
+#include <sys/un.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -62,10 +64,17 @@ int Local(const LocalOptions& o) {
   fs::create_directories(logs);
   const fs::path port_file = logs / "port";
   fs::remove(port_file);
+  // The stack talks over a Unix socket beside the logs: no port to pick or collide on,
+  // nothing reachable from the network, and about half of loopback TCP's cost per call.
+  // Loopback TCP on a free port when the path is too long for a socket address.
+  const fs::path socket = logs / "coordinator.sock";
+  const bool use_socket = socket.string().size() < sizeof(sockaddr_un::sun_path) - 1;
+  fs::remove(socket);
+  const std::string listen = use_socket ? "unix:" + socket.string() : "127.0.0.1:0";
 
   signal(SIGINT, OnInterrupt);
   signal(SIGTERM, OnInterrupt);
-  const pid_t coord = Spawn({coordinator, "--listen", "127.0.0.1:0", "--db", db.string(), "--port-file",
+  const pid_t coord = Spawn({coordinator, "--listen", listen, "--db", db.string(), "--port-file",
                              port_file.string(), "--heartbeat-ms", "1000", "--lease-ms", "10000"},
                             (logs / "coordinator.log").string());
   if (coord < 0) {
@@ -89,7 +98,7 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: the coordinator did not start listening\n";
     return 1;
   }
-  const std::string address = "127.0.0.1:" + port;
+  const std::string address = use_socket ? listen : "127.0.0.1:" + port;
   std::vector<pid_t> workers;
   workers.reserve(n);
   for (int i = 0; i < n; ++i) {
@@ -139,6 +148,11 @@ int Local(const LocalOptions& o) {
       }
       watcher.join();
       rc = watch_rc;
+      // The workers have nothing left to do once the last sweep is over: they stop while
+      // its results are fetched and printed.
+      if (i + 1 == sweep_ids.size() && !g_interrupted) {
+        for (pid_t w : workers) kill(w, SIGTERM);
+      }
       if (!g_interrupted) {
         const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
         if (rc == 0) rc = rr;

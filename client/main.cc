@@ -7,10 +7,12 @@
 #include "CLI/CLI.hpp"
 #include "client/commands.h"
 #include "client/report.h"
+#include "common/runtime.h"
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
   using namespace tells;
+  SetUpProcess();
   CLI::App app{"tells: submit, watch and query information-regularisation sweeps"};
   app.require_subcommand(1);
   ConnectionOptions co;

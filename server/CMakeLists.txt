@@ -8,7 +8,7 @@ add_library(tells_rpc rpc.cc)
 target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_warnings)
 
 add_executable(tells-coordinator main.cc)
-target_link_libraries(tells-coordinator PRIVATE tells_rpc absl::synchronization CLI11::CLI11 tells_warnings)
+target_link_libraries(tells-coordinator PRIVATE tells_rpc tells_runtime CLI11::CLI11 tells_warnings)
 install(TARGETS tells-coordinator RUNTIME DESTINATION bin)
 # yaml-cpp 0.7's node/impl.h trips GCC 12's -Wdangling-pointer when instantiated.
 set_source_files_properties(sweep.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)

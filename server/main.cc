@@ -21,7 +21,7 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
-#include "absl/synchronization/mutex.h"
+#include "common/runtime.h"
 #include "server/auth.h"
 #include "server/rpc.h"
 #include "server/scheduler.h"
@@ -36,9 +36,7 @@ void OnSignal(int sig) { g_signal.store(sig); }
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Debian builds abseil without NDEBUG, which turns on deadlock detection in every
-  // absl::Mutex that gRPC locks: a graph update per lock, measurable per request.
-  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  tells::SetUpProcess();
   CLI::App app{"tells-coordinator: schedules Alice and Bob jobs and keeps their results in SQLite"};
   std::string listen = "127.0.0.1:7070";
   std::string db = "tells.db";

@@ -32,5 +32,5 @@ add_library(tells_daemon daemon.cc)
 target_link_libraries(tells_daemon PUBLIC tells_job tells_proto tells_channel PRIVATE tells_warnings)
 
 add_executable(tells-worker main.cc)
-target_link_libraries(tells-worker PRIVATE tells_daemon absl::synchronization CLI11::CLI11 tells_warnings)
+target_link_libraries(tells-worker PRIVATE tells_daemon tells_runtime CLI11::CLI11 tells_warnings)
 install(TARGETS tells-worker RUNTIME DESTINATION bin)

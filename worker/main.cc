@@ -18,8 +18,8 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
-#include "absl/synchronization/mutex.h"
 #include "common/channel.h"
+#include "common/runtime.h"
 #include "worker/daemon.h"
 #include "worker/job/job.h"
 
@@ -87,9 +87,7 @@ bool ReadToken(const std::string& auth_file, std::string* token) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Debian builds abseil without NDEBUG, which turns on deadlock detection in every
-  // absl::Mutex that gRPC locks: a graph update per lock, measurable per request.
-  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
+  tells::SetUpProcess();
   CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
   tells::DaemonOptions d;
   std::string auth_file;

@@ -2,13 +2,16 @@
 // training each) through `tells local` on 2 slots, against the jobs' own time on the 2
 // slots: the same jobs run in one process on 2 threads (which is the back-to-back time
 // divided by 2, within a percent or two, when nothing else runs).
-//   build/tests/bench/sched_bench [--jobs 1000] [--steps 20000] [--repeat 3]
+// The jobs take "about 10 ms of training each": unless --steps is given, the
+// number of training steps is chosen so that one job takes 10 ms on this machine.
+//   build/tests/bench/sched_bench [--jobs 1000] [--steps N] [--repeat 3]
 #include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -23,7 +26,7 @@
 
 int main(int argc, char** argv) {
   int jobs = 1000;
-  int steps = 20000;
+  int steps = 0;  // 0: calibrated to ~10 ms a job
   int repeat = 3;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (std::string(argv[i]) == "--jobs") jobs = std::atoi(argv[i + 1]);
@@ -100,6 +103,17 @@ int main(int argc, char** argv) {
     return std::make_tuple(wall, cpu, slot_cpu);
   };
 
+  if (steps <= 0) {
+    // 20,000 steps took 10-12 ms on the machine the figures were first taken on.
+    steps = 20000;
+    const int probe = 40;
+    for (int seed = 1; seed <= probe / 4; ++seed) run(seed);  // warm up
+    const auto t = Clock::now();
+    for (int seed = 1; seed <= probe; ++seed) run(seed);
+    const double ms = 1000.0 * seconds_since(t) / probe;
+    steps = std::max(1000, static_cast<int>(std::lround(20000.0 * 10.0 / ms / 1000.0)) * 1000);
+    std::printf("calibration: 20000 steps take %.1f ms a job here; %d steps for ~10 ms\n", ms, steps);
+  }
   const auto t0 = Clock::now();
   for (int seed = 1; seed <= jobs; ++seed) run(seed);
   const double own = seconds_since(t0);

@@ -68,5 +68,31 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
   EXPECT_EQ(md.find("nan"), std::string::npos) << md;
 }
 
+// The stack of `tells local` talks over a Unix socket beside its logs, or over loopback
+// TCP when that path is too long for a socket address (108 bytes on Linux); either way
+// the sweep runs to the end and every result is printed.
+TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
+  Stack s("local");
+  const std::string sweep = s.Write("tiny.yaml",
+                                    "name: tiny\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n"
+                                    "  seeds: 4\n  steps: 2000\n");
+  const std::string deep = s.dir() + "/" + std::string(60, 'd') + "/" + std::string(60, 'e');
+  fs::create_directories(deep);
+  for (const auto& [db, address] : {std::pair{s.dir() + "/short.db", std::string("unix:")},
+                                    std::pair{deep + "/long.db", std::string("127.0.0.1:")}}) {
+    const auto r =
+        s.Tells({"local", sweep, "--workers", "2", "--db", db, "--group-by", "", "--format", "csv"});
+    ASSERT_EQ(r.code, 0) << r.out << r.err;
+    EXPECT_NE(r.out.find("coordinator on " + address), std::string::npos) << r.out;
+    for (int job = 1; job <= 4; ++job) {  // one CSV row per job: "N,alice,action,0.025,N,,done,..."
+      std::string row = "\n";
+      row += std::to_string(job) + ",alice,action,0.025," + std::to_string(job) + ",,done,";
+      EXPECT_NE(r.out.find(row), std::string::npos) << row << r.out;
+    }
+    EXPECT_EQ(Query(db, "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
+    EXPECT_FALSE(fs::exists(db + ".logs/coordinator.sock")) << "the socket outlives the coordinator";
+  }
+}
+
 }  // namespace
 }  // namespace tells::testing

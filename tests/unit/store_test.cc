@@ -205,18 +205,29 @@ TEST(SqliteStore, UnderSteadyWritesTheWalStartsOverInsteadOfGrowing) {
   for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
   auto s = *OpenSqliteStore(path);
   ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 1)).ok());
-  const std::string curves(40 * 1024, 'x');  // ~40 KB a result: ~24 MB in 3 s
+  const std::string curves(40 * 1024, 'x');  // ~40 KB a result, one commit every ~5 ms
+  auto wal_size = [&] {
+    std::error_code ec;
+    const uintmax_t n = std::filesystem::file_size(path + "-wal", ec);
+    return ec ? uintmax_t{0} : n;
+  };
+  constexpr int kCommits = 1000;  // >= 5 s: at least four checkpoints (one a second at most)
   uintmax_t largest = 0;
-  for (int i = 0; i < 600; ++i) {
+  uintmax_t per_commit = 0;  // what one commit appends (pages of the result and its indexes)
+  for (int i = 0; i < kCommits; ++i) {
     Batch b;
     b.results.push_back(ResultRow{"r" + std::to_string(i), "d", {{"m", 1.0}}, "\"" + curves + "\"", "", 5});
+    const uintmax_t before = wal_size();
     ASSERT_TRUE(s->Apply(b).ok());
+    if (i == 0) per_commit = wal_size() - before;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));  // never quiet for 100 ms
-    std::error_code ec;
-    largest = std::max(largest, std::filesystem::file_size(path + "-wal", ec));
+    largest = std::max(largest, wal_size());
   }
-  EXPECT_LT(largest, 12u << 20) << "the WAL grew to " << largest << " bytes";
-  EXPECT_TRUE(*s->HasResult("r599"));
+  ASSERT_GT(per_commit, curves.size());
+  // A WAL that never started over would hold every commit (without the fix: all of it).
+  EXPECT_LT(largest, kCommits * per_commit / 2)
+      << "the WAL grew to " << largest << " bytes, " << largest / per_commit << " commits of " << per_commit;
+  EXPECT_TRUE(*s->HasResult("r999"));
 }
 
 }  // namespace
