@@ -32,7 +32,8 @@ int Export(Connection& c, const std::string& out);
 
 struct LocalOptions {
   std::string file;
-  int workers = 0;  // 0: one per core
+  int workers = 1;
+  int slots = 0;  // concurrent jobs per worker; 0: the cores shared out among the workers
   std::string db = "tells-local.db";
   std::vector<std::string> group_by = {"role", "regularizer", "beta"};
   std::string format = "table";

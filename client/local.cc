@@ -57,8 +57,12 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: " << o.file << ": no such file\n";
     return 2;
   }
-  const int n =
-      o.workers > 0 ? o.workers : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  // One worker process with a slot per core unless told otherwise: a second process
+  // costs its own start (~25 ms of CPU loading libraries), connections, heartbeats and
+  // calls, for nothing on one machine (README "Speed": ~0.2 s of CPU per 1,000 jobs).
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int n = std::max(1, o.workers);
+  const int slots = o.slots > 0 ? o.slots : std::max(1, cores / n);
   const fs::path db = fs::absolute(o.db);
   const fs::path logs = db.string() + ".logs";
   fs::create_directories(logs);
@@ -91,22 +95,25 @@ int Local(const LocalOptions& o) {
     }
     std::ifstream in(port_file);
     if (in) in >> port;
-    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   if (port.empty()) {
     Stop(coord, 2000);
     std::cerr << "tells: local: the coordinator did not start listening\n";
     return 1;
   }
+  // The workers start only now: each spends ~25 ms of CPU loading its libraries, which
+  // started beside the coordinator's made it listen later, and them register no sooner.
   const std::string address = use_socket ? listen : "127.0.0.1:" + port;
   std::vector<pid_t> workers;
   workers.reserve(n);
   for (int i = 0; i < n; ++i) {
-    workers.push_back(Spawn({worker, "--coordinator", address, "--slots", "1", "--name", Cat("local", i),
-                             "--spool", (logs / Cat("spool", i)).string()},
+    workers.push_back(Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
+                             Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
                             (logs / Cat("worker", i, ".log")).string()));
   }
-  std::cout << "tells local: coordinator on " << address << ", " << n << " workers, database " << db.string()
+  std::cout << "tells local: coordinator on " << address << ", " << n << (n == 1 ? " worker" : " workers")
+            << " of " << slots << (slots == 1 ? " slot" : " slots") << ", database " << db.string()
             << " (logs in " << logs.string() << ")\n";
 
   // The client session in its own scope: its channel is closed before the stack is

@@ -72,7 +72,10 @@ int main(int argc, char** argv) {
   auto* c_local =
       app.add_subcommand("local", "run a sweep on this machine: coordinator and workers as children");
   c_local->add_option("sweep", local.file, "sweep YAML file")->required();
-  c_local->add_option("--workers", local.workers, "worker processes (default: one per core)")
+  c_local->add_option("--workers", local.workers, "worker processes (default 1)")->check(CLI::Range(1, 256));
+  c_local
+      ->add_option("--slots", local.slots,
+                   "concurrent jobs per worker (default: cores / workers, at least 1)")
       ->check(CLI::Range(1, 256));
   c_local->add_option("--db", local.db, "SQLite file (kept: rerunning reuses finished jobs)");
   c_local->add_option("--group-by", local_group_by, "how to aggregate the printed results ('' for none)");

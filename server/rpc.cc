@@ -444,8 +444,14 @@ void CompletionWriter::Loop() {
     if (queue_.empty() && stop_) return;
     // Let a group gather for a moment: workers deliver results on their own thread while
     // the next job runs, so a few milliseconds here cost no one anything, and one commit
-    // of many results is far cheaper than many commits (WAL frames, index pages).
-    cv_.wait_for(lock, kGatherFor, [&] { return stop_ || queued_ >= kGroupSize; });
+    // of many results is far cheaper than many commits (WAL frames, index pages). But no
+    // longer than until every job still out is in the group: the last results of a
+    // sweep, or a lone one, are written at once.
+    lock.unlock();
+    const size_t out = scheduler_->LeasedJobs();  // the queued ones among them
+    lock.lock();
+    const size_t enough = std::min(kGroupSize, out);
+    cv_.wait_for(lock, kGatherFor, [&] { return stop_ || queued_ >= enough; });
     std::vector<Item> items;
     items.swap(queue_);
     queued_ = 0;

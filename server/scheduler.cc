@@ -546,6 +546,11 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   return out;
 }
 
+size_t Scheduler::LeasedJobs() {
+  std::lock_guard lock(mu_);
+  return leased_.size();
+}
+
 void Scheduler::Leaving(const std::string& worker_id) {
   {
     std::lock_guard lock(mu_);

@@ -108,6 +108,8 @@ class Scheduler {
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);
   std::vector<WorkerInfo> Workers();
+  // How many jobs are leased (running, or finished with their results on the way).
+  size_t LeasedJobs();
   absl::Status Backup(const std::string& path);
 
   // Worker side.

@@ -4,7 +4,9 @@
 // divided by 2, within a percent or two, when nothing else runs).
 // The jobs take "about 10 ms of training each": unless --steps is given, the
 // number of training steps is chosen so that one job takes 10 ms on this machine.
-//   build/tests/bench/sched_bench [--jobs 1000] [--steps N] [--repeat 3]
+// The 2 slots are one worker process's (tells local's default on 2 cores); --workers 2
+// runs two workers of one slot each instead.
+//   build/tests/bench/sched_bench [--jobs 1000] [--steps N] [--repeat 3] [--workers 1|2]
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -28,10 +30,12 @@ int main(int argc, char** argv) {
   int jobs = 1000;
   int steps = 0;  // 0: calibrated to ~10 ms a job
   int repeat = 3;
+  int workers = 1;  // sharing the 2 slots
   for (int i = 1; i + 1 < argc; i += 2) {
     if (std::string(argv[i]) == "--jobs") jobs = std::atoi(argv[i + 1]);
     if (std::string(argv[i]) == "--steps") steps = std::atoi(argv[i + 1]);
     if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
+    if (std::string(argv[i]) == "--workers") workers = std::clamp(std::atoi(argv[i + 1]), 1, 2);
   }
   using Clock = std::chrono::steady_clock;
   // CPU seconds (user + system) of this process, or of its finished children.
@@ -77,8 +81,9 @@ int main(int argc, char** argv) {
     std::ofstream(sweep)
         << "name: overhead\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: " << jobs
         << "\n  steps: " << steps << "\n";
-    const std::string cmd = std::string(TELLS_CLI_BIN) + " local " + sweep + " --workers 2 --db " + dir +
-                            "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
+    const std::string cmd = std::string(TELLS_CLI_BIN) + " local " + sweep + " --workers " +
+                            std::to_string(workers) + " --slots " + std::to_string(2 / workers) + " --db " +
+                            dir + "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
     const auto t = Clock::now();
     const double cpu0 = cpu_seconds(RUSAGE_CHILDREN);
     const int rc = std::system(cmd.c_str());
@@ -86,7 +91,7 @@ int main(int argc, char** argv) {
     const double cpu = cpu_seconds(RUSAGE_CHILDREN) - cpu0;  // tells, the coordinator and the workers
     // What the workers' slots spent inside the jobs, from their last log lines.
     double slot_cpu = 0.0;
-    for (int w = 0; w < 2; ++w) {
+    for (int w = 0; w < workers; ++w) {
       std::ifstream log(dir + "/overhead.db.logs/worker" + std::to_string(w) + ".log");
       std::string line;
       while (std::getline(log, line)) {
@@ -131,10 +136,11 @@ int main(int argc, char** argv) {
     overheads.push_back(100.0 * (wall / ideal - 1.0));
     same_run.push_back(100.0 * (wall / (slot_cpu / 2.0) - 1.0));
     std::printf(
-        "round %d: own time on 2 threads %.2f s (%.2f s CPU); tells local --workers 2 %.2f s wall, starting "
-        "and "
-        "stopping the stack included (%.2f s CPU: %.2f s in the jobs, %.2f s the rest) = %+.1f%%\n",
-        r + 1, ideal, ideal_cpu, wall, cpu, slot_cpu, cpu - slot_cpu, overheads.back());
+        "round %d: own time on 2 threads %.2f s (%.2f s CPU); tells local --workers %d --slots %d %.2f s "
+        "wall, "
+        "starting and stopping the stack included (%.2f s CPU: %.2f s in the jobs, %.2f s the rest) = "
+        "%+.1f%%\n",
+        r + 1, ideal, ideal_cpu, workers, 2 / workers, wall, cpu, slot_cpu, cpu - slot_cpu, overheads.back());
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());

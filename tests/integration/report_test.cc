@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <thread>
+#include <vector>
 
 #include "tests/integration/harness.h"
 
@@ -71,6 +73,10 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
 // The stack of `tells local` talks over a Unix socket beside its logs, or over loopback
 // TCP when that path is too long for a socket address (108 bytes on Linux); either way
 // the sweep runs to the end and every result is printed.
+// The stack of `tells local` talks over a Unix socket beside its logs, or over loopback
+// TCP when that path is too long for a socket address (108 bytes on Linux); either way
+// the sweep runs to the end and every result is printed. By default it is one worker
+// with a slot per core; --workers N shares the cores out among N.
 TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
   Stack s("local");
   const std::string sweep = s.Write("tiny.yaml",
@@ -78,20 +84,35 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
                                     "  seeds: 4\n  steps: 2000\n");
   const std::string deep = s.dir() + "/" + std::string(60, 'd') + "/" + std::string(60, 'e');
   fs::create_directories(deep);
-  for (const auto& [db, address] : {std::pair{s.dir() + "/short.db", std::string("unix:")},
-                                    std::pair{deep + "/long.db", std::string("127.0.0.1:")}}) {
-    const auto r =
-        s.Tells({"local", sweep, "--workers", "2", "--db", db, "--group-by", "", "--format", "csv"});
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  auto plural = [](int k, const char* what) { return std::to_string(k) + " " + what + (k == 1 ? "" : "s"); };
+  struct Case {
+    std::string db;
+    std::vector<std::string> flags;
+    std::string says;
+  };
+  for (const Case& c : {Case{s.dir() + "/short.db",
+                             {},
+                             "coordinator on unix:" + s.dir() + "/short.db.logs/coordinator.sock, " +
+                                 plural(1, "worker") + " of " + plural(cores, "slot")},
+                        Case{deep + "/long.db", {"--workers", "2"}, "coordinator on 127.0.0.1:"}}) {
+    std::vector<std::string> args = {"local", sweep, "--db", c.db, "--group-by", "", "--format", "csv"};
+    args.insert(args.end(), c.flags.begin(), c.flags.end());
+    const auto r = s.Tells(args);
     ASSERT_EQ(r.code, 0) << r.out << r.err;
-    EXPECT_NE(r.out.find("coordinator on " + address), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find(c.says), std::string::npos) << c.says << "\n" << r.out;
     for (int job = 1; job <= 4; ++job) {  // one CSV row per job: "N,alice,action,0.025,N,,done,..."
       std::string row = "\n";
       row += std::to_string(job) + ",alice,action,0.025," + std::to_string(job) + ",,done,";
       EXPECT_NE(r.out.find(row), std::string::npos) << row << r.out;
     }
-    EXPECT_EQ(Query(db, "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
-    EXPECT_FALSE(fs::exists(db + ".logs/coordinator.sock")) << "the socket outlives the coordinator";
+    EXPECT_EQ(Query(c.db, "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
+    EXPECT_FALSE(fs::exists(c.db + ".logs/coordinator.sock")) << "the socket outlives the coordinator";
   }
+  // Two workers, as asked for: their names in the coordinator's log.
+  const std::string log = Slurp(deep + "/long.db.logs/coordinator.log");
+  EXPECT_NE(log.find("worker local0-"), std::string::npos) << log;
+  EXPECT_NE(log.find("worker local1-"), std::string::npos) << log;
 }
 
 }  // namespace

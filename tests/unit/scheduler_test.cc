@@ -255,6 +255,19 @@ TEST_F(SchedulerTest, AStoppingWorkerIsLeasedNothingAndHasNoShare) {
   scheduler_->Leaving("nobody");                             // unknown workers are ignored
 }
 
+TEST_F(SchedulerTest, LeasedJobsCountsWhatIsOut) {
+  // The completion writer gathers a group only until every job still out is in it.
+  scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 3\n  steps: 100\n", "a", 0, {}).IgnoreError();
+  const std::string w = Worker();
+  EXPECT_EQ(scheduler_->LeasedJobs(), 0u);
+  const auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  EXPECT_EQ(scheduler_->LeasedJobs(), 2u);
+  const Lease& l = leases[0];
+  EXPECT_TRUE(*scheduler_->Complete(w, l.job_id, l.lease_id, l.key, Run(l)));
+  EXPECT_EQ(scheduler_->LeasedJobs(), 1u);
+}
+
 TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
