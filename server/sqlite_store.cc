@@ -125,13 +125,8 @@ class SqliteStore final : public Store {
           Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
     }
     sqlite3_busy_timeout(db_, 5000);
-    // 64 KiB pages (for a new file; an existing one keeps its own): a ~27 KB result
-    // fits in one page instead of seven, so a commit writes a few large WAL frames and
-    // the checkpoint copies them back with a few large reads and writes. Each syscall
-    // costs more than its bytes here (measured: -17% of the coordinator's CPU per
-    // result, README "Speed").
-    for (const char* pragma : {"PRAGMA page_size=65536", "PRAGMA journal_mode=WAL",
-                               "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
+    for (const char* pragma :
+         {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
       if (auto st = Exec(pragma); !st.ok()) return st;
     }
     int version = 0;
