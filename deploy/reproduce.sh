@@ -1,6 +1,6 @@
 #!/bin/sh
 # Reproduces the paper on this machine: installs the dependencies, builds, runs the sweep
-# with `tells local` (coordinator and one worker per core as child processes, an SQLite
+# with `tells local` (coordinator and a worker with a slot per core as child processes, an SQLite
 # file in out/), and writes the report (figures and summary) to out/<variant>/.
 #   sh deploy/reproduce.sh          # the paper's sweeps (deploy/sweeps/paper.yaml)
 #   sh deploy/reproduce.sh quick    # the same shape, small: under a minute
