@@ -58,6 +58,51 @@ v1::SweepRef ParseSweepRef(const std::string& s) {
   return ref;
 }
 
+namespace {
+
+constexpr int kPageJobs = 5000;
+
+// Pages through Status or Results: asks for the jobs after the last one it has until the
+// coordinator says none follow. The first page names the sweep as given; the rest by id.
+template <class Reply, class Call>
+grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int timeout_s, Call call) {
+  const v1::SweepRef ref = ParseSweepRef(sweep);
+  v1::SweepPage page;
+  page.set_sweep_id(ref.sweep_id());
+  page.set_name(ref.name());
+  page.set_max_jobs(kPageJobs);
+  all->Clear();
+  while (true) {
+    Reply one;
+    auto ctx = c.Context(timeout_s);
+    grpc::Status st = call(ctx.get(), page, &one);
+    if (!st.ok()) return st;
+    if (!one.more() || one.jobs().empty()) page.set_max_jobs(0);  // the last page
+    page.set_sweep_id(one.sweep().id());
+    page.clear_name();
+    if (!one.jobs().empty()) page.set_after_job(one.jobs(one.jobs_size() - 1).id());
+    *all->mutable_sweep() = std::move(*one.mutable_sweep());
+    for (auto& j : *one.mutable_jobs()) *all->add_jobs() = std::move(j);
+    if (page.max_jobs() == 0) return grpc::Status::OK;
+  }
+}
+
+}  // namespace
+
+grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s) {
+  return FetchPages(c, sweep, all, timeout_s,
+                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::StatusReply* r) {
+                      return c.stub().Status(ctx, p, r);
+                    });
+}
+
+grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
+  return FetchPages(c, sweep, all, timeout_s,
+                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
+                      return c.stub().Results(ctx, p, r);
+                    });
+}
+
 std::vector<std::string> SplitDocuments(const std::string& text) {
   std::vector<std::string> docs;
   std::string current;
@@ -144,8 +189,7 @@ int List(Connection& c) {
 
 int Status(Connection& c, const std::string& sweep) {
   v1::StatusReply reply;
-  auto ctx = c.Context();
-  const grpc::Status st = c.stub().Status(ctx.get(), ParseSweepRef(sweep), &reply);
+  const grpc::Status st = FetchStatus(c, sweep, &reply);
   if (!st.ok()) return ReportError("status", st);
   std::cout << ProgressLine(reply.sweep()) << "\n";
   std::vector<std::vector<std::string>> rows;
@@ -199,8 +243,7 @@ int Cancel(Connection& c, const std::string& sweep) {
 int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
             const std::string& format) {
   v1::ResultsReply reply;
-  auto ctx = c.Context(120);
-  const grpc::Status st = c.stub().Results(ctx.get(), ParseSweepRef(sweep), &reply);
+  const grpc::Status st = FetchResults(c, sweep, &reply);
   if (!st.ok()) return ReportError("results", st);
   const auto rows = BuildRows(reply);
   if (group_by.empty()) {

@@ -127,8 +127,7 @@ class Reporter {
     }
     for (const auto& sweep : sweeps) {
       v1::ResultsReply one;
-      auto ctx = c_.Context(300);
-      const grpc::Status st = c_.stub().Results(ctx.get(), ParseSweepRef(sweep), &one);
+      const grpc::Status st = FetchResults(c_, sweep, &one, 300);
       if (!st.ok()) return ReportError("report", st);
       names_.push_back(Cat(one.sweep().id(), " (", one.sweep().name(), ")"));
       for (auto& j : *one.mutable_jobs()) *results_.add_jobs() = std::move(j);

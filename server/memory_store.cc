@@ -86,21 +86,22 @@ class MemoryStore final : public Store {
     return it->second.config_json;
   }
 
-  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) override {
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id, int64_t first_id,
+                                                                    int64_t last_id) override {
     std::lock_guard lock(mu_);
     std::map<int64_t, std::string> out;
     for (const auto& [id, j] : jobs_) {
-      if (j.sweep_id == sweep_id) out[id] = j.config_json;
+      if (j.sweep_id == sweep_id && id >= first_id && id <= last_id) out[id] = j.config_json;
     }
     return out;
   }
 
   absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
-      int64_t sweep_id) override {
+      int64_t sweep_id, int64_t first_id, int64_t last_id) override {
     std::lock_guard lock(mu_);
     std::map<std::string, std::map<std::string, double>> out;
     for (const auto& [id, j] : jobs_) {
-      if (j.sweep_id != sweep_id) continue;
+      if (j.sweep_id != sweep_id || id < first_id || id > last_id) continue;
       auto it = results_.find(j.key);
       if (it != results_.end()) out[j.key] = it->second.metrics;
     }

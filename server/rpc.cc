@@ -80,6 +80,34 @@ absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
   return s->GetSweep(ref.sweep_id(), ref.name());
 }
 
+// A page of a sweep's jobs into a Status or Results reply.
+constexpr int kMaxPage = 10000;
+grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, v1::SweepSummary* sweep,
+                  google::protobuf::RepeatedPtrField<v1::JobSummary>* jobs, bool* more) {
+  if (req.after_job() < 0) return Invalid("after_job", "must not be negative");
+  if (req.max_jobs() < 0 || req.max_jobs() > kMaxPage)
+    return Invalid("max_jobs", Cat("must be between 1 and ", kMaxPage, " (0: the whole sweep, if it fits)"));
+  v1::SweepRef ref;
+  ref.set_sweep_id(req.sweep_id());
+  ref.set_name(req.name());
+  auto info = Resolve(s, ref);
+  if (!info.ok()) return ToGrpc(info.status());
+  // A caller that does not page (max_jobs 0) gets the whole sweep, or a clear refusal.
+  if (req.max_jobs() == 0 && req.after_job() == 0 && info->total > kMaxPage) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        Cat("sweep ", info->row.id, " has ", info->total, " jobs, more than ", kMaxPage,
+                            " in one reply: ask for pages (after_job, max_jobs)"));
+  }
+  const size_t max_jobs =
+      req.max_jobs() == 0 ? static_cast<size_t>(kMaxPage) : static_cast<size_t>(req.max_jobs());
+  auto page = s->Jobs(info->row.id, with_metrics, req.after_job(), max_jobs, more);
+  if (!page.ok()) return ToGrpc(page.status());
+  Fill(*info, sweep);
+  jobs->Reserve(static_cast<int>(page->size()));
+  for (const auto& j : *page) Fill(j, jobs->Add());
+  return grpc::Status::OK;
+}
+
 // A unary call answered at once.
 template <class F>
 grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* ctx, const Auth* auth, AuthRole role, F body) {
@@ -553,16 +581,13 @@ grpc::ServerUnaryReactor* TellsService::List(grpc::CallbackServerContext* ctx, c
   });
 }
 
-grpc::ServerUnaryReactor* TellsService::Status(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+grpc::ServerUnaryReactor* TellsService::Status(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                                v1::StatusReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    auto info = Resolve(scheduler_, *req);
-    if (!info.ok()) return ToGrpc(info.status());
-    Fill(*info, reply->mutable_sweep());
-    auto jobs = scheduler_->Jobs(info->row.id, false);
-    if (!jobs.ok()) return ToGrpc(jobs.status());
-    for (const auto& j : *jobs) Fill(j, reply->add_jobs());
-    return grpc::Status::OK;
+    bool more = false;
+    grpc::Status st = Page(scheduler_, *req, false, reply->mutable_sweep(), reply->mutable_jobs(), &more);
+    reply->set_more(more);
+    return st;
   });
 }
 
@@ -602,16 +627,13 @@ grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx,
   });
 }
 
-grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                                 v1::ResultsReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    auto info = Resolve(scheduler_, *req);
-    if (!info.ok()) return ToGrpc(info.status());
-    Fill(*info, reply->mutable_sweep());
-    auto jobs = scheduler_->Jobs(info->row.id, true);
-    if (!jobs.ok()) return ToGrpc(jobs.status());
-    for (const auto& j : *jobs) Fill(j, reply->add_jobs());
-    return grpc::Status::OK;
+    bool more = false;
+    grpc::Status st = Page(scheduler_, *req, true, reply->mutable_sweep(), reply->mutable_jobs(), &more);
+    reply->set_more(more);
+    return st;
   });
 }
 

@@ -109,13 +109,13 @@ class TellsService final : public tells::v1::Tells::CallbackService {
                                    v1::SubmitReply* reply) override;
   grpc::ServerUnaryReactor* List(grpc::CallbackServerContext* ctx, const v1::ListRequest* req,
                                  v1::ListReply* reply) override;
-  grpc::ServerUnaryReactor* Status(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+  grpc::ServerUnaryReactor* Status(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                    v1::StatusReply* reply) override;
   grpc::ServerWriteReactor<v1::SweepSummary>* Watch(grpc::CallbackServerContext* ctx,
                                                     const v1::WatchRequest* req) override;
   grpc::ServerUnaryReactor* Cancel(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
                                    v1::CancelReply* reply) override;
-  grpc::ServerUnaryReactor* Results(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+  grpc::ServerUnaryReactor* Results(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                     v1::ResultsReply* reply) override;
   grpc::ServerUnaryReactor* Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
                                    v1::DocumentReply* reply) override;

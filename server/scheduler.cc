@@ -296,21 +296,30 @@ absl::StatusOr<SweepInfo> Scheduler::GetSweep(int64_t id, const std::string& nam
   return InfoLocked(*s);
 }
 
-absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with_metrics) {
+absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with_metrics, int64_t after_job,
+                                                     size_t max_jobs, bool* more) {
   std::lock_guard lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
-  auto configs = store_->GetSweepJobConfigs(sweep_id);
+  std::vector<int64_t> ids;  // the page: the smallest ids after after_job
+  for (int64_t id : it->second.jobs) {
+    if (id > after_job) ids.push_back(id);
+  }
+  std::sort(ids.begin(), ids.end());
+  if (more != nullptr) *more = ids.size() > max_jobs;
+  if (ids.size() > max_jobs) ids.resize(max_jobs);
+  std::vector<JobInfo> out;
+  if (ids.empty()) return out;
+  auto configs = store_->GetSweepJobConfigs(sweep_id, ids.front(), ids.back());
   if (!configs.ok()) return configs.status();
   std::map<std::string, std::map<std::string, double>> metrics;
   if (with_metrics) {
-    auto m = store_->GetSweepMetrics(sweep_id);
+    auto m = store_->GetSweepMetrics(sweep_id, ids.front(), ids.back());
     if (!m.ok()) return m.status();
     metrics = *std::move(m);
   }
-  std::vector<JobInfo> out;
-  out.reserve(it->second.jobs.size());
-  for (int64_t id : it->second.jobs) {
+  out.reserve(ids.size());
+  for (int64_t id : ids) {
     const Job& j = jobs_.at(id);
     JobInfo info{j.row, j.progress, {}};
     info.row.config_json = std::move((*configs)[id]);

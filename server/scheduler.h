@@ -103,7 +103,10 @@ class Scheduler {
                                    const std::map<std::string, std::string>& files);
   std::vector<SweepInfo> List();
   absl::StatusOr<SweepInfo> GetSweep(int64_t id, const std::string& name);
-  absl::StatusOr<std::vector<JobInfo>> Jobs(int64_t sweep_id, bool with_metrics);
+  // A page of a sweep's jobs in id order: those after `after_job`, at most `max_jobs`;
+  // `*more` (if given) says whether others follow.
+  absl::StatusOr<std::vector<JobInfo>> Jobs(int64_t sweep_id, bool with_metrics, int64_t after_job = 0,
+                                            size_t max_jobs = SIZE_MAX, bool* more = nullptr);
   absl::StatusOr<int64_t> Cancel(int64_t sweep_id);
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);

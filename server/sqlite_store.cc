@@ -279,10 +279,13 @@ class SqliteStore final : public Store {
     return Text(q.get(), 0);
   }
 
-  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) override {
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id, int64_t first_id,
+                                                                    int64_t last_id) override {
     std::lock_guard lock(mu_);
-    Stmt q(db_, "SELECT id, config_json FROM jobs WHERE sweep_id = ?");
+    Stmt q(db_, "SELECT id, config_json FROM jobs WHERE sweep_id = ? AND id BETWEEN ? AND ?");
     sqlite3_bind_int64(q.get(), 1, sweep_id);
+    sqlite3_bind_int64(q.get(), 2, first_id);
+    sqlite3_bind_int64(q.get(), 3, last_id);
     std::map<int64_t, std::string> out;
     int rc = 0;
     while ((rc = sqlite3_step(q.get())) == SQLITE_ROW)
@@ -292,12 +295,14 @@ class SqliteStore final : public Store {
   }
 
   absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
-      int64_t sweep_id) override {
+      int64_t sweep_id, int64_t first_id, int64_t last_id) override {
     std::lock_guard lock(mu_);
     Stmt q(db_,
            "SELECT m.key, m.name, m.value FROM metrics m WHERE m.key IN "
-           "(SELECT key FROM jobs WHERE sweep_id = ?)");
+           "(SELECT key FROM jobs WHERE sweep_id = ? AND id BETWEEN ? AND ?)");
     sqlite3_bind_int64(q.get(), 1, sweep_id);
+    sqlite3_bind_int64(q.get(), 2, first_id);
+    sqlite3_bind_int64(q.get(), 3, last_id);
     std::map<std::string, std::map<std::string, double>> out;
     std::map<std::string, double>* last = nullptr;  // rows come grouped by key
     std::string_view last_key;

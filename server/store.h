@@ -105,11 +105,14 @@ class Store {
   virtual absl::StatusOr<bool> HasResult(const std::string& key) = 0;
   // Job documents are kept out of the scheduler's memory and read when needed.
   virtual absl::StatusOr<std::string> GetJobConfig(int64_t job_id) = 0;
-  virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id) = 0;
-  // The metrics of every stored result of a sweep's jobs, by result key, without reading
-  // the results' curves (what `tells results` needs).
+  // The documents of a sweep's jobs with ids in [first_id, last_id] (a page of them).
+  virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id,
+                                                                            int64_t first_id,
+                                                                            int64_t last_id) = 0;
+  // The metrics of every stored result of a sweep's jobs with ids in [first_id, last_id],
+  // by result key, without reading the results' curves (what `tells results` needs).
   virtual absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
-      int64_t sweep_id) = 0;
+      int64_t sweep_id, int64_t first_id, int64_t last_id) = 0;
   virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
   // Largest ids in use (0 when empty), so that new ids never collide after a restart.
   virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs

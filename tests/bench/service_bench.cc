@@ -82,7 +82,11 @@ std::string EmptyResult(const std::string& key) {
   ojson r;
   r["job"] = ojson::object();
   r["key"] = key;
-  r["metrics"] = {{"mean_reward", 1.0}};
+  // The eleven metrics of a real nav5x5 Alice (SPEC.md), so that `results` is realistic.
+  r["metrics"] = {{"mean_reward", 1.0},   {"mean_length", 4.2},       {"i_action_bits", 0.97},
+                  {"i_state_bits", 0.45}, {"i_action_bits_est", 0.9}, {"i_state_bits_est", 0.4},
+                  {"exact_reward", 0.99}, {"exact_length", 4.3},      {"exact_success", 1.0},
+                  {"steps", 20000.0},     {"episodes", 3300.0}};
   r["curves"] = ojson::object();
   r["digest"] = tells::Sha256Hex(r.dump());
   return r.dump();
@@ -177,6 +181,33 @@ int main(int argc, char** argv) {
               completed.load(), secs, completed.load() / secs);
   std::printf("lease latency (granted leases): p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
               Percentile(lease_ms, 0.5), Percentile(lease_ms, 0.99), Percentile(lease_ms, 1.0));
+  // All their results, as `tells results` asks for them: page by page.
+  {
+    auto stub = tells::v1::Tells::NewStub(channel);
+    tells::v1::SweepPage page;
+    page.set_sweep_id(1);
+    page.set_max_jobs(5000);
+    int pages = 0;
+    size_t got = 0;
+    const auto t0 = Clock::now();
+    while (true) {
+      tells::v1::ResultsReply reply;
+      auto ctx = Ctx(120);
+      const auto st = stub->Results(ctx.get(), page, &reply);
+      if (!st.ok()) {
+        std::printf("results: %s\n", st.error_message().c_str());
+        break;
+      }
+      ++pages;
+      for (const auto& j : reply.jobs()) got += j.metrics().empty() ? 0 : 1;
+      if (!reply.more() || reply.jobs().empty()) break;
+      page.set_after_job(reply.jobs(reply.jobs_size() - 1).id());
+    }
+    std::printf(
+        "results of the %zu jobs in %d pages: %.0f ms; coordinator RSS %.1f MB (peak so far %.1f MB)\n", got,
+        pages, std::chrono::duration<double, std::milli>(Clock::now() - t0).count(),
+        StatusKb(c.pid, "VmRSS:") / 1024.0, StatusKb(c.pid, "VmHWM:") / 1024.0);
+  }
   tells::Stop(c.pid, 5000);
 
   // Memory with many jobs stored (a restart loads them all).

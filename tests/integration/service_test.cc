@@ -1,12 +1,13 @@
 // The real service on loopback: coordinator, workers and CLI as separate processes.
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 
-#include <grpcpp/grpcpp.h>
-
+#include <algorithm>
 #include <filesystem>
 #include <thread>
+#include <tuple>
 
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
@@ -281,6 +282,77 @@ TEST(Service, TlsWithClientCertificates) {
 
 // The worker-facing CompleteBatch, called directly: each result is judged on its own,
 // and the jobs asked for with the results are leased once they are recorded.
+// Status and Results come in pages: a huge sweep fits in no single message (gRPC's 64 MB)
+// and the coordinator builds one page at a time. A caller that does not page gets a whole
+// small sweep, or a clear refusal for a big one; `tells` pages.
+TEST(Service, StatusAndResultsComeInPages) {
+  Stack s("pages");
+  s.StartCoordinator();
+  ASSERT_EQ(s.Tells({"submit",
+                     s.Write("big.yaml", "name: big\ngame: nav5x5\nalice:\n  seeds: 10003\n  steps: 100\n")})
+                .code,
+            0);
+  auto stub = v1::Tells::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  auto ctx = [] {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    return c;
+  };
+  v1::SweepPage page;
+  page.set_name("big");
+  page.set_max_jobs(4000);
+  std::vector<int64_t> ids;
+  for (int k = 0; k < 10; ++k) {
+    v1::ResultsReply r;
+    const grpc::Status st = stub->Results(ctx().get(), page, &r);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    for (const auto& j : r.jobs()) ids.push_back(j.id());
+    EXPECT_EQ(r.more(), ids.size() < 10003u) << ids.size();
+    if (!r.more()) break;
+    EXPECT_EQ(r.jobs_size(), 4000);
+    page.set_after_job(r.jobs(r.jobs_size() - 1).id());
+  }
+  ASSERT_EQ(ids.size(), 10003u);  // every job once, in order
+  for (size_t k = 1; k < ids.size(); ++k) ASSERT_LT(ids[k - 1], ids[k]);
+
+  v1::SweepPage whole;  // not paging: too many for one reply
+  whole.set_name("big");
+  v1::StatusReply status;
+  grpc::Status st = stub->Status(ctx().get(), whole, &status);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(st.error_message().find("has 10003 jobs"), std::string::npos) << st.error_message();
+  for (const auto& [after, max, field] :
+       {std::tuple{-1, 10, "after_job"}, std::tuple{0, 10001, "max_jobs"}, std::tuple{0, -5, "max_jobs"}}) {
+    v1::SweepPage bad = whole;
+    bad.set_after_job(after);
+    bad.set_max_jobs(max);
+    v1::ResultsReply r;
+    st = stub->Results(ctx().get(), bad, &r);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << field;
+    EXPECT_NE(st.error_message().find(field), std::string::npos) << st.error_message();
+  }
+
+  // The CLI gathers the pages: one row per job, the last one included.
+  const auto r = s.Tells({"results", "big", "--group-by", "", "--format", "csv"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 10004) << r.out.substr(0, 300);
+  EXPECT_NE(r.out.find("\n10003,alice,"), std::string::npos);
+  const auto st2 = s.Tells({"status", "big"});
+  EXPECT_EQ(st2.code, 0) << st2.err;
+
+  // A small sweep still comes whole to a caller that does not page.
+  ASSERT_EQ(s.Tells({"submit",
+                     s.Write("small.yaml", "name: small\ngame: nav5x5\nalice:\n  seeds: 3\n  steps: 100\n")})
+                .code,
+            0);
+  v1::SweepPage small;
+  small.set_name("small");
+  v1::ResultsReply all;
+  ASSERT_TRUE(stub->Results(ctx().get(), small, &all).ok());
+  EXPECT_EQ(all.jobs_size(), 3);
+  EXPECT_FALSE(all.more());
+}
+
 TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   Stack s("batch");
   s.StartCoordinator();

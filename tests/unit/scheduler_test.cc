@@ -41,11 +41,13 @@ class FlakyStore final : public Store {
   }
   absl::StatusOr<bool> HasResult(const std::string& k) override { return inner_->HasResult(k); }
   absl::StatusOr<std::string> GetJobConfig(int64_t id) override { return inner_->GetJobConfig(id); }
-  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s) override {
-    return inner_->GetSweepJobConfigs(s);
+  absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s, int64_t first,
+                                                                    int64_t last) override {
+    return inner_->GetSweepJobConfigs(s, first, last);
   }
-  absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(int64_t s) override {
-    return inner_->GetSweepMetrics(s);
+  absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
+      int64_t s, int64_t first, int64_t last) override {
+    return inner_->GetSweepMetrics(s, first, last);
   }
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }

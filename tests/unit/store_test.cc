@@ -83,7 +83,7 @@ TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
   EXPECT_EQ(got.worker, "w-1");
   EXPECT_EQ(got.config_json, "");  // Load leaves documents in the store
   EXPECT_EQ(*store_->GetJobConfig(1), "{}");
-  EXPECT_EQ(store_->GetSweepJobConfigs(1)->at(1), "{}");
+  EXPECT_EQ(store_->GetSweepJobConfigs(1, 1, 1)->at(1), "{}");
   EXPECT_EQ(store_->GetJobConfig(99).status().code(), absl::StatusCode::kNotFound);
 }
 
@@ -118,12 +118,19 @@ TEST_P(StoreContract, SweepMetricsComeByResultKeyForThatSweepOnly) {
   b.results.push_back(ResultRow{"k4", "d4", {{"a", 4.0}}, "{}", "", 5});  // sweep 2's
   ASSERT_TRUE(store_->Apply(b).ok());
   Reopen();
-  auto m = store_->GetSweepMetrics(1);
+  auto m = store_->GetSweepMetrics(1, 1, 1000);
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->size(), 2u);  // k2 has no result, k4 is another sweep's
   EXPECT_EQ(m->at("k1"), (std::map<std::string, double>{{"a", 1.0}, {"b", 2.0}}));
   EXPECT_EQ(m->at("k3").at("a"), 3.0);
-  EXPECT_TRUE(store_->GetSweepMetrics(7)->empty());
+  EXPECT_TRUE(store_->GetSweepMetrics(7, 1, 1000)->empty());
+  // A page of the sweep's jobs: ids 2 and 3 only.
+  auto page = store_->GetSweepMetrics(1, 2, 3);
+  ASSERT_TRUE(page.ok()) << page.status();
+  ASSERT_EQ(page->size(), 1u);
+  EXPECT_EQ(page->count("k3"), 1u);
+  EXPECT_EQ(store_->GetSweepJobConfigs(1, 2, 3)->size(), 2u);
+  EXPECT_EQ(store_->GetSweepJobConfigs(1, 1, 1000)->size(), 3u);
 }
 
 TEST_P(StoreContract, BatchIsAtomic) {
