@@ -270,6 +270,38 @@ TEST_F(SchedulerTest, LeasedJobsCountsWhatIsOut) {
   EXPECT_EQ(scheduler_->LeasedJobs(), 1u);
 }
 
+TEST_F(SchedulerTest, JobsComeInPagesInIdOrder) {
+  const SweepInfo s =
+      *scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 5\n  steps: 100\n", "a", 0, {});
+  const std::string w = Worker();
+  const auto leases = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(leases.size(), 1u);
+  EXPECT_TRUE(*scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, Run(leases[0])));
+  bool more = false;
+  const auto first = *scheduler_->Jobs(s.row.id, true, 0, 2, &more);
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_TRUE(more);
+  EXPECT_LT(first[0].row.id, first[1].row.id);
+  EXPECT_FALSE(first[0].row.config_json.empty());  // documents come with the page
+  const auto second = *scheduler_->Jobs(s.row.id, true, first[1].row.id, 2, &more);
+  ASSERT_EQ(second.size(), 2u);
+  EXPECT_TRUE(more);
+  EXPECT_GT(second[0].row.id, first[1].row.id);
+  const auto last = *scheduler_->Jobs(s.row.id, true, second[1].row.id, 2, &more);
+  ASSERT_EQ(last.size(), 1u);
+  EXPECT_FALSE(more);
+  const auto none = *scheduler_->Jobs(s.row.id, true, last[0].row.id, 2, &more);
+  EXPECT_TRUE(none.empty());
+  EXPECT_FALSE(more);
+  // The finished job's metrics are on whichever page holds it.
+  size_t with_metrics = 0;
+  for (const auto* page : {&first, &second, &last}) {
+    for (const auto& j : *page) with_metrics += j.metrics.empty() ? 0 : 1;
+  }
+  EXPECT_EQ(with_metrics, 1u);
+  EXPECT_EQ(scheduler_->Jobs(s.row.id, false)->size(), 5u);  // unpaged: all of them
+}
+
 TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
