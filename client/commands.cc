@@ -77,13 +77,15 @@ grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int
     auto ctx = c.Context(timeout_s);
     grpc::Status st = call(ctx.get(), page, &one);
     if (!st.ok()) return st;
-    if (!one.more() || one.jobs().empty()) page.set_max_jobs(0);  // the last page
-    page.set_sweep_id(one.sweep().id());
-    page.clear_name();
-    if (!one.jobs().empty()) page.set_after_job(one.jobs(one.jobs_size() - 1).id());
+    const bool last = !one.more() || one.jobs().empty();
+    if (!last) {  // read before the jobs are moved out
+      page.set_sweep_id(one.sweep().id());
+      page.clear_name();
+      page.set_after_job(one.jobs(one.jobs_size() - 1).id());
+    }
     *all->mutable_sweep() = std::move(*one.mutable_sweep());
     for (auto& j : *one.mutable_jobs()) *all->add_jobs() = std::move(j);
-    if (page.max_jobs() == 0) return grpc::Status::OK;
+    if (last) return grpc::Status::OK;
   }
 }
 

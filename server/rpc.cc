@@ -82,8 +82,8 @@ absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
 
 // A page of a sweep's jobs into a Status or Results reply.
 constexpr int kMaxPage = 10000;
-grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, v1::SweepSummary* sweep,
-                  google::protobuf::RepeatedPtrField<v1::JobSummary>* jobs, bool* more) {
+template <class Reply>
+grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, Reply* reply) {
   if (req.after_job() < 0) return Invalid("after_job", "must not be negative");
   if (req.max_jobs() < 0 || req.max_jobs() > kMaxPage)
     return Invalid("max_jobs", Cat("must be between 1 and ", kMaxPage, " (0: the whole sweep, if it fits)"));
@@ -100,11 +100,13 @@ grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, v1:
   }
   const size_t max_jobs =
       req.max_jobs() == 0 ? static_cast<size_t>(kMaxPage) : static_cast<size_t>(req.max_jobs());
-  auto page = s->Jobs(info->row.id, with_metrics, req.after_job(), max_jobs, more);
+  bool more = false;
+  auto page = s->Jobs(info->row.id, with_metrics, req.after_job(), max_jobs, &more);
   if (!page.ok()) return ToGrpc(page.status());
-  Fill(*info, sweep);
-  jobs->Reserve(static_cast<int>(page->size()));
-  for (const auto& j : *page) Fill(j, jobs->Add());
+  Fill(*info, reply->mutable_sweep());
+  reply->mutable_jobs()->Reserve(static_cast<int>(page->size()));
+  for (const auto& j : *page) Fill(j, reply->add_jobs());
+  reply->set_more(more);
   return grpc::Status::OK;
 }
 
@@ -583,12 +585,7 @@ grpc::ServerUnaryReactor* TellsService::List(grpc::CallbackServerContext* ctx, c
 
 grpc::ServerUnaryReactor* TellsService::Status(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                                v1::StatusReply* reply) {
-  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    bool more = false;
-    grpc::Status st = Page(scheduler_, *req, false, reply->mutable_sweep(), reply->mutable_jobs(), &more);
-    reply->set_more(more);
-    return st;
-  });
+  return Unary(ctx, auth_, AuthRole::kClient, [&] { return Page(scheduler_, *req, false, reply); });
 }
 
 grpc::ServerWriteReactor<v1::SweepSummary>* TellsService::Watch(grpc::CallbackServerContext* ctx,
@@ -629,12 +626,7 @@ grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx,
 
 grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                                 v1::ResultsReply* reply) {
-  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    bool more = false;
-    grpc::Status st = Page(scheduler_, *req, true, reply->mutable_sweep(), reply->mutable_jobs(), &more);
-    reply->set_more(more);
-    return st;
-  });
+  return Unary(ctx, auth_, AuthRole::kClient, [&] { return Page(scheduler_, *req, true, reply); });
 }
 
 grpc::ServerUnaryReactor* TellsService::Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,

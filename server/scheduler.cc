@@ -301,13 +301,12 @@ absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with
   std::lock_guard lock(mu_);
   auto it = sweeps_.find(sweep_id);
   if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
-  std::vector<int64_t> ids;  // the page: the smallest ids after after_job
-  for (int64_t id : it->second.jobs) {
-    if (id > after_job) ids.push_back(id);
-  }
-  std::sort(ids.begin(), ids.end());
-  if (more != nullptr) *more = ids.size() > max_jobs;
-  if (ids.size() > max_jobs) ids.resize(max_jobs);
+  // The page: the smallest ids after after_job (a sweep's jobs are in id order).
+  const std::vector<int64_t>& all = it->second.jobs;
+  const auto from = std::upper_bound(all.begin(), all.end(), after_job);
+  const size_t left = static_cast<size_t>(all.end() - from);
+  if (more != nullptr) *more = left > max_jobs;
+  const std::vector<int64_t> ids(from, from + static_cast<std::ptrdiff_t>(std::min(left, max_jobs)));
   std::vector<JobInfo> out;
   if (ids.empty()) return out;
   auto configs = store_->GetSweepJobConfigs(sweep_id, ids.front(), ids.back());

@@ -150,7 +150,7 @@ class Scheduler {
   };
   struct Sweep {
     SweepRow row;
-    std::vector<int64_t> jobs;
+    std::vector<int64_t> jobs;  // in id order: created so, and loaded so
     std::set<int64_t> pending;  // ordered by id: Alices before their Bobs
     int64_t leased = 0;
     std::map<JobState, int64_t> counts;

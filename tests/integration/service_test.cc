@@ -5,7 +5,9 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
+#include <memory>
 #include <thread>
 #include <tuple>
 
@@ -18,6 +20,13 @@ namespace tells::testing {
 namespace {
 
 using json = nlohmann::json;
+
+// A context for a raw call to the coordinator, with a deadline.
+std::unique_ptr<grpc::ClientContext> CallContext(std::chrono::seconds timeout) {
+  auto c = std::make_unique<grpc::ClientContext>();
+  c->set_deadline(std::chrono::system_clock::now() + timeout);
+  return c;
+}
 
 const char* kSmall = R"(name: small
 game: nav5x5
@@ -293,11 +302,7 @@ TEST(Service, StatusAndResultsComeInPages) {
                 .code,
             0);
   auto stub = v1::Tells::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
-  auto ctx = [] {
-    auto c = std::make_unique<grpc::ClientContext>();
-    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-    return c;
-  };
+  auto ctx = [] { return CallContext(std::chrono::seconds(30)); };
   v1::SweepPage page;
   page.set_name("big");
   page.set_max_jobs(4000);
@@ -362,11 +367,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
                 .code,
             0);
   auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
-  auto ctx = [] {
-    auto c = std::make_unique<grpc::ClientContext>();
-    c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
-    return c;
-  };
+  auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
   v1::RegisterRequest reg;
   reg.set_name("probe");
   reg.set_slots(1);
