@@ -13,6 +13,7 @@ endif()
 
 option(TELLS_BUILD_TESTS "Build the test suites" ON)
 option(TELLS_BUILD_BENCH "Build the benchmarks" ON)
+option(TELLS_STATIC_DEPS "Link gRPC, protobuf, abseil, OpenSSL, SQLite and yaml-cpp from their static archives" ON)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED CONFIG)
@@ -24,6 +25,17 @@ find_package(SQLite3 REQUIRED)
 find_package(OpenSSL 3 REQUIRED COMPONENTS Crypto)
 find_package(spdlog REQUIRED CONFIG)
 find_package(yaml-cpp REQUIRED CONFIG)
+if(TELLS_STATIC_DEPS)
+  include(cmake/StaticDeps.cmake)
+  tells_link_dependencies_statically()
+  # The programs stay position-independent (ASLR); packed relative relocations make
+  # their start touch fewer pages where the linker and glibc support them.
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "LINKER:-z,pack-relative-relocs" TELLS_HAVE_RELR)
+  if(TELLS_HAVE_RELR)
+    add_link_options("LINKER:-z,pack-relative-relocs")
+  endif()
+endif()
 
 add_library(tells_warnings INTERFACE)
 target_compile_options(tells_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
