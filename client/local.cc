@@ -161,7 +161,12 @@ int Local(const LocalOptions& o) {
         for (pid_t w : workers) kill(w, SIGTERM);
       }
       if (!g_interrupted) {
-        const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format);
+        // Once the last results are in (and no report needs them), the coordinator stops
+        // while they are printed.
+        const bool last = i + 1 == sweep_ids.size() && o.report_dir.empty();
+        const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format, [&] {
+          if (last) kill(coord, SIGTERM);
+        });
         if (rc == 0) rc = rr;
       }
     }

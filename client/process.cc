@@ -46,7 +46,7 @@ int Stop(pid_t pid, int grace_ms) {
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(grace_ms);
   while (std::chrono::steady_clock::now() < until) {
     if (Exited(pid, &status)) return status;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   kill(pid, SIGKILL);
   waitpid(pid, &status, 0);

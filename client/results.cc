@@ -91,9 +91,9 @@ void PrintCsvOrTable(const std::vector<std::string>& header,
   }
 }
 
-std::string FormatNumber(double v) {
+std::string FormatNumber(double v, int digits) {
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%.4g", v);
+  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
   return buf;
 }
 
@@ -249,8 +249,8 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
     for (const auto& f : fields) cells.push_back(r.fields.at(f));
     for (const auto& m : metrics) {
       auto it = r.metrics.find(m);
-      cells.push_back(it == r.metrics.end() ? ""
-                                            : (format == "csv" ? Cat(it->second) : FormatNumber(it->second)));
+      cells.push_back(
+          it == r.metrics.end() ? "" : FormatNumber(it->second, format == "csv" ? kCsvDigits : kTableDigits));
     }
     table.push_back(std::move(cells));
   }
@@ -298,12 +298,12 @@ void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::str
     for (const auto& m : metrics) {
       auto it = g.stats.find(m);
       if (format == "csv") {
-        cells.push_back(it == g.stats.end() ? "" : Cat(it->second.first));
-        cells.push_back(it == g.stats.end() ? "" : Cat(it->second.second));
+        cells.push_back(it == g.stats.end() ? "" : FormatNumber(it->second.first, kCsvDigits));
+        cells.push_back(it == g.stats.end() ? "" : FormatNumber(it->second.second, kCsvDigits));
       } else {
-        cells.push_back(it == g.stats.end()
-                            ? ""
-                            : Cat(FormatNumber(it->second.first), "±", FormatNumber(it->second.second)));
+        cells.push_back(it == g.stats.end() ? ""
+                                            : Cat(FormatNumber(it->second.first, kTableDigits), "±",
+                                                  FormatNumber(it->second.second, kTableDigits)));
       }
     }
     table.push_back(std::move(cells));

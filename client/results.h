@@ -41,6 +41,10 @@ void PrintTable(const std::vector<std::string>& header, const std::vector<std::v
 void PrintCsvOrTable(const std::vector<std::string>& header,
                      const std::vector<std::vector<std::string>>& rows, const std::string& format,
                      std::ostream& out);
-std::string FormatNumber(double v);
+// A number as printed: %g with `digits` significant digits. CSV keeps 6 (what a C++
+// stream writes by default), the table 4.
+inline constexpr int kCsvDigits = 6;
+inline constexpr int kTableDigits = 4;
+std::string FormatNumber(double v, int digits);
 
 }  // namespace tells

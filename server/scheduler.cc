@@ -215,6 +215,13 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     batch.jobs.reserve(plan->size());
     int64_t next = next_job_id_;
     std::vector<int64_t> alice_ids;
+    std::vector<std::string> keys;
+    keys.reserve(plan->alices.size());
+    for (const auto& a : plan->alices) keys.push_back(a.key);
+    auto stored = store_->HasResults(keys);  // results to reuse
+    if (!stored.ok()) return stored.status();
+    std::vector<std::string>().swap(keys);
+    size_t k = 0;
     for (auto& a : plan->alices) {
       JobRow r;
       r.id = next++;
@@ -223,9 +230,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       r.config_json = std::move(a.config_json);
       r.key = a.key;
       r.updated_ms = now;
-      auto cached = store_->HasResult(a.key);
-      if (!cached.ok()) return cached.status();
-      if (*cached) {
+      if ((*stored)[k++]) {
         r.state = JobState::kDone;
         r.reused = true;
       }
@@ -495,6 +500,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   Batch batch;
   std::vector<int64_t> taken;
   std::map<int64_t, int64_t> extra_leased;  // sweep -> leases taken in this call
+  std::vector<size_t> alices;               // indexes into out of the Alice jobs
   while (static_cast<int>(out.size()) < max_jobs) {
     // Highest priority first; among equals, the sweep with the fewest running jobs, then the oldest.
     Sweep* best = nullptr;
@@ -534,9 +540,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
       if (!doc.ok()) return doc.status();
       lease.job_json = doc->first;
     } else {
-      auto config = store_->GetJobConfig(job_id);
-      if (!config.ok()) return config.status();
-      lease.job_json = *std::move(config);
+      alices.push_back(out.size());  // its document is read below, with the others
     }
     JobRow r = job.row;
     r.state = JobState::kLeased;
@@ -546,6 +550,14 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     r.updated_ms = now;
     batch.jobs.push_back(std::move(r));
     out.push_back(std::move(lease));
+  }
+  if (!alices.empty()) {
+    std::vector<int64_t> ids;
+    ids.reserve(alices.size());
+    for (size_t i : alices) ids.push_back(out[i].job_id);
+    auto configs = store_->GetJobConfigs(ids);
+    if (!configs.ok()) return configs.status();
+    for (size_t k = 0; k < alices.size(); ++k) out[alices[k]].job_json = std::move((*configs)[k]);
   }
   for (const auto& r : batch.jobs) {
     SetJobLocked(jobs_.at(r.id), r);

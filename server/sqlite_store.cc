@@ -262,21 +262,40 @@ class SqliteStore final : public Store {
 
   absl::StatusOr<bool> HasResult(const std::string& key) override {
     std::lock_guard lock(mu_);
-    auto q = Cached("SELECT 1 FROM results WHERE key = ?");
-    sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
-    const int rc = sqlite3_step(q.get());
-    if (rc != SQLITE_ROW && rc != SQLITE_DONE) return Error("reading a result");
-    return rc == SQLITE_ROW;
+    return HasResultLocked(key);
+  }
+
+  // The many-key reads run in one read transaction: each statement on its own would
+  // take and drop the database's shared lock (system calls) every time.
+  absl::StatusOr<std::vector<bool>> HasResults(const std::vector<std::string>& keys) override {
+    std::lock_guard lock(mu_);
+    ReadTransaction txn(this);
+    std::vector<bool> out;
+    out.reserve(keys.size());
+    for (const auto& key : keys) {
+      auto has = HasResultLocked(key);
+      if (!has.ok()) return has.status();
+      out.push_back(*has);
+    }
+    return out;
   }
 
   absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
     std::lock_guard lock(mu_);
-    auto q = Cached("SELECT config_json FROM jobs WHERE id = ?");
-    sqlite3_bind_int64(q.get(), 1, job_id);
-    const int rc = sqlite3_step(q.get());
-    if (rc == SQLITE_DONE) return absl::NotFoundError(Cat("no job ", job_id));
-    if (rc != SQLITE_ROW) return Error("reading a job");
-    return Text(q.get(), 0);
+    return GetJobConfigLocked(job_id);
+  }
+
+  absl::StatusOr<std::vector<std::string>> GetJobConfigs(const std::vector<int64_t>& job_ids) override {
+    std::lock_guard lock(mu_);
+    ReadTransaction txn(this);
+    std::vector<std::string> out;
+    out.reserve(job_ids.size());
+    for (int64_t id : job_ids) {
+      auto config = GetJobConfigLocked(id);
+      if (!config.ok()) return config.status();
+      out.push_back(*std::move(config));
+    }
+    return out;
   }
 
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id, int64_t first_id,
@@ -359,6 +378,39 @@ class SqliteStore final : public Store {
   }
 
  private:
+  // A read transaction for the life of the object (mu_ held), if none is open: several
+  // reads then share one snapshot and one round of locking.
+  class ReadTransaction {
+   public:
+    explicit ReadTransaction(SqliteStore* s)
+        : s_(sqlite3_get_autocommit(s->db_) != 0 && s->Exec("BEGIN").ok() ? s : nullptr) {}
+    ~ReadTransaction() {
+      if (s_ != nullptr) s_->Exec("COMMIT").IgnoreError();  // a read commits nothing
+    }
+    ReadTransaction(const ReadTransaction&) = delete;
+    ReadTransaction& operator=(const ReadTransaction&) = delete;
+
+   private:
+    SqliteStore* s_;
+  };
+
+  absl::StatusOr<std::string> GetJobConfigLocked(int64_t job_id) {
+    auto q = Cached("SELECT config_json FROM jobs WHERE id = ?");
+    sqlite3_bind_int64(q.get(), 1, job_id);
+    const int rc = sqlite3_step(q.get());
+    if (rc == SQLITE_DONE) return absl::NotFoundError(Cat("no job ", job_id));
+    if (rc != SQLITE_ROW) return Error("reading a job");
+    return Text(q.get(), 0);
+  }
+
+  absl::StatusOr<bool> HasResultLocked(const std::string& key) {
+    auto q = Cached("SELECT 1 FROM results WHERE key = ?");
+    sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(q.get());
+    if (rc != SQLITE_ROW && rc != SQLITE_DONE) return Error("reading a result");
+    return rc == SQLITE_ROW;
+  }
+
   // The reads on the scheduling path are prepared once.
   StmtUse Cached(const char* sql) {
     auto& stmt = cache_[sql];

@@ -103,8 +103,30 @@ class Store {
   virtual absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) = 0;
   // Whether a result is stored, without reading it (the reuse check on every submit).
   virtual absl::StatusOr<bool> HasResult(const std::string& key) = 0;
+  // The same for many keys at once (a whole sweep's): one answer per key, in order.
+  virtual absl::StatusOr<std::vector<bool>> HasResults(const std::vector<std::string>& keys) {
+    std::vector<bool> out;
+    out.reserve(keys.size());
+    for (const auto& k : keys) {
+      auto has = HasResult(k);
+      if (!has.ok()) return has.status();
+      out.push_back(*has);
+    }
+    return out;
+  }
   // Job documents are kept out of the scheduler's memory and read when needed.
   virtual absl::StatusOr<std::string> GetJobConfig(int64_t job_id) = 0;
+  // The documents of several jobs at once (a lease's): one per id, in order.
+  virtual absl::StatusOr<std::vector<std::string>> GetJobConfigs(const std::vector<int64_t>& job_ids) {
+    std::vector<std::string> out;
+    out.reserve(job_ids.size());
+    for (int64_t id : job_ids) {
+      auto config = GetJobConfig(id);
+      if (!config.ok()) return config.status();
+      out.push_back(*std::move(config));
+    }
+    return out;
+  }
   // The documents of a sweep's jobs with ids in [first_id, last_id] (a page of them).
   virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id,
                                                                             int64_t first_id,

@@ -109,6 +109,28 @@ TEST_P(StoreContract, ResultsAreInsertedOnce) {
   EXPECT_FALSE(store_->GetPolicy("nope")->has_value());
 }
 
+TEST_P(StoreContract, ManyKeysAndDocumentsAreReadAtOnceInOrder) {
+  Batch jobs = SweepWithJobs(1, 1, 3);
+  for (auto& j : jobs.jobs) j.config_json = "{\"job\": " + std::to_string(j.id) + "}";
+  ASSERT_TRUE(store_->Apply(jobs).ok());
+  Batch b;
+  b.results.push_back(ResultRow{"k1", "d1", {}, "{}", "", 5});
+  b.results.push_back(ResultRow{"k3", "d3", {}, "{}", "", 5});
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Reopen();
+  auto has = store_->HasResults({"k3", "nope", "k1", "k1"});
+  ASSERT_TRUE(has.ok()) << has.status();
+  EXPECT_EQ(*has, (std::vector<bool>{true, false, true, true}));
+  EXPECT_TRUE(store_->HasResults({})->empty());
+  auto docs = store_->GetJobConfigs({3, 1});
+  ASSERT_TRUE(docs.ok()) << docs.status();
+  EXPECT_EQ(*docs, (std::vector<std::string>{"{\"job\": 3}", "{\"job\": 1}"}));
+  EXPECT_EQ(store_->GetJobConfigs({1, 99}).status().code(), absl::StatusCode::kNotFound);
+  // A failed read leaves the store usable: nothing is left open.
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(2, 4, 1)).ok());
+  EXPECT_TRUE(*store_->HasResult("k1"));
+}
+
 TEST_P(StoreContract, SweepMetricsComeByResultKeyForThatSweepOnly) {
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 3)).ok());
   ASSERT_TRUE(store_->Apply(SweepWithJobs(2, 4, 1)).ok());
