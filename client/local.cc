@@ -142,7 +142,7 @@ int Local(const LocalOptions& o) {
       {
         // A signal handler cannot notify: the interrupt flag is polled, the end is not.
         std::unique_lock lock(mu);
-        while (!finished && !g_interrupted) cv.wait_for(lock, std::chrono::milliseconds(20));
+        while (!finished && !g_interrupted) cv.wait_for(lock, std::chrono::milliseconds(100));
       }
       bool cancel = false;
       {

@@ -4,6 +4,8 @@
 //                     [--tls-cert C --tls-key K [--tls-client-ca CA]]
 //
 // Exit codes: 0 after a clean shutdown (SIGTERM/SIGINT), 1 when it cannot start, 2 bad usage.
+#include <pthread.h>
+#include <signal.h>
 #include <sys/resource.h>
 
 #include <grpcpp/grpcpp.h>
@@ -11,14 +13,12 @@
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
-#include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <sstream>
-#include <thread>
 
 #include "CLI/CLI.hpp"
 #include "common/runtime.h"
@@ -28,15 +28,16 @@
 #include "server/store.h"
 #include "worker/train/strings.h"
 
-namespace {
-
-std::atomic<int> g_signal{0};
-void OnSignal(int sig) { g_signal.store(sig); }
-
-}  // namespace
-
 int main(int argc, char** argv) {
   tells::SetUpProcess();
+  // SIGTERM and SIGINT are held from the start, in every thread (threads inherit the
+  // mask), and taken by sigwait below: a stop asked for while starting up is not lost,
+  // and the main thread sleeps until then instead of polling a flag.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
   CLI::App app{"tells-coordinator: schedules Alice and Bob jobs and keeps their results in SQLite"};
   std::string listen = "127.0.0.1:7070";
   std::string db = "tells.db";
@@ -156,10 +157,10 @@ int main(int argc, char** argv) {
   spdlog::info("listening on {} (port {}), database {}, auth {}, tls {}", listen, port, db,
                auth.enabled() ? "on" : "off", tls_cert.empty() ? "off" : "on");
 
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
-  while (g_signal.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  spdlog::info("signal {}: shutting down", g_signal.load());
+  int sig = 0;
+  while (sigwait(&stop_signals, &sig) != 0) {
+  }
+  spdlog::info("signal {}: shutting down", sig);
   hub.Stop();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
   server->Wait();

@@ -2,6 +2,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <poll.h>
 #include <sys/resource.h>
 #include <time.h>
 
@@ -90,8 +91,16 @@ class Daemon {
     runners.reserve(o_.slots);
     for (int i = 0; i < o_.slots; ++i) runners.emplace_back([this] { RunnerLoop(); });
     // The stop flag is set by a signal handler, which can neither notify nor cancel:
-    // this thread does both as soon as it sees the flag, so a worker stops in milliseconds.
-    while (!stopping()) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    // this thread does both as soon as it sees the flag (woken by the stop pipe, if
+    // there is one), so a worker stops in milliseconds.
+    while (!stopping()) {
+      if (o_.stop_fd >= 0) {
+        pollfd p{o_.stop_fd, POLLIN, 0};
+        poll(&p, 1, 1000);  // the flag is set before the pipe is written: checked again
+      } else {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    }
     // The coordinator hears first that this worker is leaving: it then leases it nothing
     // more and ends its parked lease call at once. Cancelling that call instead could lose
     // jobs leased to it in the instant before the cancel (until their leases expired).

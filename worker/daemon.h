@@ -30,6 +30,9 @@ struct DaemonOptions {
   std::string spool_dir;
   bool drain = false;       // on stop, finish running jobs instead of handing them back
   std::string health_file;  // touched after every heartbeat the coordinator answers (for probes)
+  // If set, readable once *stop is true (a signal handler writes to the other end of a
+  // pipe): the daemon then waits on it instead of checking *stop every 10 ms.
+  int stop_fd = -1;
 };
 
 // Runs until *stop becomes true (checked often). Returns the process exit code.

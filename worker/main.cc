@@ -4,6 +4,7 @@
 //   tells-worker once JOB.json [--out RESULT.json]   one job, no coordinator
 //
 // Exit codes: 0 ok, 1 the job (or the daemon) failed, 2 bad usage or bad input.
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -26,7 +27,14 @@
 namespace {
 
 std::atomic<bool> g_stop{false};
-void OnSignal(int /*sig*/) { g_stop.store(true); }
+int g_wake_fd = -1;  // write end of the daemon's stop pipe
+void OnSignal(int /*sig*/) {
+  g_stop.store(true);
+  if (g_wake_fd >= 0) {
+    const char c = 1;
+    [[maybe_unused]] const ssize_t n = write(g_wake_fd, &c, 1);  // async-signal-safe
+  }
+}
 
 int RunOnce(const std::string& job_path, const std::string& out_path) {
   auto job = tells::ParseJobFile(job_path);
@@ -142,6 +150,13 @@ int main(int argc, char** argv) {
   if (d.spool_dir.empty()) {
     const char* home = std::getenv("HOME");
     d.spool_dir = (std::filesystem::path(home ? home : ".") / ".cache" / "tells-worker" / d.name).string();
+  }
+  // The handler wakes the daemon through a pipe (the self-pipe trick): it sleeps until
+  // then instead of polling the flag.
+  int wake[2] = {-1, -1};
+  if (pipe2(wake, O_CLOEXEC | O_NONBLOCK) == 0) {
+    d.stop_fd = wake[0];
+    g_wake_fd = wake[1];
   }
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
