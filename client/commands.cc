@@ -242,27 +242,36 @@ int Cancel(Connection& c, const std::string& sweep) {
   return 0;
 }
 
-int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
-            const std::string& format, const std::function<void()>& fetched) {
+bool CheckGroupBy(const std::vector<std::string>& group_by) {
   static const std::vector<std::string> known = {"role", "game",           "regularizer", "beta",
                                                  "seed", "info_in_return", "alice_job",   "state"};
   for (const auto& f : group_by) {
     if (std::find(known.begin(), known.end(), f) == known.end()) {
       std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ")
                 << ")\n";
-      return 2;
+      return false;
     }
   }
-  v1::ResultsReply reply;
-  const grpc::Status st = FetchResults(c, sweep, &reply);
-  if (!st.ok()) return ReportError("results", st);
-  if (fetched) fetched();
+  return true;
+}
+
+void PrintResults(const v1::ResultsReply& reply, const std::vector<std::string>& group_by,
+                  const std::string& format) {
   const auto rows = BuildRows(reply);
   if (group_by.empty()) {
     PrintRows(rows, format, std::cout);
   } else {
     PrintGroups(GroupRows(rows, group_by), group_by, format, std::cout);
   }
+}
+
+int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
+            const std::string& format) {
+  if (!CheckGroupBy(group_by)) return 2;
+  v1::ResultsReply reply;
+  const grpc::Status st = FetchResults(c, sweep, &reply);
+  if (!st.ok()) return ReportError("results", st);
+  PrintResults(reply, group_by, format);
   return 0;
 }
 

@@ -1,7 +1,6 @@
 // The `tells` commands. Each returns the process exit code: 0 ok, 1 failed, 2 bad input.
 #pragma once
 
-#include <functional>
 #include <string>
 #include <vector>
 
@@ -22,9 +21,13 @@ int Status(Connection& c, const std::string& sweep);
 // Streams progress until the sweep ends; exit 0 if it is done, 1 if failed or cancelled.
 int Watch(Connection& c, const std::string& sweep);
 int Cancel(Connection& c, const std::string& sweep);
-// `fetched`, if given, runs once the results are in and before they are printed.
 int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
-            const std::string& format, const std::function<void()>& fetched = nullptr);
+            const std::string& format);
+// The parts of Results: the --group-by check (false: an unknown field, named on stderr),
+// and the printing of fetched results.
+bool CheckGroupBy(const std::vector<std::string>& group_by);
+void PrintResults(const v1::ResultsReply& reply, const std::vector<std::string>& group_by,
+                  const std::string& format);
 int Curves(Connection& c, int64_t job, const std::string& format);
 int Policy(Connection& c, int64_t job, const std::string& format);
 int Workers(Connection& c);

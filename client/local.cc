@@ -14,6 +14,7 @@
 #include <fstream>
 #include <iostream>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "client/commands.h"
@@ -57,6 +58,7 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: " << o.file << ": no such file\n";
     return 2;
   }
+  if (!CheckGroupBy(o.group_by)) return 2;
   // One worker process with a slot per core unless told otherwise: a second process
   // costs its own start (~25 ms of CPU loading libraries), connections, heartbeats and
   // calls, for nothing on one machine (README "Speed": ~0.2 s of CPU per 1,000 jobs).
@@ -116,13 +118,16 @@ int Local(const LocalOptions& o) {
             << " of " << slots << (slots == 1 ? " slot" : " slots") << ", database " << db.string()
             << " (logs in " << logs.string() << ")\n";
 
-  // The client session in its own scope: its channel is closed before the stack is
-  // stopped, so the coordinator has no open connection to wait for when it shuts down.
+  // The client session: its channel is closed before the coordinator is stopped, which
+  // would otherwise wait for it to close (this client notices the coordinator's goodbye
+  // only at its next call).
   int rc = 0;
   {
     ConnectionOptions co;
     co.coordinator = address;
-    Connection c(co, grpc::InsecureChannelCredentials());  // its own loopback stack
+    std::optional<Connection> session;
+    session.emplace(co, grpc::InsecureChannelCredentials());  // its own loopback stack
+    Connection& c = *session;
     std::vector<int64_t> sweep_ids;
     rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
     for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
@@ -161,13 +166,19 @@ int Local(const LocalOptions& o) {
         for (pid_t w : workers) kill(w, SIGTERM);
       }
       if (!g_interrupted) {
-        // Once the last results are in (and no report needs them), the coordinator stops
-        // while they are printed.
-        const bool last = i + 1 == sweep_ids.size() && o.report_dir.empty();
-        const int rr = Results(c, std::to_string(sweep_id), o.group_by, o.format, [&] {
-          if (last) kill(coord, SIGTERM);
-        });
-        if (rc == 0) rc = rr;
+        v1::ResultsReply reply;
+        const grpc::Status st = FetchResults(c, std::to_string(sweep_id), &reply);
+        if (!st.ok()) {
+          rc = ReportError("results", st);
+          break;
+        }
+        // Once the last results are in (and no report needs them), the stack stops while
+        // they are printed.
+        if (i + 1 == sweep_ids.size() && o.report_dir.empty()) {
+          session.reset();
+          kill(coord, SIGTERM);
+        }
+        PrintResults(reply, o.group_by, o.format);
       }
     }
     if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {

@@ -1,6 +1,7 @@
 #include "common/runtime.h"
 
 #include <malloc.h>
+#include <pthread.h>
 
 #include "absl/synchronization/mutex.h"
 
@@ -18,5 +19,7 @@ void SetUpProcess() {
   // mmap thresholds tried with it added ~20 MB there and nothing here.
   mallopt(M_TOP_PAD, 16 << 20);
 }
+
+void NameThisThread(const char* name) { pthread_setname_np(pthread_self(), name); }
 
 }  // namespace tells

@@ -9,4 +9,7 @@ namespace tells {
 // runtime.cc). Call before any thread starts.
 void SetUpProcess();
 
+// Names the calling thread (at most 15 characters) for top -H, ps -L, perf and gdb.
+void NameThisThread(const char* name);
+
 }  // namespace tells

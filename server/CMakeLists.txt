@@ -2,10 +2,10 @@
 add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc memory_store.cc auth.cc)
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 # tells_job parses and keys job documents; the server never trains.
-target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_warnings)
+target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_runtime tells_warnings)
 
 add_library(tells_rpc rpc.cc)
-target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_warnings)
+target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_runtime tells_warnings)
 
 add_executable(tells-coordinator main.cc)
 target_link_libraries(tells-coordinator PRIVATE tells_rpc tells_runtime CLI11::CLI11 tells_warnings)

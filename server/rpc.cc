@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/runtime.h"
 #include "worker/job/job.h"
 #include "worker/train/strings.h"
 
@@ -372,6 +373,7 @@ void ServiceHub::WatchWriteDone(WatchCall* call, bool ok) {
 }
 
 void ServiceHub::Loop() {
+  NameThisThread("tells-hub");
   auto last_tick = Clock::now();
   std::unique_lock lock(mu_);
   while (true) {
@@ -468,6 +470,7 @@ void CompletionWriter::Enqueue(Item item) {
 }
 
 void CompletionWriter::Loop() {
+  NameThisThread("tells-writer");
   std::unique_lock lock(mu_);
   while (true) {
     cv_.wait(lock, [&] { return stop_ || !queue_.empty(); });

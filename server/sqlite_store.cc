@@ -11,6 +11,7 @@
 #include <mutex>
 #include <thread>
 
+#include "common/runtime.h"
 #include "server/store.h"
 #include "worker/train/strings.h"
 
@@ -562,6 +563,7 @@ class SqliteStore final : public Store {
     }
     sqlite3_wal_autocheckpoint(db_, 0);
     checkpointer_ = std::thread([this] {
+      NameThisThread("tells-ckpt");
       constexpr auto kQuiet = std::chrono::milliseconds(100);
       constexpr auto kEvery = std::chrono::milliseconds(1000);
       std::unique_lock lock(checkpoint_mu_);

@@ -29,7 +29,7 @@ target_link_libraries(tells_job PUBLIC tells_train nlohmann_json::nlohmann_json 
 
 # The daemon: leases jobs over gRPC and runs them with the training library.
 add_library(tells_daemon daemon.cc)
-target_link_libraries(tells_daemon PUBLIC tells_job tells_proto tells_channel PRIVATE tells_warnings)
+target_link_libraries(tells_daemon PUBLIC tells_job tells_proto tells_channel PRIVATE tells_runtime tells_warnings)
 
 add_executable(tells-worker main.cc)
 target_link_libraries(tells-worker PRIVATE tells_daemon tells_runtime CLI11::CLI11 tells_warnings)

@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "common/runtime.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "worker/job/job.h"
@@ -252,6 +253,7 @@ class Daemon {
   // when the queue runs low anyway: at the start, or when results are rare. Queued jobs
   // are heartbeated like running ones.
   void LeaserLoop() {
+    NameThisThread("tells-leaser");
     int failures = 0;
     while (!stopping()) {
       int want = 0;
@@ -316,6 +318,7 @@ class Daemon {
   }
 
   void RunnerLoop() {
+    NameThisThread("tells-slot");
     while (true) {
       v1::LeasedJob job;
       {
@@ -450,6 +453,7 @@ class Daemon {
   bool Idle() const { return held_.load() == 0; }
 
   void DeliveryLoop() {
+    NameThisThread("tells-delivery");
     while (true) {
       std::vector<Outgoing> batch;
       {
@@ -667,6 +671,7 @@ class Daemon {
   }
 
   void HeartbeatLoop() {
+    NameThisThread("tells-heartbeat");
     while (!done_) {
       int interval = 0;
       {
