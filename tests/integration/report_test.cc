@@ -115,5 +115,20 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
   EXPECT_NE(log.find("worker local1-"), std::string::npos) << log;
 }
 
+// A mistyped --group-by is refused before anything starts (it used to be found only
+// after the whole sweep had run): no coordinator, no database, no logs.
+TEST(Local, AnUnknownGroupByFieldIsRefusedBeforeTheStackStarts) {
+  Stack s("local-groupby");
+  const std::string sweep = s.Write("tiny.yaml",
+                                    "name: tiny\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n"
+                                    "  seeds: 2\n  steps: 2000\n");
+  const std::string db = s.dir() + "/never.db";
+  const auto r = s.Tells({"local", sweep, "--db", db, "--group-by", "role,betta"});
+  EXPECT_EQ(r.code, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("--group-by: unknown field 'betta'"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(db)) << "the coordinator was started";
+  EXPECT_FALSE(fs::exists(db + ".logs")) << "the stack was started";
+}
+
 }  // namespace
 }  // namespace tells::testing
