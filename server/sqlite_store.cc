@@ -271,14 +271,7 @@ class SqliteStore final : public Store {
   absl::StatusOr<std::vector<bool>> HasResults(const std::vector<std::string>& keys) override {
     std::lock_guard lock(mu_);
     ReadTransaction txn(this);
-    std::vector<bool> out;
-    out.reserve(keys.size());
-    for (const auto& key : keys) {
-      auto has = HasResultLocked(key);
-      if (!has.ok()) return has.status();
-      out.push_back(*has);
-    }
-    return out;
+    return ReadEach<bool>(keys, [&](const std::string& k) { return HasResultLocked(k); });
   }
 
   absl::StatusOr<std::string> GetJobConfig(int64_t job_id) override {
@@ -289,14 +282,7 @@ class SqliteStore final : public Store {
   absl::StatusOr<std::vector<std::string>> GetJobConfigs(const std::vector<int64_t>& job_ids) override {
     std::lock_guard lock(mu_);
     ReadTransaction txn(this);
-    std::vector<std::string> out;
-    out.reserve(job_ids.size());
-    for (int64_t id : job_ids) {
-      auto config = GetJobConfigLocked(id);
-      if (!config.ok()) return config.status();
-      out.push_back(*std::move(config));
-    }
-    return out;
+    return ReadEach<std::string>(job_ids, [&](int64_t id) { return GetJobConfigLocked(id); });
   }
 
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id, int64_t first_id,

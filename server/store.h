@@ -105,27 +105,13 @@ class Store {
   virtual absl::StatusOr<bool> HasResult(const std::string& key) = 0;
   // The same for many keys at once (a whole sweep's): one answer per key, in order.
   virtual absl::StatusOr<std::vector<bool>> HasResults(const std::vector<std::string>& keys) {
-    std::vector<bool> out;
-    out.reserve(keys.size());
-    for (const auto& k : keys) {
-      auto has = HasResult(k);
-      if (!has.ok()) return has.status();
-      out.push_back(*has);
-    }
-    return out;
+    return ReadEach<bool>(keys, [&](const std::string& k) { return HasResult(k); });
   }
   // Job documents are kept out of the scheduler's memory and read when needed.
   virtual absl::StatusOr<std::string> GetJobConfig(int64_t job_id) = 0;
   // The documents of several jobs at once (a lease's): one per id, in order.
   virtual absl::StatusOr<std::vector<std::string>> GetJobConfigs(const std::vector<int64_t>& job_ids) {
-    std::vector<std::string> out;
-    out.reserve(job_ids.size());
-    for (int64_t id : job_ids) {
-      auto config = GetJobConfig(id);
-      if (!config.ok()) return config.status();
-      out.push_back(*std::move(config));
-    }
-    return out;
+    return ReadEach<std::string>(job_ids, [&](int64_t id) { return GetJobConfig(id); });
   }
   // The documents of a sweep's jobs with ids in [first_id, last_id] (a page of them).
   virtual absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t sweep_id,
@@ -142,6 +128,20 @@ class Store {
   virtual absl::Status Backup(const std::string& path) = 0;
   // A hint that writes have stopped for a while: fold the journal into the database now.
   virtual void CheckpointSoon() {}
+
+ protected:
+  // One read per item, in order; the first failure is the answer (the many-item reads).
+  template <class T, class Item, class Read>
+  static absl::StatusOr<std::vector<T>> ReadEach(const std::vector<Item>& items, Read read) {
+    std::vector<T> out;
+    out.reserve(items.size());
+    for (const auto& item : items) {
+      auto one = read(item);
+      if (!one.ok()) return one.status();
+      out.push_back(*std::move(one));
+    }
+    return out;
+  }
 };
 
 // Opens (creating or migrating) the SQLite database at `path`.

@@ -70,18 +70,21 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
   EXPECT_EQ(md.find("nan"), std::string::npos) << md;
 }
 
-// The stack of `tells local` talks over a Unix socket beside its logs, or over loopback
-// TCP when that path is too long for a socket address (108 bytes on Linux); either way
-// the sweep runs to the end and every result is printed.
+// A sweep of `seeds` short action-information Alices, written into the stack's directory.
+std::string TinySweep(Stack& s, int seeds) {
+  return s.Write("tiny.yaml",
+                 "name: tiny\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n"
+                 "  seeds: " +
+                     std::to_string(seeds) + "\n  steps: 2000\n");
+}
+
 // The stack of `tells local` talks over a Unix socket beside its logs, or over loopback
 // TCP when that path is too long for a socket address (108 bytes on Linux); either way
 // the sweep runs to the end and every result is printed. By default it is one worker
 // with a slot per core; --workers N shares the cores out among N.
 TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
   Stack s("local");
-  const std::string sweep = s.Write("tiny.yaml",
-                                    "name: tiny\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n"
-                                    "  seeds: 4\n  steps: 2000\n");
+  const std::string sweep = TinySweep(s, 4);
   const std::string deep = s.dir() + "/" + std::string(60, 'd') + "/" + std::string(60, 'e');
   fs::create_directories(deep);
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -119,9 +122,7 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
 // after the whole sweep had run): no coordinator, no database, no logs.
 TEST(Local, AnUnknownGroupByFieldIsRefusedBeforeTheStackStarts) {
   Stack s("local-groupby");
-  const std::string sweep = s.Write("tiny.yaml",
-                                    "name: tiny\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n"
-                                    "  seeds: 2\n  steps: 2000\n");
+  const std::string sweep = TinySweep(s, 2);
   const std::string db = s.dir() + "/never.db";
   const auto r = s.Tells({"local", sweep, "--db", db, "--group-by", "role,betta"});
   EXPECT_EQ(r.code, 2) << r.out << r.err;
