@@ -19,105 +19,123 @@ constexpr int kMaxDepth = 64;
 bool IsDigit(char c) { return c >= '0' && c <= '9'; }
 bool IsHex(char c) { return IsDigit(c) || (c >= 'a' && c <= 'f') || (c >= 'A' && c <= 'F'); }
 
-// A validating JSON scanner that moves over values without building anything.
+// A validating JSON scanner that moves over values without building anything. Each
+// step takes the position to read from and returns the one after what it read, or
+// nullptr if that is not valid JSON.
 class Scanner {
  public:
   explicit Scanner(std::string_view s) : p_(s.data()), end_(s.data() + s.size()) {}
 
   bool AtEnd() const { return p_ == end_; }
-  void SkipSpace() {
-    while (p_ < end_ && (*p_ == ' ' || *p_ == '\n' || *p_ == '\r' || *p_ == '\t')) ++p_;
-  }
-  bool Eat(char c) {
-    if (p_ < end_ && *p_ == c) {
-      ++p_;
-      return true;
-    }
-    return false;
-  }
-
-  bool Value(int depth) {
-    if (p_ >= end_ || depth > kMaxDepth) return false;
-    switch (*p_) {
-      case '{':
-        return Object(depth, nullptr);
-      case '[':
-        return Array(depth);
-      case '"':
-        return String();
-      case 't':
-        return Word("true");
-      case 'f':
-        return Word("false");
-      case 'n':
-        return Word("null");
-      default:
-        return Number();
-    }
-  }
-
-  // An object; with `members`, its members' raw names and values in order.
-  bool Object(int depth, std::vector<Member>* members) {
-    if (!Eat('{')) return false;
-    SkipSpace();
-    if (Eat('}')) return true;
-    while (true) {
-      SkipSpace();
-      const char* name = p_;
-      if (!String()) return false;
-      const std::string_view raw_name(name + 1, p_ - name - 2);
-      SkipSpace();
-      if (!Eat(':')) return false;
-      SkipSpace();
-      const char* value = p_;
-      if (!Value(depth + 1)) return false;
-      if (members != nullptr) members->emplace_back(raw_name, std::string_view(value, p_ - value));
-      SkipSpace();
-      if (Eat('}')) return true;
-      if (!Eat(',')) return false;
-    }
+  void SkipSpace() { p_ = Space(p_, end_); }
+  bool Value(int depth) { return Advance(ValueAt(p_, end_, depth)); }
+  // An object; with `members`, its members' raw names and values in order. With `until`,
+  // the scan ends after the first member of that name (the rest is not read).
+  bool Object(int depth, std::vector<Member>* members, std::string_view until = {}) {
+    return Advance(ObjectAt(p_, end_, depth, members, until));
   }
 
  private:
-  bool Array(int depth) {
-    Eat('[');
-    SkipSpace();
-    if (Eat(']')) return true;
-    while (true) {
-      SkipSpace();
-      if (!Value(depth + 1)) return false;
-      SkipSpace();
-      if (Eat(']')) return true;
-      if (!Eat(',')) return false;
+  bool Advance(const char* p) {
+    if (p == nullptr) return false;
+    p_ = p;
+    return true;
+  }
+
+  static const char* Space(const char* p, const char* end) {
+    while (p < end && (*p == ' ' || *p == '\n' || *p == '\r' || *p == '\t')) ++p;
+    return p;
+  }
+
+  static const char* ValueAt(const char* p, const char* end, int depth) {
+    if (p >= end || depth > kMaxDepth) return nullptr;
+    switch (*p) {
+      case '{':
+        return ObjectAt(p, end, depth, nullptr);
+      case '[':
+        return ArrayAt(p, end, depth);
+      case '"':
+        return StringAt(p, end);
+      case 't':
+        return WordAt(p, end, "true");
+      case 'f':
+        return WordAt(p, end, "false");
+      case 'n':
+        return WordAt(p, end, "null");
+      default:
+        return NumberAt(p, end);
     }
   }
 
-  bool String() {
-    if (!Eat('"')) return false;
-    while (p_ < end_) {
-      const auto c = static_cast<unsigned char>(*p_++);
-      if (c == '"') return true;
-      if (c < 0x20) return false;
+  static const char* ObjectAt(const char* p, const char* end, int depth, std::vector<Member>* members,
+                              std::string_view until = {}) {
+    if (p >= end || *p != '{') return nullptr;
+    p = Space(p + 1, end);
+    if (p < end && *p == '}') return p + 1;
+    while (true) {
+      p = Space(p, end);
+      const char* name = p;
+      p = StringAt(p, end);
+      if (p == nullptr) return nullptr;
+      const std::string_view raw_name(name + 1, p - name - 2);
+      p = Space(p, end);
+      if (p >= end || *p != ':') return nullptr;
+      p = Space(p + 1, end);
+      const char* value = p;
+      p = ValueAt(p, end, depth + 1);
+      if (p == nullptr) return nullptr;
+      if (members != nullptr) members->emplace_back(raw_name, std::string_view(value, p - value));
+      if (!until.empty() && raw_name == until) return p;
+      p = Space(p, end);
+      if (p >= end) return nullptr;
+      if (*p == '}') return p + 1;
+      if (*p != ',') return nullptr;
+      ++p;
+    }
+  }
+
+  static const char* ArrayAt(const char* p, const char* end, int depth) {
+    p = Space(p + 1, end);  // past the '['
+    if (p < end && *p == ']') return p + 1;
+    while (true) {
+      p = ValueAt(Space(p, end), end, depth + 1);
+      if (p == nullptr) return nullptr;
+      p = Space(p, end);
+      if (p >= end) return nullptr;
+      if (*p == ']') return p + 1;
+      if (*p != ',') return nullptr;
+      ++p;
+    }
+  }
+
+  static const char* StringAt(const char* p, const char* end) {
+    if (p >= end || *p != '"') return nullptr;
+    ++p;
+    while (p < end) {
+      const auto c = static_cast<unsigned char>(*p++);
+      if (c == '"') return p;
+      if (c < 0x20) return nullptr;
       if (c == '\\') {
-        if (p_ >= end_) return false;
-        const char e = *p_++;
+        if (p >= end) return nullptr;
+        const char e = *p++;
         if (e == 'u') {
-          for (int i = 0; i < 4; ++i, ++p_) {
-            if (p_ >= end_ || !IsHex(*p_)) return false;
+          for (int i = 0; i < 4; ++i, ++p) {
+            if (p >= end || !IsHex(*p)) return nullptr;
           }
         } else if (e != '"' && e != '\\' && e != '/' && e != 'b' && e != 'f' && e != 'n' && e != 'r' &&
                    e != 't') {
-          return false;
+          return nullptr;
         }
-      } else if (c >= 0x80 && !Utf8Tail(c)) {
-        return false;
+      } else if (c >= 0x80) {
+        p = Utf8Tail(p, end, c);
+        if (p == nullptr) return nullptr;
       }
     }
-    return false;
+    return nullptr;
   }
 
   // The continuation bytes of a UTF-8 sequence whose lead byte `c` was just read.
-  bool Utf8Tail(unsigned char c) {
+  static const char* Utf8Tail(const char* p, const char* end, unsigned char c) {
     int n = 0;
     if (c >= 0xC2 && c <= 0xDF) {
       n = 1;
@@ -126,40 +144,47 @@ class Scanner {
     } else if (c >= 0xF0 && c <= 0xF4) {
       n = 3;
     } else {
-      return false;
+      return nullptr;
     }
-    for (int i = 0; i < n; ++i, ++p_) {
-      if (p_ >= end_ || (static_cast<unsigned char>(*p_) & 0xC0) != 0x80) return false;
+    for (int i = 0; i < n; ++i, ++p) {
+      if (p >= end || (static_cast<unsigned char>(*p) & 0xC0) != 0x80) return nullptr;
     }
-    return true;
+    return p;
   }
 
-  bool Digits() {
-    if (p_ >= end_ || !IsDigit(*p_)) return false;
-    while (p_ < end_ && IsDigit(*p_)) ++p_;
-    return true;
+  // One or more digits.
+  static const char* DigitsAt(const char* p, const char* end) {
+    if (p >= end || !IsDigit(*p)) return nullptr;
+    do {
+      ++p;
+    } while (p < end && IsDigit(*p));
+    return p;
   }
 
-  bool Number() {
-    Eat('-');
-    if (Eat('0')) {
-      if (p_ < end_ && IsDigit(*p_)) return false;
-    } else if (!Digits()) {
-      return false;
+  static const char* NumberAt(const char* p, const char* end) {
+    if (p < end && *p == '-') ++p;
+    if (p < end && *p == '0') {
+      ++p;
+      if (p < end && IsDigit(*p)) return nullptr;  // no leading zeros
+    } else {
+      p = DigitsAt(p, end);
+      if (p == nullptr) return nullptr;
     }
-    if (Eat('.') && !Digits()) return false;
-    if (p_ < end_ && (*p_ == 'e' || *p_ == 'E')) {
-      ++p_;
-      if (!Eat('+')) Eat('-');
-      if (!Digits()) return false;
+    if (p < end && *p == '.') {
+      p = DigitsAt(p + 1, end);
+      if (p == nullptr) return nullptr;
     }
-    return true;
+    if (p < end && (*p == 'e' || *p == 'E')) {
+      ++p;
+      if (p < end && (*p == '+' || *p == '-')) ++p;
+      p = DigitsAt(p, end);
+    }
+    return p;
   }
 
-  bool Word(std::string_view w) {
-    if (static_cast<size_t>(end_ - p_) < w.size() || std::string_view(p_, w.size()) != w) return false;
-    p_ += w.size();
-    return true;
+  static const char* WordAt(const char* p, const char* end, std::string_view w) {
+    if (static_cast<size_t>(end - p) < w.size() || std::string_view(p, w.size()) != w) return nullptr;
+    return p + w.size();
   }
 
   const char* p_;
@@ -175,6 +200,16 @@ std::optional<std::vector<Member>> Members(std::string_view text) {
   s.SkipSpace();
   if (!s.AtEnd()) return std::nullopt;
   return members;
+}
+
+// The raw value of the first member called `name` of the JSON object `text`, reading no
+// further than that member; nullopt if there is none (or what was read is not JSON).
+std::optional<std::string_view> FirstMember(std::string_view text, std::string_view name) {
+  Scanner s(text);
+  std::vector<Member> members;
+  s.SkipSpace();
+  if (!s.Object(0, &members, name) || members.empty() || members.back().first != name) return std::nullopt;
+  return members.back().second;
 }
 
 absl::Status NotAResult(std::string_view why) {
@@ -213,13 +248,13 @@ absl::StatusOr<ResultParts> PartsOf(const std::vector<Member>& members, std::str
       if (value.front() != '{') return NotAResult("curves is not an object");
       out.curves_json = std::string(value);
     } else {
-      auto policy = Members(value);
-      if (!policy) return NotAResult("policy is not an object");
-      for (const auto& [pname, pvalue] : *policy) {
-        if (pname != "digest") continue;
-        const ojson d = ojson::parse(pvalue, nullptr, false);
-        if (!d.is_string()) return NotAResult("policy digest is not a string");
-        out.policy_digest = d.get<std::string>();
+      // The text was read whole already (both paths): only its members up to the digest
+      // are looked at again, which come before the big table.
+      if (value.front() != '{') return NotAResult("policy is not an object");
+      if (auto d = FirstMember(value, "digest")) {
+        const ojson pd = ojson::parse(*d, nullptr, false);
+        if (!pd.is_string()) return NotAResult("policy digest is not a string");
+        out.policy_digest = pd.get<std::string>();
       }
       out.policy_json = std::string(value);
     }
@@ -243,11 +278,13 @@ std::optional<absl::StatusOr<ResultParts>> ReadCanonical(std::string_view doc) {
   for (char c : digest) {
     if (!IsHex(c)) return std::nullopt;
   }
-  std::string body(doc.substr(0, cut));
-  body += '}';
-  if (Sha256Hex(body) != digest) return std::nullopt;  // the DOM path says what is wrong
-  auto members = Members(body);
-  if (!members) return std::nullopt;
+  // The digest is of the document with its digest member cut out: the bytes before the
+  // cut and a closing brace. The members are read from the document as it is (the same
+  // members, and the digest last), so nothing is copied.
+  if (Sha256Hex(doc.substr(0, cut), "}") != digest) return std::nullopt;  // the DOM path says what is wrong
+  auto members = Members(doc);
+  if (!members || members->empty() || members->back().first != "digest") return std::nullopt;
+  members->pop_back();
   auto parts = PartsOf(*members, digest);
   if (parts.ok()) parts->canonical = true;
   return parts;

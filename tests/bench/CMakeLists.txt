@@ -8,3 +8,5 @@ target_compile_definitions(service_bench PRIVATE TELLS_COORDINATOR_BIN="$<TARGET
 add_executable(sched_bench sched_bench.cc)
 target_link_libraries(sched_bench PRIVATE tells_job tells_warnings)
 target_compile_definitions(sched_bench PRIVATE TELLS_CLI_BIN="$<TARGET_FILE:tells>")
+add_executable(doc_bench doc_bench.cc)
+target_link_libraries(doc_bench PRIVATE tells_server benchmark::benchmark nlohmann_json::nlohmann_json tells_warnings)

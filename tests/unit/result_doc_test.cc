@@ -57,6 +57,15 @@ TEST(Sha256, MatchesTheFipsExamples) {
             "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
 }
 
+TEST(Sha256, TwoPiecesHashAsTheirConcatenation) {
+  EXPECT_EQ(Sha256Hex("a", "bc"), Sha256Hex("abc"));
+  EXPECT_EQ(Sha256Hex("", "abc"), Sha256Hex("abc"));
+  EXPECT_EQ(Sha256Hex("abc", ""), Sha256Hex("abc"));
+  const std::string big(100000, 'x');
+  EXPECT_EQ(Sha256Hex(big, "}"), Sha256Hex(big + "}"));
+  EXPECT_NE(Sha256Hex("ab", "c"), Sha256Hex("abc", "c"));
+}
+
 TEST(ResultDocument, CanonicalAndDomPathsGiveTheSameParts) {
   const std::string& doc = AliceResult();
   auto fast = ReadResultDocument(doc);

@@ -2,6 +2,7 @@
 
 #include <openssl/evp.h>
 
+#include <memory>
 #include <stdexcept>
 
 namespace tells {
@@ -9,12 +10,9 @@ namespace tells {
 // OpenSSL's implementation: it uses the CPU's SHA extensions where present, which makes
 // hashing a 30 KB result document ~10x cheaper than portable C (the coordinator hashes
 // every result it records).
-std::string Sha256Hex(std::string_view data) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  if (EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr) != 1 || n != 32) {
-    throw std::runtime_error("sha256: OpenSSL EVP_Digest failed");
-  }
+namespace {
+
+std::string Hex(const unsigned char* md, unsigned int n) {
   static constexpr char kHex[] = "0123456789abcdef";
   std::string out(64, '0');
   for (unsigned int i = 0; i < n; ++i) {
@@ -22,6 +20,30 @@ std::string Sha256Hex(std::string_view data) {
     out[2 * i + 1] = kHex[md[i] & 0xf];
   }
   return out;
+}
+
+}  // namespace
+
+std::string Sha256Hex(std::string_view data) {
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  if (EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr) != 1 || n != 32) {
+    throw std::runtime_error("sha256: OpenSSL EVP_Digest failed");
+  }
+  return Hex(md, n);
+}
+
+std::string Sha256Hex(std::string_view head, std::string_view tail) {
+  std::unique_ptr<EVP_MD_CTX, void (*)(EVP_MD_CTX*)> ctx(EVP_MD_CTX_new(), EVP_MD_CTX_free);
+  unsigned char md[EVP_MAX_MD_SIZE];
+  unsigned int n = 0;
+  if (!ctx || EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr) != 1 ||
+      EVP_DigestUpdate(ctx.get(), head.data(), head.size()) != 1 ||
+      EVP_DigestUpdate(ctx.get(), tail.data(), tail.size()) != 1 ||
+      EVP_DigestFinal_ex(ctx.get(), md, &n) != 1 || n != 32) {
+    throw std::runtime_error("sha256: OpenSSL digest failed");
+  }
+  return Hex(md, n);
 }
 
 }  // namespace tells
