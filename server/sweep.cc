@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <set>
 
 #include "nlohmann/json.hpp"
@@ -142,13 +143,22 @@ class Expander {
       return s;
     };
     for (const auto& config : Grid(alice_axes)) {
+      // Jobs that differ only in their seed are parsed once: the seeds are checked
+      // already, and a seed changes nothing in the normalised job but itself.
+      std::optional<JobSpec> first;
       for (const auto& [seed, node] : seeds) {
-        json job = BaseJob(true);
-        for (const auto& [k, v] : config.items()) job[k] = v;
-        job["seed"] = seed;
-        auto spec = ParseJob(job, Where(source_, node.Mark()), ".");
-        if (!spec.ok()) return spec.status();
-        plan.alices.push_back(PlannedAlice{fitted(spec->normalized), spec->key});
+        if (!first) {
+          json job = BaseJob(true);
+          for (const auto& [k, v] : config.items()) job[k] = v;
+          job["seed"] = seed;
+          auto spec = ParseJob(job, Where(source_, node.Mark()), ".");
+          if (!spec.ok()) return spec.status();
+          first = *std::move(spec);
+          plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
+        } else {
+          first->normalized["seed"] = seed.get<int64_t>();
+          plan.alices.push_back(PlannedAlice{fitted(first->normalized), JobKey(first->normalized)});
+        }
         for (const auto& bconfig : Grid(bob_axes)) {
           for (const auto& [bseed, bnode] : bob_seeds) {
             json b = BaseJob(false);

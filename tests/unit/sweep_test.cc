@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "nlohmann/json.hpp"
+#include "worker/job/job.h"
 
 namespace tells {
 namespace {
@@ -50,6 +53,32 @@ bob:
   EXPECT_EQ(plan->bobs[10].alice, 1u);
   // Keys are distinct per Alice.
   EXPECT_NE(plan->alices[0].key, plan->alices[1].key);
+}
+
+// Jobs that differ only in their seed are parsed once and re-keyed: each must be exactly
+// what parsing it alone gives.
+TEST(Sweep, EverySeedsJobIsWhatParsingItAloneGives) {
+  auto plan = Expand(R"(name: seeds
+game: keydoor
+alice:
+  regularizer: [action, state]
+  beta: [0.5, -0.25]
+  seeds: [7, 0, 9007199254740992, 3]
+  steps: 1000
+  lr: 0.01
+)");
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  ASSERT_EQ(plan->alices.size(), 16u);
+  std::set<std::string> keys;
+  for (const auto& a : plan->alices) {
+    auto spec = ParseJob(nlohmann::json::parse(a.config_json), "test", ".");
+    ASSERT_TRUE(spec.ok()) << spec.status();
+    EXPECT_EQ(spec->key, a.key) << a.config_json;
+    EXPECT_EQ(nlohmann::json(spec->normalized).dump(), a.config_json);
+    keys.insert(a.key);
+  }
+  EXPECT_EQ(keys.size(), 16u);
+  EXPECT_EQ(nlohmann::json::parse(plan->alices[2].config_json)["seed"], 9007199254740992);
 }
 
 TEST(Sweep, ExplicitSeedsAndNoBobs) {

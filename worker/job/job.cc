@@ -366,8 +366,12 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     n["hidden"] = spec.bob.hidden;
     n["eval_episodes"] = spec.bob.eval_episodes;
   }
-  spec.key = Sha256Hex(Cat(kTrainingVersion, "\n", n.dump()));
+  spec.key = JobKey(n);
   return spec;
+}
+
+std::string JobKey(const ojson& normalized) {
+  return Sha256Hex(Cat(kTrainingVersion, "\n", normalized.dump()));
 }
 
 absl::StatusOr<JobSpec> ParseJobText(std::string_view text, std::string_view source,

@@ -49,6 +49,9 @@ struct JobSpec {
 
 // Parses and validates a job. Relative paths inside it resolve against `base_dir`.
 // Errors are InvalidArgument with "SOURCE: field: reason".
+// A job's key from its normalised document (what ParseJob sets `key` to).
+std::string JobKey(const nlohmann::ordered_json& normalized);
+
 absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& job, std::string_view source,
                                  const std::filesystem::path& base_dir);
 absl::StatusOr<JobSpec> ParseJobText(std::string_view text, std::string_view source,
