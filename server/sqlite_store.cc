@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -119,6 +120,11 @@ class SqliteStore final : public Store {
   }
 
   absl::Status Open(const std::string& path) {
+    // A database made now holds nothing until its schema is in: it is made without waiting
+    // for the disk (the switch to WAL and the schema cost ~10 fsyncs otherwise). A crash
+    // meanwhile loses nothing: at worst the file is unreadable and is made again.
+    std::error_code ec;
+    const bool fresh = !std::filesystem::exists(path, ec) || std::filesystem::file_size(path, ec) == 0;
     if (sqlite3_open_v2(path.c_str(), &db_,
                         SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                         nullptr) != SQLITE_OK) {
@@ -126,8 +132,8 @@ class SqliteStore final : public Store {
           Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
     }
     sqlite3_busy_timeout(db_, 5000);
-    for (const char* pragma :
-         {"PRAGMA journal_mode=WAL", "PRAGMA synchronous=NORMAL", "PRAGMA foreign_keys=ON"}) {
+    for (const char* pragma : {fresh ? "PRAGMA synchronous=OFF" : "PRAGMA synchronous=NORMAL",
+                               "PRAGMA journal_mode=WAL", "PRAGMA foreign_keys=ON"}) {
       if (auto st = Exec(pragma); !st.ok()) return st;
     }
     int version = 0;
@@ -150,6 +156,9 @@ class SqliteStore final : public Store {
       }
       if (auto c = Exec("COMMIT"); !c.ok()) return c;
     }
+    // From here on a commit survives the process (WAL, as DESIGN.md asks) and a checkpoint
+    // waits for the disk, so that it survives the machine too.
+    if (auto st = Exec("PRAGMA synchronous=NORMAL"); !st.ok()) return st;
     if (auto st = Prepare(); !st.ok()) return st;
     StartCheckpointer(path);
     return absl::OkStatus();
