@@ -62,15 +62,11 @@ namespace {
 
 constexpr int kPageJobs = 5000;
 
-// Pages through Status or Results: asks for the jobs after the last one it has until the
-// coordinator says none follow. The first page names the sweep as given; the rest by id.
+// Pages through Status or Results from `page` on: asks for the jobs after the last one it
+// has until the coordinator says none follow. The first page names the sweep as given;
+// the rest by id.
 template <class Reply, class Call>
-grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int timeout_s, Call call) {
-  const v1::SweepRef ref = ParseSweepRef(sweep);
-  v1::SweepPage page;
-  page.set_sweep_id(ref.sweep_id());
-  page.set_name(ref.name());
-  page.set_max_jobs(kPageJobs);
+grpc::Status FetchPagesFrom(Connection& c, v1::SweepPage page, Reply* all, int timeout_s, Call call) {
   all->Clear();
   while (true) {
     Reply one;
@@ -89,6 +85,25 @@ grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int
   }
 }
 
+template <class Reply, class Call>
+grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int timeout_s, Call call) {
+  const v1::SweepRef ref = ParseSweepRef(sweep);
+  v1::SweepPage page;
+  page.set_sweep_id(ref.sweep_id());
+  page.set_name(ref.name());
+  page.set_max_jobs(kPageJobs);
+  return FetchPagesFrom(c, page, all, timeout_s, call);
+}
+
+grpc::Status ResultsPage(Connection& c, grpc::ClientContext* ctx, const v1::SweepPage& p,
+                         v1::ResultsReply* r) {
+  return c.stub().Results(ctx, p, r);
+}
+
+bool Finished(v1::JobState s) {
+  return s == v1::JOB_STATE_DONE || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
 }  // namespace
 
 grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s) {
@@ -101,8 +116,58 @@ grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusRepl
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
   return FetchPages(c, sweep, all, timeout_s,
                     [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
-                      return c.stub().Results(ctx, p, r);
+                      return ResultsPage(c, ctx, p, r);
                     });
+}
+
+grpc::Status ResultsFollower::CatchUp(int max_pages) {
+  int finished = 0;
+  for (int i = 0; i < max_pages; ++i) {
+    v1::SweepPage page;
+    page.set_sweep_id(sweep_id_);
+    page.set_after_job(after_);
+    page.set_max_jobs(page_);
+    v1::ResultsReply one;
+    auto ctx = c_.Context(30);
+    grpc::Status st = ResultsPage(c_, ctx.get(), page, &one);
+    if (!st.ok()) return st;
+    bool waiting = false;
+    for (auto& j : *one.mutable_jobs()) {
+      if (!Finished(j.state())) {  // and the jobs after it wait too
+        waiting = true;
+        break;
+      }
+      after_ = j.id();
+      *held_.add_jobs() = std::move(j);
+      ++finished;
+    }
+    if (waiting || !one.more()) break;
+  }
+  // The next page: about as many jobs as finished since this call's (few rows are read
+  // only to be found unfinished).
+  page_ = std::clamp(finished + finished / 4 + 16, 16, kPageJobs);
+  return grpc::Status::OK;
+}
+
+grpc::Status ResultsFollower::Finish(v1::ResultsReply* all) {
+  v1::SweepPage page;
+  page.set_sweep_id(sweep_id_);
+  page.set_after_job(after_);
+  page.set_max_jobs(kPageJobs);
+  v1::ResultsReply rest;
+  grpc::Status st = FetchPagesFrom(
+      c_, page, &rest, 120, [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
+        return ResultsPage(c_, ctx, p, r);
+      });
+  if (!st.ok()) return st;
+  all->Clear();
+  *all->mutable_sweep() = std::move(*rest.mutable_sweep());
+  all->mutable_jobs()->Reserve(held_.jobs_size() + rest.jobs_size());
+  for (auto& j : *held_.mutable_jobs()) *all->add_jobs() = std::move(j);
+  for (auto& j : *rest.mutable_jobs()) *all->add_jobs() = std::move(j);
+  held_.Clear();
+  after_ = 0;
+  return grpc::Status::OK;
 }
 
 std::vector<std::string> SplitDocuments(const std::string& text) {
@@ -275,7 +340,7 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
   return 0;
 }
 
-int Curves(Connection& c, int64_t job, const std::string& format) {
+int PrintCurves(Connection& c, int64_t job, const std::string& format) {
   v1::JobRef ref;
   ref.set_job_id(job);
   v1::DocumentReply reply;
@@ -304,7 +369,7 @@ int Curves(Connection& c, int64_t job, const std::string& format) {
   return 0;
 }
 
-int Policy(Connection& c, int64_t job, const std::string& format) {
+int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
   v1::JobRef ref;
   ref.set_job_id(job);
   v1::DocumentReply reply;

@@ -28,8 +28,8 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
 bool CheckGroupBy(const std::vector<std::string>& group_by);
 void PrintResults(const v1::ResultsReply& reply, const std::vector<std::string>& group_by,
                   const std::string& format);
-int Curves(Connection& c, int64_t job, const std::string& format);
-int Policy(Connection& c, int64_t job, const std::string& format);
+int PrintCurves(Connection& c, int64_t job, const std::string& format);
+int PrintPolicy(Connection& c, int64_t job, const std::string& format);
 int Workers(Connection& c);
 // Splits a file into YAML documents; each is padded with blank lines to keep its line numbers.
 std::vector<std::string> SplitDocuments(const std::string& text);
@@ -54,5 +54,25 @@ v1::SweepRef ParseSweepRef(const std::string& s);
 grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s = 0);
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all,
                           int timeout_s = 120);
+
+// A sweep's results gathered while it runs, so that once it is over only its last jobs are
+// left to ask for (`tells local` overlaps the fetch with the run). Jobs finish roughly in
+// id order: each CatchUp asks for small pages of the jobs after the finished ones it
+// holds, and keeps those up to the first that has not finished (a finished job's row
+// does not change). Finish fetches the rest and gives what FetchResults would.
+class ResultsFollower {
+ public:
+  ResultsFollower(Connection& c, int64_t sweep_id) : c_(c), sweep_id_(sweep_id) {}
+  grpc::Status CatchUp(int max_pages = 4);
+  grpc::Status Finish(v1::ResultsReply* all);
+  int64_t held() const { return held_.jobs_size(); }
+
+ private:
+  Connection& c_;
+  int64_t sweep_id_;
+  int64_t after_ = 0;  // every job up to this id has finished and is held
+  int page_ = 64;      // jobs asked for per page
+  v1::ResultsReply held_;
+};
 
 }  // namespace tells

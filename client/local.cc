@@ -27,6 +27,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// How often the results of finished jobs are fetched while a sweep runs.
+constexpr auto kCatchUpEvery = std::chrono::milliseconds(500);
+
 std::string FindProgram(const std::string& name) {
   const std::string dir = SelfDir();
   for (const auto& p : {fs::path(dir) / name, fs::path(dir) / ".." / "server" / name,
@@ -87,46 +90,57 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: cannot start " << coordinator << "\n";
     return 1;
   }
+  // Workers start with the address they will find the coordinator at: on a Unix socket
+  // that is known now, so they start beside it and register as soon as it listens (a
+  // worker retries within milliseconds at first); on TCP only once it has said its port.
+  std::vector<pid_t> workers;
+  workers.reserve(n);
+  auto start_workers = [&](const std::string& address) {
+    for (int i = 0; i < n; ++i) {
+      workers.push_back(Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
+                               Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
+                              (logs / Cat("worker", i, ".log")).string()));
+    }
+  };
+  auto give_up = [&](const std::string& why) {
+    for (pid_t w : workers) Stop(w, 2000);
+    Stop(coord, 2000);
+    std::cerr << "tells: local: " << why << "\n";
+    return 1;
+  };
+  if (use_socket) start_workers(listen);
+  // The client's session (its own loopback stack): made while the coordinator starts. Its
+  // channel is closed before the coordinator is stopped, which would otherwise wait for it
+  // to close (this client notices the coordinator's goodbye only at its next call).
+  std::optional<Connection> session;
+  auto open_session = [&](const std::string& address) {
+    ConnectionOptions co;
+    co.coordinator = address;
+    session.emplace(co, grpc::InsecureChannelCredentials());
+  };
+  if (use_socket) open_session(listen);
   std::string port;
-  for (int i = 0; i < 2000 && port.empty(); ++i) {
+  for (int i = 0; i < 4000 && port.empty(); ++i) {  // up to ~4 s
     int status = 0;
     if (Exited(coord, &status)) {
-      std::cerr << "tells: local: the coordinator exited; see " << (logs / "coordinator.log").string()
-                << "\n";
-      return 1;
+      return give_up("the coordinator exited; see " + (logs / "coordinator.log").string());
     }
     std::ifstream in(port_file);
     if (in) in >> port;
-    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
-  if (port.empty()) {
-    Stop(coord, 2000);
-    std::cerr << "tells: local: the coordinator did not start listening\n";
-    return 1;
-  }
-  // The workers start only now: each spends ~25 ms of CPU loading its libraries, which
-  // started beside the coordinator's made it listen later, and them register no sooner.
+  if (port.empty()) return give_up("the coordinator did not start listening");
   const std::string address = use_socket ? listen : "127.0.0.1:" + port;
-  std::vector<pid_t> workers;
-  workers.reserve(n);
-  for (int i = 0; i < n; ++i) {
-    workers.push_back(Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
-                             Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
-                            (logs / Cat("worker", i, ".log")).string()));
+  if (!use_socket) {
+    start_workers(address);
+    open_session(address);
   }
   std::cout << "tells local: coordinator on " << address << ", " << n << (n == 1 ? " worker" : " workers")
             << " of " << slots << (slots == 1 ? " slot" : " slots") << ", database " << db.string()
             << " (logs in " << logs.string() << ")\n";
 
-  // The client session: its channel is closed before the coordinator is stopped, which
-  // would otherwise wait for it to close (this client notices the coordinator's goodbye
-  // only at its next call).
   int rc = 0;
   {
-    ConnectionOptions co;
-    co.coordinator = address;
-    std::optional<Connection> session;
-    session.emplace(co, grpc::InsecureChannelCredentials());  // its own loopback stack
     Connection& c = *session;
     std::vector<int64_t> sweep_ids;
     rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
@@ -144,10 +158,21 @@ int Local(const LocalOptions& o) {
         finished = true;
         cv.notify_all();
       });
+      // The results of finished jobs are fetched while the sweep runs: at its end only
+      // the last few are left, and the stack stops sooner.
+      ResultsFollower follower(c, sweep_id);
       {
         // A signal handler cannot notify: the interrupt flag is polled, the end is not.
         std::unique_lock lock(mu);
-        while (!finished && !g_interrupted) cv.wait_for(lock, std::chrono::milliseconds(100));
+        auto catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
+        while (!finished && !g_interrupted) {
+          cv.wait_for(lock, std::chrono::milliseconds(100));
+          if (finished || g_interrupted || std::chrono::steady_clock::now() < catch_up) continue;
+          lock.unlock();
+          (void)follower.CatchUp();  // a failure shows in the final fetch
+          lock.lock();
+          catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
+        }
       }
       bool cancel = false;
       {
@@ -167,7 +192,7 @@ int Local(const LocalOptions& o) {
       }
       if (!g_interrupted) {
         v1::ResultsReply reply;
-        const grpc::Status st = FetchResults(c, std::to_string(sweep_id), &reply);
+        const grpc::Status st = follower.Finish(&reply);
         if (!st.ok()) {
           rc = ReportError("results", st);
           break;

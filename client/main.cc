@@ -109,8 +109,8 @@ int main(int argc, char** argv) {
   if (c_watch->parsed()) return Watch(c, sweep);
   if (c_cancel->parsed()) return Cancel(c, sweep);
   if (c_results->parsed()) return Results(c, sweep, split(group_by), format);
-  if (c_curves->parsed()) return Curves(c, job, doc_format);
-  if (c_policy->parsed()) return Policy(c, job, doc_format);
+  if (c_curves->parsed()) return PrintCurves(c, job, doc_format);
+  if (c_policy->parsed()) return PrintPolicy(c, job, doc_format);
   if (c_workers->parsed()) return Workers(c);
   if (c_report->parsed()) return Report(c, report_sweeps, report_dir);
   if (c_export->parsed()) return Export(c, out);

@@ -63,6 +63,11 @@ class Daemon {
  public:
   Daemon(const DaemonOptions& o, const std::atomic<bool>* stop)
       : o_(o), stop_(stop), rng_(std::random_device{}()) {
+    stub_ = NewStub();
+  }
+
+  // A channel to the coordinator, with no history of failed connections.
+  std::unique_ptr<v1::Workers::Stub> NewStub() const {
     grpc::ChannelArguments args;
     args.SetMaxReceiveMessageSize(64 << 20);
     args.SetMaxSendMessageSize(64 << 20);
@@ -73,8 +78,8 @@ class Daemon {
     args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
     args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
     args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 3000);
-    stub_ = v1::Workers::NewStub(grpc::CreateCustomChannel(
-        o.coordinator, o.credentials ? o.credentials : grpc::InsecureChannelCredentials(), args));
+    return v1::Workers::NewStub(grpc::CreateCustomChannel(
+        o_.coordinator, o_.credentials ? o_.credentials : grpc::InsecureChannelCredentials(), args));
   }
 
   int Run() {
@@ -84,7 +89,7 @@ class Daemon {
       Log(Cat("cannot create spool directory ", o_.spool_dir, ": ", ec.message()));
       return 1;
     }
-    if (!Register()) return stopping() ? 0 : 1;
+    if (!Register(/*first=*/true)) return stopping() ? 0 : 1;
     std::thread heartbeat([this] { HeartbeatLoop(); });
     std::thread delivery([this] { DeliveryLoop(); });
     std::thread leaser([this] { LeaserLoop(); });
@@ -159,15 +164,23 @@ class Daemon {
       std::lock_guard lock(mu_);
       ms = std::uniform_int_distribution<int>(base / 2, base)(rng_);
     }
-    const auto until = Clock::now() + std::chrono::milliseconds(ms);
-    while (Clock::now() < until) {
-      if (stopping()) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return true;
+    return Sleep(std::chrono::milliseconds(ms));
   }
 
-  bool Register() {
+  // Sleeps for `d` unless stopping; returns false if stopping.
+  bool Sleep(Clock::duration d) {
+    const auto until = Clock::now() + d;
+    for (auto now = Clock::now(); now < until; now = Clock::now()) {
+      if (stopping()) return false;
+      std::this_thread::sleep_for(std::min<Clock::duration>(until - now, std::chrono::milliseconds(50)));
+    }
+    return !stopping();
+  }
+
+  // With `first` (nothing else uses the channel yet), the first tries come quickly, each
+  // on a new channel (one that failed waits out its reconnect backoff): a worker started
+  // beside its coordinator (`tells local`) registers as soon as that listens.
+  bool Register(bool first = false) {
     for (int attempt = 0; !stopping(); ++attempt) {
       v1::RegisterRequest req;
       req.set_name(o_.name);
@@ -191,9 +204,15 @@ class Daemon {
         Log(Cat("coordinator refused registration: ", st.error_message()));
         return false;
       }
-      if (attempt % 10 == 0)
+      const int quick_tries = first ? kQuickTries : 0;
+      if (attempt < quick_tries) {
+        if (!Sleep(std::chrono::milliseconds(5))) return false;
+        stub_ = NewStub();
+        continue;
+      }
+      if ((attempt - quick_tries) % 10 == 0)
         Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
-      if (!Backoff(attempt)) return false;
+      if (!Backoff(attempt - quick_tries)) return false;
     }
     return false;
   }
@@ -700,6 +719,7 @@ class Daemon {
 
   DaemonOptions o_;
   const std::atomic<bool>* stop_;
+  static constexpr int kQuickTries = 100;  // 5 ms apart: the coordinator's first ~0.5 s
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;

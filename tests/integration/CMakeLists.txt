@@ -1,7 +1,7 @@
 # Integration tests: the real binaries on loopback with real SQLite files.
-add_executable(service_test service_test.cc harness.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
+add_executable(service_test service_test.cc harness.cc)
 target_include_directories(service_test PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(service_test PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json SQLite::SQLite3 tells_proto tells_job tells_train tells_warnings)
+target_link_libraries(service_test PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json SQLite::SQLite3 tells_client tells_proto tells_job tells_train tells_warnings)
 target_compile_definitions(service_test PRIVATE
   TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>"
   TELLS_WORKER_BIN="$<TARGET_FILE:tells-worker>"

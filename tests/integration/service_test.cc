@@ -11,6 +11,10 @@
 #include <thread>
 #include <tuple>
 
+#include <google/protobuf/util/message_differencer.h>
+
+#include "client/commands.h"
+#include "client/connection.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "tests/integration/harness.h"
@@ -356,6 +360,54 @@ TEST(Service, StatusAndResultsComeInPages) {
   ASSERT_TRUE(stub->Results(ctx().get(), small, &all).ok());
   EXPECT_EQ(all.jobs_size(), 3);
   EXPECT_FALSE(all.more());
+}
+
+// `tells local` gathers finished jobs' results while the sweep runs and fetches only the
+// rest at its end: what it gathers must be exactly what one fetch at the end gives.
+TEST(Service, ResultsGatheredWhileASweepRunsAreWhatOneFetchGives) {
+  Stack s("follow");
+  s.StartCoordinator();
+  s.StartWorker("w1", 2);
+  ASSERT_EQ(
+      s.Tells({"submit", s.Write("f.yaml", "name: f\ngame: nav5x5\nalice:\n  seeds: 60\n  steps: 20000\n")})
+          .code,
+      0);
+  ConnectionOptions co;
+  co.coordinator = s.address();
+  Connection c(co, grpc::InsecureChannelCredentials());
+  ResultsFollower follower(c, 1);
+  // Some of the results while it runs (all of them, on a machine fast enough).
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        EXPECT_TRUE(follower.CatchUp().ok());
+        return follower.held() >= 10;
+      },
+      std::chrono::seconds(60)));
+  const int64_t held = follower.held();
+  EXPECT_LE(held, 60);
+  v1::ResultsReply whole;
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        EXPECT_TRUE(FetchResults(c, "f", &whole).ok());
+        return whole.sweep().state() == "done";
+      },
+      std::chrono::seconds(120)));
+  v1::ResultsReply gathered;
+  ASSERT_TRUE(follower.Finish(&gathered).ok());
+  ASSERT_EQ(gathered.jobs_size(), 60);
+  for (int i = 0; i < 60; ++i) {
+    EXPECT_EQ(gathered.jobs(i).id(), i + 1);
+    EXPECT_EQ(gathered.jobs(i).state(), v1::JOB_STATE_DONE);
+    EXPECT_FALSE(gathered.jobs(i).metrics().empty());
+  }
+  ASSERT_EQ(whole.jobs_size(), 60);
+  for (int i = 0; i < 60; ++i) {
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(gathered.jobs(i), whole.jobs(i)))
+        << "job " << i + 1 << "; " << held << " were held before the end";
+  }
+  EXPECT_EQ(gathered.sweep().id(), whole.sweep().id());
+  EXPECT_EQ(gathered.sweep().state(), "done");
+  EXPECT_EQ(follower.held(), 0);  // handed over
 }
 
 TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
