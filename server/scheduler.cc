@@ -303,35 +303,43 @@ absl::StatusOr<SweepInfo> Scheduler::GetSweep(int64_t id, const std::string& nam
 
 absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with_metrics, int64_t after_job,
                                                      size_t max_jobs, bool* more) {
-  std::lock_guard lock(mu_);
-  auto it = sweeps_.find(sweep_id);
-  if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
-  // The page: the smallest ids after after_job (a sweep's jobs are in id order).
-  const std::vector<int64_t>& all = it->second.jobs;
-  const auto from = std::upper_bound(all.begin(), all.end(), after_job);
-  const size_t left = static_cast<size_t>(all.end() - from);
-  if (more != nullptr) *more = left > max_jobs;
-  const std::vector<int64_t> ids(from, from + static_cast<std::ptrdiff_t>(std::min(left, max_jobs)));
+  // The page's rows are copied under the lock; the documents and metrics are read from the
+  // store after it, so a client reading a big page does not hold up leases and
+  // completions. A job's metrics are attached only if its copied row is done, and a done
+  // job's result was stored before its row changed: the page is as of the copy.
   std::vector<JobInfo> out;
-  if (ids.empty()) return out;
-  auto configs = store_->GetSweepJobConfigs(sweep_id, ids.front(), ids.back());
+  {
+    std::lock_guard lock(mu_);
+    auto it = sweeps_.find(sweep_id);
+    if (it == sweeps_.end()) return NotFound("sweep", sweep_id);
+    // The page: the smallest ids after after_job (a sweep's jobs are in id order).
+    const std::vector<int64_t>& all = it->second.jobs;
+    const auto from = std::upper_bound(all.begin(), all.end(), after_job);
+    const size_t left = static_cast<size_t>(all.end() - from);
+    if (more != nullptr) *more = left > max_jobs;
+    const size_t n = std::min(left, max_jobs);
+    out.reserve(n);
+    for (auto id = from; id != from + static_cast<std::ptrdiff_t>(n); ++id) {
+      const Job& j = jobs_.at(*id);
+      out.push_back(JobInfo{j.row, j.progress, {}});
+    }
+  }
+  if (out.empty()) return out;
+  const int64_t first = out.front().row.id;
+  const int64_t last = out.back().row.id;
+  auto configs = store_->GetSweepJobConfigs(sweep_id, first, last);
   if (!configs.ok()) return configs.status();
   std::map<std::string, std::map<std::string, double>> metrics;
   if (with_metrics) {
-    auto m = store_->GetSweepMetrics(sweep_id, ids.front(), ids.back());
+    auto m = store_->GetSweepMetrics(sweep_id, first, last);
     if (!m.ok()) return m.status();
     metrics = *std::move(m);
   }
-  out.reserve(ids.size());
-  for (int64_t id : ids) {
-    const Job& j = jobs_.at(id);
-    JobInfo info{j.row, j.progress, {}};
-    info.row.config_json = std::move((*configs)[id]);
-    if (j.row.state == JobState::kDone) {
-      auto m = metrics.find(j.row.key);
-      if (m != metrics.end()) info.metrics = m->second;  // copied: jobs may share a key
-    }
-    out.push_back(std::move(info));
+  for (JobInfo& info : out) {
+    info.row.config_json = std::move((*configs)[info.row.id]);
+    if (info.row.state != JobState::kDone) continue;
+    auto m = metrics.find(info.row.key);
+    if (m != metrics.end()) info.metrics = m->second;  // copied: jobs may share a key
   }
   return out;
 }
