@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -25,6 +26,36 @@
 
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
+
+namespace {
+
+// Milliseconds since the epoch of a log line's leading local time, "YYYY-MM-DD HH:MM:SS.mmm"
+// (the coordinator's and the worker's format); -1 if the line has none.
+double LogTimeMs(const std::string& line) {
+  std::tm tm{};
+  int ms = 0;
+  if (std::sscanf(line.c_str(), "%d-%d-%d %d:%d:%d.%d", &tm.tm_year, &tm.tm_mon, &tm.tm_mday, &tm.tm_hour,
+                  &tm.tm_min, &tm.tm_sec, &ms) != 7) {
+    return -1.0;
+  }
+  tm.tm_year -= 1900;
+  tm.tm_mon -= 1;
+  tm.tm_isdst = -1;
+  return 1000.0 * static_cast<double>(std::mktime(&tm)) + ms;
+}
+
+double NowMs() {
+  return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// Where one run's time went, from its logs: before the first lease, after the last
+// delivery, the pace in between, and the CPU of the programs beside the jobs.
+struct Phases {
+  double start_ms = -1, end_ms = -1, steady_pct = 0, coordinator_cpu_ms = -1, worker_rest_ms = 0;
+};
+
+}  // namespace
 
 int main(int argc, char** argv) {
   int jobs = 1000;
@@ -85,19 +116,46 @@ int main(int argc, char** argv) {
                             std::to_string(workers) + " --slots " + std::to_string(2 / workers) + " --db " +
                             dir + "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
     const auto t = Clock::now();
+    const double began_ms = NowMs();
     const double cpu0 = cpu_seconds(RUSAGE_CHILDREN);
     const int rc = std::system(cmd.c_str());
     const double wall = seconds_since(t);
+    const double ended_ms = NowMs();
     const double cpu = cpu_seconds(RUSAGE_CHILDREN) - cpu0;  // tells, the coordinator and the workers
-    // What the workers' slots spent inside the jobs, from their last log lines.
+    // What the workers' slots spent inside the jobs, and when the last result went, from
+    // the workers' logs; when the first job was leased and the coordinator's CPU, from its.
     double slot_cpu = 0.0;
+    double last_delivery_ms = -1.0;
+    Phases ph;
     for (int w = 0; w < workers; ++w) {
       std::ifstream log(dir + "/overhead.db.logs/worker" + std::to_string(w) + ".log");
       std::string line;
       while (std::getline(log, line)) {
         const auto at = line.find(" ms (");
-        if (line.find("stopped: ran") != std::string::npos && at != std::string::npos)
-          slot_cpu += std::atof(line.c_str() + at + 5) / 1000.0;
+        if (line.find("stopped: ran") != std::string::npos && at != std::string::npos) {
+          const double in_jobs = std::atof(line.c_str() + at + 5);
+          slot_cpu += in_jobs / 1000.0;
+          const auto used = line.find("the process used ");
+          if (used != std::string::npos) ph.worker_rest_ms += std::atof(line.c_str() + used + 17) - in_jobs;
+        }
+        if (line.find(" delivered") != std::string::npos)
+          last_delivery_ms = std::max(last_delivery_ms, LogTimeMs(line));
+      }
+    }
+    {
+      std::ifstream log(dir + "/overhead.db.logs/coordinator.log");
+      std::string line;
+      double first_lease_ms = -1.0;
+      while (std::getline(log, line)) {
+        if (first_lease_ms < 0 && line.find(" leased to ") != std::string::npos)
+          first_lease_ms = LogTimeMs(line);
+        const auto at = line.find("stopped (");
+        if (at != std::string::npos) ph.coordinator_cpu_ms = std::atof(line.c_str() + at + 9);
+      }
+      if (first_lease_ms > 0 && last_delivery_ms > 0 && slot_cpu > 0) {
+        ph.start_ms = first_lease_ms - began_ms;
+        ph.end_ms = ended_ms - last_delivery_ms;
+        ph.steady_pct = 100.0 * ((last_delivery_ms - first_lease_ms) / (1000.0 * slot_cpu / 2.0) - 1.0);
       }
     }
     std::filesystem::remove_all(dir);
@@ -105,7 +163,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "tells local failed\n");
       std::exit(1);
     }
-    return std::make_tuple(wall, cpu, slot_cpu);
+    return std::make_tuple(wall, cpu, slot_cpu, ph);
   };
 
   if (steps <= 0) {
@@ -132,7 +190,7 @@ int main(int argc, char** argv) {
   for (int r = 0; r < repeat; ++r) {
     const auto [ideal, ideal_cpu] = own_on_two_threads();
     if (failed) return 1;
-    const auto [wall, cpu, slot_cpu] = through_tells_local();
+    const auto [wall, cpu, slot_cpu, ph] = through_tells_local();
     overheads.push_back(100.0 * (wall / ideal - 1.0));
     same_run.push_back(100.0 * (wall / (slot_cpu / 2.0) - 1.0));
     std::printf(
@@ -141,6 +199,11 @@ int main(int argc, char** argv) {
         "starting and stopping the stack included (%.2f s CPU: %.2f s in the jobs, %.2f s the rest) = "
         "%+.1f%%\n",
         r + 1, ideal, ideal_cpu, workers, 2 / workers, wall, cpu, slot_cpu, cpu - slot_cpu, overheads.back());
+    // Log times have millisecond resolution: the phases are a guide, the totals the figure.
+    std::printf(
+        "  where: %.0f ms to the first lease, %+.1f%% from it to the last delivery, %.0f ms from that "
+        "to the exit; coordinator %.0f ms of CPU, worker %.0f ms beside its jobs\n",
+        ph.start_ms, ph.steady_pct, ph.end_ms, ph.coordinator_cpu_ms, ph.worker_rest_ms);
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());
