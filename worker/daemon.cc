@@ -181,7 +181,10 @@ class Daemon {
   // on a new channel (one that failed waits out its reconnect backoff): a worker started
   // beside its coordinator (`tells local`) registers as soon as that listens.
   bool Register(bool first = false) {
-    for (int attempt = 0; !stopping(); ++attempt) {
+    // Quick for a while, not for a number of tries: a call to an address that never
+    // answers takes its whole deadline, and its failure must still be told soon.
+    const auto quick_until = first ? Clock::now() + kQuickFor : Clock::now();
+    for (int slow = 0; !stopping();) {
       v1::RegisterRequest req;
       req.set_name(o_.name);
       req.set_slots(o_.slots);
@@ -204,15 +207,14 @@ class Daemon {
         Log(Cat("coordinator refused registration: ", st.error_message()));
         return false;
       }
-      const int quick_tries = first ? kQuickTries : 0;
-      if (attempt < quick_tries) {
+      if (Clock::now() < quick_until) {
         if (!Sleep(std::chrono::milliseconds(5))) return false;
         stub_ = NewStub();
         continue;
       }
-      if ((attempt - quick_tries) % 10 == 0)
+      if (slow % 10 == 0)
         Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
-      if (!Backoff(attempt - quick_tries)) return false;
+      if (!Backoff(slow++)) return false;
     }
     return false;
   }
@@ -719,7 +721,8 @@ class Daemon {
 
   DaemonOptions o_;
   const std::atomic<bool>* stop_;
-  static constexpr int kQuickTries = 100;  // 5 ms apart: the coordinator's first ~0.5 s
+  static constexpr auto kQuickFor =
+      std::chrono::milliseconds(500);  // tries 5 ms apart: a starting coordinator's time
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;
