@@ -63,10 +63,10 @@ namespace {
 constexpr int kPageJobs = 5000;
 
 // Pages through Status or Results from `page` on: asks for the jobs after the last one it
-// has until the coordinator says none follow. The first page names the sweep as given;
-// the rest by id.
+// has until the coordinator says none follow. The first page may name the sweep; the
+// rest name it by id.
 template <class Reply, class Call>
-grpc::Status FetchPagesFrom(Connection& c, v1::SweepPage page, Reply* all, int timeout_s, Call call) {
+grpc::Status FetchPages(Connection& c, v1::SweepPage page, Reply* all, int timeout_s, Call call) {
   all->Clear();
   while (true) {
     Reply one;
@@ -85,19 +85,22 @@ grpc::Status FetchPagesFrom(Connection& c, v1::SweepPage page, Reply* all, int t
   }
 }
 
-template <class Reply, class Call>
-grpc::Status FetchPages(Connection& c, const std::string& sweep, Reply* all, int timeout_s, Call call) {
+// The first page of a whole sweep, named as the user gave it.
+v1::SweepPage FirstPage(const std::string& sweep) {
   const v1::SweepRef ref = ParseSweepRef(sweep);
   v1::SweepPage page;
   page.set_sweep_id(ref.sweep_id());
   page.set_name(ref.name());
   page.set_max_jobs(kPageJobs);
-  return FetchPagesFrom(c, page, all, timeout_s, call);
+  return page;
 }
 
-grpc::Status ResultsPage(Connection& c, grpc::ClientContext* ctx, const v1::SweepPage& p,
-                         v1::ResultsReply* r) {
-  return c.stub().Results(ctx, p, r);
+grpc::Status FetchResultPages(Connection& c, const v1::SweepPage& first, v1::ResultsReply* all,
+                              int timeout_s) {
+  return FetchPages(c, first, all, timeout_s,
+                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
+                      return c.stub().Results(ctx, p, r);
+                    });
 }
 
 bool Finished(v1::JobState s) {
@@ -107,17 +110,14 @@ bool Finished(v1::JobState s) {
 }  // namespace
 
 grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s) {
-  return FetchPages(c, sweep, all, timeout_s,
+  return FetchPages(c, FirstPage(sweep), all, timeout_s,
                     [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::StatusReply* r) {
                       return c.stub().Status(ctx, p, r);
                     });
 }
 
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
-  return FetchPages(c, sweep, all, timeout_s,
-                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
-                      return ResultsPage(c, ctx, p, r);
-                    });
+  return FetchResultPages(c, FirstPage(sweep), all, timeout_s);
 }
 
 grpc::Status ResultsFollower::CatchUp(int max_pages) {
@@ -129,7 +129,7 @@ grpc::Status ResultsFollower::CatchUp(int max_pages) {
     page.set_max_jobs(page_);
     v1::ResultsReply one;
     auto ctx = c_.Context(30);
-    grpc::Status st = ResultsPage(c_, ctx.get(), page, &one);
+    grpc::Status st = c_.stub().Results(ctx.get(), page, &one);
     if (!st.ok()) return st;
     bool waiting = false;
     for (auto& j : *one.mutable_jobs()) {
@@ -155,10 +155,7 @@ grpc::Status ResultsFollower::Finish(v1::ResultsReply* all) {
   page.set_after_job(after_);
   page.set_max_jobs(kPageJobs);
   v1::ResultsReply rest;
-  grpc::Status st = FetchPagesFrom(
-      c_, page, &rest, 120, [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
-        return ResultsPage(c_, ctx, p, r);
-      });
+  grpc::Status st = FetchResultPages(c_, page, &rest, 120);
   if (!st.ok()) return st;
   all->Clear();
   *all->mutable_sweep() = std::move(*rest.mutable_sweep());

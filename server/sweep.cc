@@ -154,11 +154,11 @@ class Expander {
           auto spec = ParseJob(job, Where(source_, node.Mark()), ".");
           if (!spec.ok()) return spec.status();
           first = *std::move(spec);
-          plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
         } else {
           first->normalized["seed"] = seed.get<int64_t>();
-          plan.alices.push_back(PlannedAlice{fitted(first->normalized), JobKey(first->normalized)});
+          first->key = JobKey(first->normalized);
         }
+        plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
         for (const auto& bconfig : Grid(bob_axes)) {
           for (const auto& [bseed, bnode] : bob_seeds) {
             json b = BaseJob(false);

@@ -721,8 +721,8 @@ class Daemon {
 
   DaemonOptions o_;
   const std::atomic<bool>* stop_;
-  static constexpr auto kQuickFor =
-      std::chrono::milliseconds(500);  // tries 5 ms apart: a starting coordinator's time
+  // How long the first registration tries every 5 ms: about a starting coordinator's time.
+  static constexpr auto kQuickFor = std::chrono::milliseconds(500);
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;

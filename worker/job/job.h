@@ -47,11 +47,11 @@ struct JobSpec {
   std::string key;                    // sha256 of kTrainingVersion and `normalized`
 };
 
-// Parses and validates a job. Relative paths inside it resolve against `base_dir`.
-// Errors are InvalidArgument with "SOURCE: field: reason".
 // A job's key from its normalised document (what ParseJob sets `key` to).
 std::string JobKey(const nlohmann::ordered_json& normalized);
 
+// Parses and validates a job. Relative paths inside it resolve against `base_dir`.
+// Errors are InvalidArgument with "SOURCE: field: reason".
 absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& job, std::string_view source,
                                  const std::filesystem::path& base_dir);
 absl::StatusOr<JobSpec> ParseJobText(std::string_view text, std::string_view source,
