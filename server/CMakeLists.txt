@@ -1,5 +1,5 @@
 # The coordinator: sweep expansion, scheduler, store, RPC layer.
-add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc memory_store.cc auth.cc)
+add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc wal_vfs.cc memory_store.cc auth.cc)
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 # tells_job parses and keys job documents; the server never trains.
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_runtime tells_warnings)

@@ -14,6 +14,7 @@
 
 #include "common/runtime.h"
 #include "server/store.h"
+#include "server/wal_vfs.h"
 #include "worker/train/strings.h"
 
 namespace tells {
@@ -127,7 +128,7 @@ class SqliteStore final : public Store {
     const bool fresh = !std::filesystem::exists(path, ec) || std::filesystem::file_size(path, ec) == 0;
     if (sqlite3_open_v2(path.c_str(), &db_,
                         SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                        nullptr) != SQLITE_OK) {
+                        WalVfsName()) != SQLITE_OK) {
       return absl::UnavailableError(
           Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
     }
@@ -543,7 +544,7 @@ class SqliteStore final : public Store {
   // automatic checkpoints.
   void StartCheckpointer(const std::string& path) {
     if (sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
-                        nullptr) != SQLITE_OK) {
+                        WalVfsName()) != SQLITE_OK) {
       sqlite3_close_v2(checkpoint_db_);
       checkpoint_db_ = nullptr;
       return;
