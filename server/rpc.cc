@@ -738,7 +738,12 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
       scheduler_->Leaving(req->worker_id());
       spdlog::info("worker {} is stopping", req->worker_id());
     }
-    const HeartbeatResult r = scheduler_->Heartbeat(req->worker_id(), running);
+    const std::vector<int64_t> delivering(req->delivering().begin(), req->delivering().end());
+    const HeartbeatResult r =
+        scheduler_->Heartbeat(req->worker_id(), running, req->holds_all() ? &delivering : nullptr);
+    for (int64_t id : r.requeued) {
+      spdlog::warn("job {} requeued: {} does not hold it (its lease reply was lost)", id, req->worker_id());
+    }
     for (int64_t id : r.cancel) reply->add_cancel(id);
     reply->set_reregister(r.reregister);
     return grpc::Status::OK;

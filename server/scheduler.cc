@@ -589,7 +589,8 @@ void Scheduler::Leaving(const std::string& worker_id) {
   Notify();  // parked lease calls try again, and this worker's end
 }
 
-HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running) {
+HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running,
+                                     const std::vector<int64_t>* delivering) {
   HeartbeatResult out;
   {
     std::lock_guard lock(mu_);
@@ -627,8 +628,36 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         out.cancel.push_back(r.job_id);  // cancelled, failed, or leased to someone else
       }
     }
+    if (delivering != nullptr) RequeueUnheldLocked(wit->second, running, *delivering, now, &out);
   }
+  if (!out.requeued.empty()) Notify();
   return out;
+}
+
+void Scheduler::RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob>& running,
+                                    const std::vector<int64_t>& delivering, int64_t now,
+                                    HeartbeatResult* out) {
+  std::set<int64_t> held(delivering.begin(), delivering.end());
+  for (const auto& r : running) held.insert(r.job_id);
+  std::vector<int64_t> lost;
+  for (int64_t id : worker.running) {
+    Job& job = jobs_.at(id);
+    if (held.count(id) > 0) {
+      job.unlisted = 0;
+    } else if (now - job.row.updated_ms >= options_.heartbeat_ms && ++job.unlisted >= 2) {
+      lost.push_back(id);  // a reply in flight is in the worker's next heartbeat at the latest
+    }
+  }
+  for (int64_t id : lost) {
+    Job& job = jobs_.at(id);
+    JobRow row = job.row;
+    row.state = JobState::kPending;  // not a failure; lease_id kept, should the worker re-attach
+    row.updated_ms = now;
+    SetJobLocked(job, row);
+    job.unlisted = 0;
+    dirty_.insert(id);  // written behind: a crash meanwhile leaves it to lease expiry, as before
+    out->requeued.push_back(id);
+  }
 }
 
 absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,

@@ -91,6 +91,7 @@ struct Completion {
 
 struct HeartbeatResult {
   std::vector<int64_t> cancel;
+  std::vector<int64_t> requeued;  // leased to the worker, not held by it: the lease reply was lost
   bool reregister = false;
 };
 
@@ -119,7 +120,11 @@ class Scheduler {
   absl::StatusOr<Registration> Register(const std::string& name, int32_t slots);
   // Non-blocking: the jobs available now, at most max_jobs.
   absl::StatusOr<std::vector<Lease>> TryLease(const std::string& worker_id, int max_jobs);
-  HeartbeatResult Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running);
+  // With `delivering` (the jobs whose results are on their way), `running` and it list
+  // every job the worker holds: a job leased to it that two such heartbeats in a row leave
+  // out, leased at least a heartbeat interval before, never reached it and is requeued.
+  HeartbeatResult Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running,
+                            const std::vector<int64_t>* delivering = nullptr);
   // The worker is stopping (it said so, or handed a job back): from now on TryLease gives
   // it nothing, with FAILED_PRECONDITION, and its parked lease calls end.
   void Leaving(const std::string& worker_id);
@@ -147,6 +152,7 @@ class Scheduler {
   struct Job {
     JobRow row;
     double progress = 0.0;
+    int unlisted = 0;  // heartbeats in a row of its lease holder that left it out
   };
   struct Sweep {
     SweepRow row;
@@ -175,6 +181,9 @@ class Scheduler {
   // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
   absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
   void Notify();
+  // Heartbeat's requeue of jobs leased to `worker` that it does not hold (see Heartbeat).
+  void RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob>& running,
+                           const std::vector<int64_t>& delivering, int64_t now, HeartbeatResult* out);
   // Applies a batch together with the lease changes not yet written (write-behind), then
   // marks them clean. Every write goes through here.
   absl::Status ApplyLocked(Batch& batch);

@@ -18,6 +18,7 @@
 #include <map>
 #include <mutex>
 #include <random>
+#include <set>
 #include <thread>
 #include <vector>
 
@@ -402,15 +403,18 @@ class Daemon {
       Log(Cat("job ", leased.job_id(), " started (lease ", leased.lease_id(), ")"));
       result = RunJob(*spec, &control);
     }
-    {
+    auto stop_running = [&] {
       std::lock_guard lock(mu_);
       running_.erase(leased.job_id());
-    }
+    };
     if (result.ok()) {
-      // The delivery thread sends it while this slot starts the next job.
+      // The delivery thread sends it while this slot starts the next job. Posted before it
+      // stops counting as running, so that every heartbeat lists it as one or the other.
       Post(Outgoing{leased.job_id(), leased.lease_id(), leased.key(), *std::move(result), {}, Clock::now()});
+      stop_running();
       return;
     }
+    stop_running();
     if (result.status().code() == absl::StatusCode::kCancelled && running->cancel.load()) {
       Log(Cat("job ", leased.job_id(), " cancelled by the coordinator"));
       return;
@@ -462,6 +466,7 @@ class Daemon {
     bool wake = false;
     {
       std::lock_guard lock(out_mu_);
+      delivering_.insert(o.job_id);
       outbox_.push_back(std::move(o));
       // Wake the delivery thread only when it has a decision to make: the first result
       // starts a gathering period, a full batch ends it.
@@ -601,7 +606,12 @@ class Daemon {
     spool_dirty_ = true;
   }
 
-  static void Settle(const Outgoing& o) {
+  // Done with a result: recorded, or refused for good.
+  void Settle(const Outgoing& o) {
+    {
+      std::lock_guard lock(out_mu_);
+      delivering_.erase(o.job_id);
+    }
     if (o.file.empty()) return;
     std::error_code ec;
     fs::remove(o.file, ec);
@@ -672,13 +682,19 @@ class Daemon {
   v1::HeartbeatRequest HeartbeatRequest() {
     v1::HeartbeatRequest req;
     req.set_worker_id(WorkerId());
-    std::lock_guard lock(mu_);
-    for (const auto& [id, r] : running_) {
-      auto* p = req.add_running();
-      p->set_job_id(id);
-      p->set_lease_id(r->lease_id);
-      p->set_fraction(r->fraction.load());
+    {
+      std::lock_guard lock(mu_);
+      for (const auto& [id, r] : running_) {
+        auto* p = req.add_running();
+        p->set_job_id(id);
+        p->set_lease_id(r->lease_id);
+        p->set_fraction(r->fraction.load());
+      }
     }
+    // Read after the running jobs: a job leaves running_ only once it is in delivering_.
+    std::lock_guard lock(out_mu_);
+    for (int64_t id : delivering_) req.add_delivering(id);
+    req.set_holds_all(true);
     return req;
   }
 
@@ -726,7 +742,7 @@ class Daemon {
   std::unique_ptr<v1::Workers::Stub> stub_;
   std::mutex mu_;
   std::mutex register_mu_;
-  std::mutex out_mu_;  // outbox_, stranded_
+  std::mutex out_mu_;  // outbox_, stranded_, delivering_
   std::condition_variable out_cv_;
   std::condition_variable jobs_cv_;  // for runners: jobs queued, or stopping
   std::condition_variable low_cv_;   // for the leaser: the queue runs low, or stopping
@@ -737,6 +753,7 @@ class Daemon {
   std::map<int64_t, std::shared_ptr<Running>> running_;
   std::deque<Outgoing> outbox_;          // finished, not yet sent (guarded by out_mu_)
   std::vector<Outgoing> stranded_;       // not delivered and not spooled (guarded by out_mu_)
+  std::set<int64_t> delivering_;         // jobs of the results posted and not settled (out_mu_)
   std::atomic<bool> spool_dirty_{true};  // the spool may hold results: try it (at start: from a previous run)
   std::atomic<int> held_{0};             // queue_.size() + busy_, for Idle()
   std::deque<v1::LeasedJob> queue_;      // leased, not started (guarded by mu_)

@@ -493,6 +493,48 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
 
 // Results stay in the worker's memory until recorded; one finished while the coordinator
 // is down goes to the spool on disk, and from there to the restarted coordinator.
+TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpiry) {
+  Stack s("lost-lease");
+  s.StartCoordinator({"--lease-ms", "60000", "--heartbeat-ms", "200"});
+  ASSERT_EQ(s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 200\n")}).code,
+            0);
+  // A worker whose lease reply never arrives: it is leased the job, but goes on
+  // heartbeating that it holds nothing.
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
+  v1::RegisterRequest reg;
+  reg.set_name("lossy");
+  reg.set_slots(1);
+  v1::RegisterReply me;
+  ASSERT_TRUE(stub->Register(ctx().get(), reg, &me).ok());
+  v1::LeaseRequest lease;
+  lease.set_worker_id(me.worker_id());
+  lease.set_max_jobs(1);
+  lease.set_wait_ms(1000);
+  v1::LeaseReply lost;
+  ASSERT_TRUE(stub->Lease(ctx().get(), lease, &lost).ok());
+  ASSERT_EQ(lost.jobs_size(), 1);
+  s.StartWorker("real");
+  const auto start = std::chrono::steady_clock::now();
+  const bool done = WaitFor(
+      [&] {
+        v1::HeartbeatRequest beat;
+        beat.set_worker_id(me.worker_id());
+        beat.set_holds_all(true);
+        v1::HeartbeatReply reply;
+        EXPECT_TRUE(stub->Heartbeat(ctx().get(), beat, &reply).ok());
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+        return Query(s.db(), "SELECT state FROM jobs") == std::vector<std::string>{"4"};
+      },
+      std::chrono::seconds(30));
+  ASSERT_TRUE(done) << Slurp(s.dir() + "/coordinator.log");
+  // Two heartbeats of 200 ms and a 200-step job, not the 60 s lease.
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+  const std::string log = Slurp(s.dir() + "/coordinator.log");
+  EXPECT_NE(log.find("requeued: " + me.worker_id() + " does not hold it"), std::string::npos) << log;
+  EXPECT_NE(log.find("done by real"), std::string::npos) << log;
+}
+
 TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
   Stack s("away");
   s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"});

@@ -159,6 +159,75 @@ TEST_F(SchedulerTest, HeartbeatsRenewLeasesAndCarryProgress) {
   EXPECT_TRUE(scheduler_->Heartbeat("nobody-9", {}).reregister);
 }
 
+const char* kTwoAlices = "name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n";
+
+TEST_F(SchedulerTest, ALeaseTheWorkerNeverGotIsRequeuedAfterTwoHeartbeatsWithoutIt) {
+  const SweepInfo s = *scheduler_->Submit(kTwoAlices, "two.yaml", 0, {});
+  const std::string w = Worker();
+  const auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  const Lease& got = leases[0];
+  const Lease& lost = leases[1];  // its reply never reached the worker
+  const std::vector<int64_t> none;
+  const std::vector<RunningJob> holds = {{got.job_id, got.lease_id, 0.1}};
+  // Heartbeats sent right after the lease may not have it yet: they do not count.
+  now_ += 50;
+  EXPECT_TRUE(scheduler_->Heartbeat(w, holds, &none).requeued.empty());
+  EXPECT_TRUE(scheduler_->Heartbeat(w, holds, &none).requeued.empty());
+  now_ += 200;  // a heartbeat interval after the lease: the first that counts
+  EXPECT_TRUE(scheduler_->Heartbeat(w, holds, &none).requeued.empty());
+  now_ += 200;
+  const HeartbeatResult hb = scheduler_->Heartbeat(w, holds, &none);
+  ASSERT_EQ(hb.requeued.size(), 1u);
+  EXPECT_EQ(hb.requeued[0], lost.job_id);
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 1);
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 1);
+  // 450 ms after the lease, long before it would have expired (1 s): leased again.
+  const auto again = *scheduler_->TryLease(Worker("other"), 1);
+  ASSERT_EQ(again.size(), 1u);
+  EXPECT_EQ(again[0].job_id, lost.job_id);
+  for (const WorkerInfo& info : scheduler_->Workers()) EXPECT_EQ(info.running, 1) << info.row.id;
+}
+
+TEST_F(SchedulerTest, ResultsOnTheirWayAndWorkersThatDoNotListEverythingAreNotSecondGuessed) {
+  const SweepInfo s = *scheduler_->Submit(kTwoAlices, "two.yaml", 0, {});
+  const std::string w = Worker();
+  const auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  const std::vector<int64_t> delivering = {leases[0].job_id};  // finished, result being sent
+  const std::vector<RunningJob> running = {{leases[1].job_id, leases[1].lease_id, 0.5}};
+  for (int i = 0; i < 4; ++i) {
+    now_ += 120;
+    EXPECT_TRUE(scheduler_->Heartbeat(w, running, &delivering).requeued.empty());
+  }
+  // A worker that does not say it lists every job it holds (an older one) lists none.
+  for (int i = 0; i < 4; ++i) {
+    now_ += 120;
+    EXPECT_TRUE(scheduler_->Heartbeat(w, {}).requeued.empty());
+  }
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 2);
+  EXPECT_TRUE(*scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, Run(leases[0])));
+}
+
+TEST_F(SchedulerTest, AJobRequeuedWhileItsLeaseReplyWasLateIsTakenBackByItsWorker) {
+  const SweepInfo s = *scheduler_->Submit(kTwoAlices, "two.yaml", 0, {});
+  const std::string w = Worker();
+  const auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  const std::vector<int64_t> none;
+  const std::vector<RunningJob> first = {{leases[0].job_id, leases[0].lease_id, 0.1}};
+  for (int i = 0; i < 2; ++i) {
+    now_ += 250;
+    scheduler_->Heartbeat(w, first, &none);
+  }
+  ASSERT_EQ(Count(s.row.id, JobState::kPending), 1);
+  // The reply did arrive after all: the worker's next heartbeat has the job, which is its again.
+  const std::vector<RunningJob> both = {first[0], {leases[1].job_id, leases[1].lease_id, 0.0}};
+  EXPECT_TRUE(scheduler_->Heartbeat(w, both, &none).cancel.empty());
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 2);
+  EXPECT_TRUE(*scheduler_->Complete(w, leases[1].job_id, leases[1].lease_id, leases[1].key, Run(leases[1])));
+}
+
 TEST_F(SchedulerTest, FailuresAreRetriedThenFailTheAliceAndHerBobs) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
