@@ -59,19 +59,21 @@ void Fill(const SweepInfo& in, v1::SweepSummary* out) {
   c->set_total(in.total);
 }
 
-void Fill(const JobInfo& in, v1::JobSummary* out) {
+// Takes the job's strings (a page of thousands is held only once, in the reply).
+void Fill(JobInfo&& in, v1::JobSummary* out) {
   out->set_id(in.row.id);
   out->set_sweep_id(in.row.sweep_id);
-  out->set_role(in.row.role);
+  out->set_role(std::move(in.row.role));
   out->set_state(ToProto(in.row.state));
-  out->set_key(in.row.key);
-  out->set_config_json(in.row.config_json);
+  out->set_key(std::move(in.row.key));
+  out->set_config_json(std::move(in.row.config_json));
   out->set_alice_job(in.row.alice_job);
   out->set_attempts(in.row.attempts);
-  out->set_worker(in.row.worker);
+  out->set_worker(std::move(in.row.worker));
   out->set_progress(in.progress);
-  out->set_error(in.row.error);
+  out->set_error(std::move(in.row.error));
   for (const auto& [k, v] : in.metrics) (*out->mutable_metrics())[k] = v;
+  std::map<std::string, double>().swap(in.metrics);
 }
 
 absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
@@ -106,7 +108,7 @@ grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, Rep
   if (!page.ok()) return ToGrpc(page.status());
   Fill(*info, reply->mutable_sweep());
   reply->mutable_jobs()->Reserve(static_cast<int>(page->size()));
-  for (const auto& j : *page) Fill(j, reply->add_jobs());
+  for (auto& j : *page) Fill(std::move(j), reply->add_jobs());
   reply->set_more(more);
   return grpc::Status::OK;
 }

@@ -335,11 +335,23 @@ absl::StatusOr<std::vector<JobInfo>> Scheduler::Jobs(int64_t sweep_id, bool with
     if (!m.ok()) return m.status();
     metrics = *std::move(m);
   }
-  for (JobInfo& info : out) {
+  // Jobs may share a key: each takes a copy of its metrics but the last, which takes them.
+  std::unordered_map<std::string_view, size_t> last_use;
+  for (size_t i = 0; i < out.size(); ++i) {
+    if (out[i].row.state == JobState::kDone) last_use[out[i].row.key] = i;
+  }
+  for (size_t i = 0; i < out.size(); ++i) {
+    JobInfo& info = out[i];
     info.row.config_json = std::move((*configs)[info.row.id]);
     if (info.row.state != JobState::kDone) continue;
     auto m = metrics.find(info.row.key);
-    if (m != metrics.end()) info.metrics = m->second;  // copied: jobs may share a key
+    if (m == metrics.end()) continue;
+    if (last_use[info.row.key] == i) {
+      info.metrics = std::move(m->second);
+      metrics.erase(m);
+    } else {
+      info.metrics = m->second;
+    }
   }
   return out;
 }
