@@ -1,7 +1,9 @@
 # tells: one image with the three programs (tells-coordinator, tells-worker, tells).
 #   docker build -f deploy/Dockerfile -t tells .
-# Build stage: Debian bookworm with the -dev packages; runtime stage: only the shared
-# libraries, a non-root user, tini as PID 1.
+# Build stage: Debian bookworm with the -dev packages; the programs link gRPC, protobuf,
+# abseil, OpenSSL, SQLite and yaml-cpp statically (cmake/StaticDeps.cmake; the build stage
+# checks it), so the runtime stage installs only spdlog and fmt, gnuplot for `tells
+# report`, a non-root user and tini as PID 1.
 
 FROM debian:bookworm-slim AS build
 ENV DEBIAN_FRONTEND=noninteractive
@@ -11,13 +13,15 @@ WORKDIR /src
 COPY . .
 RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DTELLS_BUILD_TESTS=OFF -DTELLS_BUILD_BENCH=OFF \
  && cmake --build /build -j"$(nproc)" \
- && cmake --install /build --prefix /opt/tells --strip
+ && cmake --install /build --prefix /opt/tells --strip \
+ && if ldd /opt/tells/bin/* | grep -E 'libgrpc|libprotobuf|libabsl|libsqlite3|libyaml-cpp|libssl|libcrypto'; then \
+      echo "the programs link shared libraries the runtime stage does not install" >&2; exit 1; fi
 
 FROM debian:bookworm-slim
 ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update -qq \
  && apt-get install -y -qq --no-install-recommends \
-      libgrpc++1.51 libprotobuf32 libsqlite3-0 libspdlog1.10 libfmt9 libyaml-cpp0.7 gnuplot-nox tini ca-certificates \
+      libspdlog1.10 libfmt9 gnuplot-nox tini ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --create-home --home-dir /home/tells tells \
  && mkdir -p /data /spool && chown tells:tells /data /spool
