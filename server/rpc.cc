@@ -83,8 +83,11 @@ absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {
   return s->GetSweep(ref.sweep_id(), ref.name());
 }
 
-// A page of a sweep's jobs into a Status or Results reply.
+// A page of a sweep's jobs into a Status or Results reply: at most kMaxPage jobs, and no
+// more than kMaxPageBytes of them, so that a reply fits a gRPC client's default limit
+// (4 MiB) however large the jobs; `more` says the rest follows, after the last job sent.
 constexpr int kMaxPage = 10000;
+constexpr size_t kMaxPageBytes = 3 << 20;
 template <class Reply>
 grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, Reply* reply) {
   if (req.after_job() < 0) return Invalid("after_job", "must not be negative");
@@ -101,14 +104,38 @@ grpc::Status Page(Scheduler* s, const v1::SweepPage& req, bool with_metrics, Rep
                         Cat("sweep ", info->row.id, " has ", info->total, " jobs, more than ", kMaxPage,
                             " in one reply: ask for pages (after_job, max_jobs)"));
   }
-  const size_t max_jobs =
-      req.max_jobs() == 0 ? static_cast<size_t>(kMaxPage) : static_cast<size_t>(req.max_jobs());
+  // Read kChunk jobs at a time: what is read past the byte limit is read for nothing, and
+  // held until the reply is built.
+  constexpr size_t kChunk = 1000;
+  size_t left = req.max_jobs() == 0 ? static_cast<size_t>(kMaxPage) : static_cast<size_t>(req.max_jobs());
+  int64_t after = req.after_job();
+  size_t bytes = 0;
   bool more = false;
-  auto page = s->Jobs(info->row.id, with_metrics, req.after_job(), max_jobs, &more);
-  if (!page.ok()) return ToGrpc(page.status());
   Fill(*info, reply->mutable_sweep());
-  reply->mutable_jobs()->Reserve(static_cast<int>(page->size()));
-  for (auto& j : *page) Fill(std::move(j), reply->add_jobs());
+  while (left > 0) {
+    bool chunk_more = false;
+    auto chunk = s->Jobs(info->row.id, with_metrics, after, std::min(left, kChunk), &chunk_more);
+    if (!chunk.ok()) return ToGrpc(chunk.status());
+    bool full = false;
+    for (auto& j : *chunk) {
+      if (bytes >= kMaxPageBytes) {  // at least one job a page, whatever its size
+        full = true;
+        break;
+      }
+      after = j.row.id;
+      auto* out = reply->add_jobs();
+      Fill(std::move(j), out);
+      bytes += out->ByteSizeLong() + 4;  // and the field's tag and length
+      --left;
+    }
+    more = full || chunk_more;
+    if (full && req.max_jobs() == 0 && req.after_job() == 0) {  // asked for all of it: not a part
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          Cat("sweep ", info->row.id, ": its ", info->total, " jobs are more than ",
+                              kMaxPageBytes >> 20, " MiB in one reply: ask for pages (after_job, max_jobs)"));
+    }
+    if (full || !chunk_more) break;
+  }
   reply->set_more(more);
   return grpc::Status::OK;
 }

@@ -3,7 +3,7 @@
 // completion is persisted before it is acknowledged. Prints completions per second and
 // lease latency percentiles, then the coordinator's peak memory with the jobs stored.
 //
-//   build/tests/bench/service_bench [--workers 64] [--jobs 10000] [--big 100000]
+//   build/tests/bench/service_bench [--workers 64] [--jobs 10000] [--big 100000] [--page 5000]
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
 #include <unistd.h>
@@ -110,12 +110,13 @@ long StatusKb(pid_t pid, const std::string& field) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int workers = 64, jobs = 10000, big = 100000;
+  int workers = 64, jobs = 10000, big = 100000, page_jobs = 5000;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--workers") workers = std::stoi(argv[i + 1]);
     if (a == "--jobs") jobs = std::stoi(argv[i + 1]);
     if (a == "--big") big = std::stoi(argv[i + 1]);
+    if (a == "--page") page_jobs = std::stoi(argv[i + 1]);
   }
   const std::string dir =
       std::filesystem::temp_directory_path() / ("tells-bench-" + std::to_string(getpid()));
@@ -186,7 +187,7 @@ int main(int argc, char** argv) {
     auto stub = tells::v1::Tells::NewStub(channel);
     tells::v1::SweepPage page;
     page.set_sweep_id(1);
-    page.set_max_jobs(5000);
+    page.set_max_jobs(page_jobs);
     int pages = 0;
     size_t got = 0;
     const auto t0 = Clock::now();

@@ -324,12 +324,39 @@ TEST(Service, StatusAndResultsComeInPages) {
   ASSERT_EQ(ids.size(), 10003u);  // every job once, in order
   for (size_t k = 1; k < ids.size(); ++k) ASSERT_LT(ids[k - 1], ids[k]);
 
+  // The largest pages allowed are cut at 3 MiB, so that a client with gRPC's default
+  // 4 MiB limit (this one) can receive them; the pages still hold every job once.
+  page.set_after_job(0);
+  page.set_max_jobs(10000);
+  std::vector<int64_t> again;
+  int pages = 0;
+  for (; pages < 10; ++pages) {
+    v1::StatusReply r;
+    const grpc::Status st = stub->Status(ctx().get(), page, &r);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    EXPECT_LE(r.ByteSizeLong(), (size_t{3} << 20) + 4096);  // 3 MiB and the job that crossed it
+    for (const auto& j : r.jobs()) again.push_back(j.id());
+    if (!r.more()) break;
+    page.set_after_job(r.jobs(r.jobs_size() - 1).id());
+  }
+  EXPECT_GE(pages, 1);  // two pages at least: 10,000 jobs do not fit in 3 MiB
+  EXPECT_EQ(again, ids);
+
   v1::SweepPage whole;  // not paging: too many for one reply
   whole.set_name("big");
   v1::StatusReply status;
   grpc::Status st = stub->Status(ctx().get(), whole, &status);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_NE(st.error_message().find("has 10003 jobs"), std::string::npos) << st.error_message();
+  ASSERT_EQ(s.Tells({"submit",
+                     s.Write("wide.yaml", "name: wide\ngame: nav5x5\nalice:\n  seeds: 9000\n  steps: 100\n")})
+                .code,
+            0);
+  whole.set_name("wide");  // few enough jobs, but too many bytes for one reply
+  st = stub->Status(ctx().get(), whole, &status);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(st.error_message().find("MiB in one reply"), std::string::npos) << st.error_message();
+  whole.set_name("big");
   for (const auto& [after, max, field] :
        {std::tuple{-1, 10, "after_job"}, std::tuple{0, 10001, "max_jobs"}, std::tuple{0, -5, "max_jobs"}}) {
     v1::SweepPage bad = whole;
