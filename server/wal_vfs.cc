@@ -202,9 +202,9 @@ int Write(sqlite3_file* file, const void* data, int amount, sqlite3_int64 offset
 
 int Truncate(sqlite3_file* file, sqlite3_int64 size) {
   File* f = Cast(file);
-  if (int rc = FlushLocked(f); rc != SQLITE_OK) return rc;
   if (f->state->wal) {
     std::lock_guard lock(f->state->mu);
+    if (int rc = FlushFirst(f); rc != SQLITE_OK) return rc;
     Release(f->state->ahead);
   }
   Bump();

@@ -32,6 +32,25 @@ std::unique_ptr<grpc::ClientContext> CallContext(std::chrono::seconds timeout) {
   return c;
 }
 
+// A worker driven by the test itself: registered as `name`, then leased up to
+// `max_jobs` jobs in one call. Returns the reply; `*worker_id` is its id.
+v1::LeaseReply RegisterAndLease(v1::Workers::Stub* stub, const std::string& name, int max_jobs,
+                                std::string* worker_id) {
+  v1::RegisterRequest reg;
+  reg.set_name(name);
+  reg.set_slots(1);
+  v1::RegisterReply me;
+  EXPECT_TRUE(stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &me).ok());
+  *worker_id = me.worker_id();
+  v1::LeaseRequest lease;
+  lease.set_worker_id(me.worker_id());
+  lease.set_max_jobs(max_jobs);
+  lease.set_wait_ms(1000);
+  v1::LeaseReply leased;
+  EXPECT_TRUE(stub->Lease(CallContext(std::chrono::seconds(20)).get(), lease, &leased).ok());
+  return leased;
+}
+
 const char* kSmall = R"(name: small
 game: nav5x5
 alice:
@@ -447,17 +466,8 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
             0);
   auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
   auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
-  v1::RegisterRequest reg;
-  reg.set_name("probe");
-  reg.set_slots(1);
-  v1::RegisterReply me;
-  ASSERT_TRUE(stub->Register(ctx().get(), reg, &me).ok());
-  v1::LeaseRequest lease;
-  lease.set_worker_id(me.worker_id());
-  lease.set_max_jobs(2);
-  lease.set_wait_ms(1000);
-  v1::LeaseReply leased;
-  ASSERT_TRUE(stub->Lease(ctx().get(), lease, &leased).ok());
+  std::string me;
+  const v1::LeaseReply leased = RegisterAndLease(stub.get(), "probe", 2, &me);
   ASSERT_EQ(leased.jobs_size(), 2);
   const v1::LeasedJob& a = leased.jobs(0);
   const v1::LeasedJob& b = leased.jobs(1);
@@ -467,7 +477,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   ASSERT_TRUE(result.ok()) << result.status();
 
   v1::CompleteBatchRequest req;
-  req.set_worker_id(me.worker_id());
+  req.set_worker_id(me);
   req.set_lease_max_jobs(5);
   auto* good = req.add_results();
   good->set_job_id(a.job_id());
@@ -508,7 +518,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
 
   // Malformed calls are refused as a whole.
   v1::CompleteBatchRequest empty;
-  empty.set_worker_id(me.worker_id());
+  empty.set_worker_id(me);
   const grpc::Status none = stub->CompleteBatch(ctx().get(), empty, &again);
   EXPECT_EQ(none.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(none.error_message().find("results"), std::string::npos) << none.error_message();
@@ -518,8 +528,6 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   EXPECT_NE(greedy.error_message().find("lease_max_jobs"), std::string::npos) << greedy.error_message();
 }
 
-// Results stay in the worker's memory until recorded; one finished while the coordinator
-// is down goes to the spool on disk, and from there to the restarted coordinator.
 TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpiry) {
   Stack s("lost-lease");
   s.StartCoordinator({"--lease-ms", "60000", "--heartbeat-ms", "200"});
@@ -529,24 +537,14 @@ TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpi
   // heartbeating that it holds nothing.
   auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
   auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
-  v1::RegisterRequest reg;
-  reg.set_name("lossy");
-  reg.set_slots(1);
-  v1::RegisterReply me;
-  ASSERT_TRUE(stub->Register(ctx().get(), reg, &me).ok());
-  v1::LeaseRequest lease;
-  lease.set_worker_id(me.worker_id());
-  lease.set_max_jobs(1);
-  lease.set_wait_ms(1000);
-  v1::LeaseReply lost;
-  ASSERT_TRUE(stub->Lease(ctx().get(), lease, &lost).ok());
-  ASSERT_EQ(lost.jobs_size(), 1);
+  std::string me;
+  ASSERT_EQ(RegisterAndLease(stub.get(), "lossy", 1, &me).jobs_size(), 1);
   s.StartWorker("real");
   const auto start = std::chrono::steady_clock::now();
   const bool done = WaitFor(
       [&] {
         v1::HeartbeatRequest beat;
-        beat.set_worker_id(me.worker_id());
+        beat.set_worker_id(me);
         beat.set_holds_all(true);
         v1::HeartbeatReply reply;
         EXPECT_TRUE(stub->Heartbeat(ctx().get(), beat, &reply).ok());
@@ -558,10 +556,12 @@ TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpi
   // Two heartbeats of 200 ms and a 200-step job, not the 60 s lease.
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
   const std::string log = Slurp(s.dir() + "/coordinator.log");
-  EXPECT_NE(log.find("requeued: " + me.worker_id() + " does not hold it"), std::string::npos) << log;
+  EXPECT_NE(log.find("requeued: " + me + " does not hold it"), std::string::npos) << log;
   EXPECT_NE(log.find("done by real"), std::string::npos) << log;
 }
 
+// Results stay in the worker's memory until recorded; one finished while the coordinator
+// is down goes to the spool on disk, and from there to the restarted coordinator.
 TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
   Stack s("away");
   s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"});
