@@ -132,13 +132,13 @@ grpc::Status ResultsFollower::CatchUp(int max_pages) {
     grpc::Status st = c_.stub().Results(ctx.get(), page, &one);
     if (!st.ok()) return st;
     bool waiting = false;
-    for (auto& j : *one.mutable_jobs()) {
+    for (const auto& j : one.jobs()) {
       if (!Finished(j.state())) {  // and the jobs after it wait too
         waiting = true;
         break;
       }
       after_ = j.id();
-      *held_.add_jobs() = std::move(j);
+      held_.Add(j);
       ++finished;
     }
     if (waiting || !one.more()) break;
@@ -149,7 +149,7 @@ grpc::Status ResultsFollower::CatchUp(int max_pages) {
   return grpc::Status::OK;
 }
 
-grpc::Status ResultsFollower::Finish(v1::ResultsReply* all) {
+grpc::Status ResultsFollower::Finish(std::vector<ResultRow2>* rows) {
   v1::SweepPage page;
   page.set_sweep_id(sweep_id_);
   page.set_after_job(after_);
@@ -157,12 +157,8 @@ grpc::Status ResultsFollower::Finish(v1::ResultsReply* all) {
   v1::ResultsReply rest;
   grpc::Status st = FetchResultPages(c_, page, &rest, 120);
   if (!st.ok()) return st;
-  all->Clear();
-  *all->mutable_sweep() = std::move(*rest.mutable_sweep());
-  all->mutable_jobs()->Reserve(held_.jobs_size() + rest.jobs_size());
-  for (auto& j : *held_.mutable_jobs()) *all->add_jobs() = std::move(j);
-  for (auto& j : *rest.mutable_jobs()) *all->add_jobs() = std::move(j);
-  held_.Clear();
+  for (const auto& j : rest.jobs()) held_.Add(j);
+  *rows = held_.Take();
   after_ = 0;
   return grpc::Status::OK;
 }
@@ -317,9 +313,8 @@ bool CheckGroupBy(const std::vector<std::string>& group_by) {
   return true;
 }
 
-void PrintResults(const v1::ResultsReply& reply, const std::vector<std::string>& group_by,
+void PrintResults(const std::vector<ResultRow2>& rows, const std::vector<std::string>& group_by,
                   const std::string& format) {
-  const auto rows = BuildRows(reply);
   if (group_by.empty()) {
     PrintRows(rows, format, std::cout);
   } else {
@@ -333,7 +328,7 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
   v1::ResultsReply reply;
   const grpc::Status st = FetchResults(c, sweep, &reply);
   if (!st.ok()) return ReportError("results", st);
-  PrintResults(reply, group_by, format);
+  PrintResults(BuildRows(reply), group_by, format);
   return 0;
 }
 

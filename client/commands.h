@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "client/connection.h"
+#include "client/results.h"
 
 namespace tells {
 
@@ -26,7 +27,7 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
 // The parts of Results: the --group-by check (false: an unknown field, named on stderr),
 // and the printing of fetched results.
 bool CheckGroupBy(const std::vector<std::string>& group_by);
-void PrintResults(const v1::ResultsReply& reply, const std::vector<std::string>& group_by,
+void PrintResults(const std::vector<ResultRow2>& rows, const std::vector<std::string>& group_by,
                   const std::string& format);
 int PrintCurves(Connection& c, int64_t job, const std::string& format);
 int PrintPolicy(Connection& c, int64_t job, const std::string& format);
@@ -59,20 +60,21 @@ grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsRe
 // left to ask for (`tells local` overlaps the fetch with the run). Jobs finish roughly in
 // id order: each CatchUp asks for small pages of the jobs after the finished ones it
 // holds, and keeps those up to the first that has not finished (a finished job's row
-// does not change). Finish fetches the rest and gives what FetchResults would.
+// does not change), as result rows: the rows are built while the sweep runs too. Finish
+// fetches the rest and gives what BuildRows of FetchResults' reply would.
 class ResultsFollower {
  public:
   ResultsFollower(Connection& c, int64_t sweep_id) : c_(c), sweep_id_(sweep_id) {}
   grpc::Status CatchUp(int max_pages = 4);
-  grpc::Status Finish(v1::ResultsReply* all);
-  int64_t held() const { return held_.jobs_size(); }
+  grpc::Status Finish(std::vector<ResultRow2>* rows);
+  size_t held() const { return held_.size(); }
 
  private:
   Connection& c_;
   int64_t sweep_id_;
   int64_t after_ = 0;  // every job up to this id has finished and is held
   int page_ = 64;      // jobs asked for per page
-  v1::ResultsReply held_;
+  RowBuilder held_;
 };
 
 }  // namespace tells

@@ -191,8 +191,8 @@ int Local(const LocalOptions& o) {
         for (pid_t w : workers) kill(w, SIGTERM);
       }
       if (!g_interrupted) {
-        v1::ResultsReply reply;
-        const grpc::Status st = follower.Finish(&reply);
+        std::vector<ResultRow2> rows;
+        const grpc::Status st = follower.Finish(&rows);
         if (!st.ok()) {
           rc = ReportError("results", st);
           break;
@@ -203,7 +203,7 @@ int Local(const LocalOptions& o) {
           session.reset();
           kill(coord, SIGTERM);
         }
-        PrintResults(reply, o.group_by, o.format);
+        PrintResults(rows, o.group_by, o.format);
       }
     }
     if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {

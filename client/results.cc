@@ -1,8 +1,10 @@
 #include "client/results.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <set>
+#include <utility>
 
 #include "nlohmann/json.hpp"
 #include "worker/train/strings.h"
@@ -92,63 +94,74 @@ void PrintCsvOrTable(const std::vector<std::string>& header,
 }
 
 std::string FormatNumber(double v, int digits) {
+  // to_chars' general format with a precision is printf's %.*g (without the locale), at a
+  // fraction of its cost: a results table is thousands of numbers.
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, digits);
+  return std::string(buf, r.ptr);
 }
 
-std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply) {
-  std::map<int64_t, const v1::JobSummary*> by_id;
-  for (const auto& j : reply.jobs()) by_id[j.id()] = &j;
-  std::vector<ResultRow2> rows;
-  std::map<int64_t, size_t> alice_row;
-  std::map<int64_t, std::vector<const v1::JobSummary*>> bobs;
-  for (const auto& j : reply.jobs()) {
-    ResultRow2 r;
-    const json config = json::parse(j.config_json(), nullptr, false);
-    const json* source = &config;
-    json alice_config;
-    if (j.role() == "bob") {
-      auto it = by_id.find(j.alice_job());
-      if (it != by_id.end()) alice_config = json::parse(it->second->config_json(), nullptr, false);
-      source = &alice_config;
-      bobs[j.alice_job()].push_back(&j);
-    }
-    r.fields["job"] = std::to_string(j.id());
-    r.fields["role"] = j.role();
-    r.fields["game"] = config.is_object() ? JsonScalar(config.value("game", json(""))) : "";
-    for (const char* f : {"regularizer", "beta", "info_in_return"}) {
-      r.fields[f] = source->is_object() && source->contains(f) ? JsonScalar((*source)[f]) : "";
-    }
-    r.fields["seed"] = config.is_object() && config.contains("seed") ? JsonScalar(config["seed"]) : "";
-    r.fields["alice_job"] = j.role() == "bob" ? std::to_string(j.alice_job()) : "";
-    r.fields["state"] = StateName(j.state());
-    r.metrics.insert(j.metrics().begin(), j.metrics().end());
-    if (j.role() == "alice") alice_row[j.id()] = rows.size();
-    rows.push_back(std::move(r));
+// The fields a Bob's row takes from her Alice's config.
+constexpr const char* kAliceFields[] = {"regularizer", "beta", "info_in_return"};
+
+void RowBuilder::Add(const v1::JobSummary& j) {
+  ResultRow2 r;
+  const json config = json::parse(j.config_json(), nullptr, false);
+  const bool object = config.is_object();
+  r.fields["job"] = std::to_string(j.id());
+  r.fields["role"] = j.role();
+  r.fields["game"] = object ? JsonScalar(config.value("game", json(""))) : "";
+  const bool bob = j.role() == "bob";
+  for (const char* f : kAliceFields) {
+    r.fields[f] = !bob && object && config.contains(f) ? JsonScalar(config[f]) : "";
   }
-  // Best-of-N (lowest normalized_length) and mean over Bobs, per Alice.
-  for (const auto& [alice, list] : bobs) {
-    auto it = alice_row.find(alice);
-    if (it == alice_row.end()) continue;
-    std::vector<const v1::JobSummary*> done;
-    for (const auto* b : list) {
-      if (b->state() == v1::JOB_STATE_DONE && b->metrics().contains("normalized_length")) done.push_back(b);
+  r.fields["seed"] = object && config.contains("seed") ? JsonScalar(config["seed"]) : "";
+  r.fields["alice_job"] = bob ? std::to_string(j.alice_job()) : "";
+  r.fields["state"] = StateName(j.state());
+  r.metrics.insert(j.metrics().begin(), j.metrics().end());
+  if (bob) {
+    bobs_[j.alice_job()].push_back(rows_.size());
+  } else if (j.role() == "alice") {
+    Alice& a = alices_[j.id()];
+    a.row = rows_.size();
+    for (const char* f : kAliceFields) a.source[f] = r.fields[f];
+  }
+  rows_.push_back(std::move(r));
+}
+
+std::vector<ResultRow2> RowBuilder::Take() {
+  for (const auto& [alice, list] : bobs_) {
+    auto it = alices_.find(alice);
+    if (it == alices_.end()) continue;
+    // Her Bobs show her config; her row, their best (lowest normalized_length) and mean.
+    std::vector<const ResultRow2*> done;
+    for (size_t b : list) {
+      ResultRow2& bob = rows_[b];
+      for (const auto& [f, v] : it->second.source) bob.fields[f] = v;
+      if (bob.fields.at("state") == "done" && bob.metrics.contains("normalized_length")) done.push_back(&bob);
     }
     if (done.empty()) continue;
     const auto* best = *std::min_element(done.begin(), done.end(), [](const auto* a, const auto* b) {
-      return a->metrics().at("normalized_length") < b->metrics().at("normalized_length");
+      return a->metrics.at("normalized_length") < b->metrics.at("normalized_length");
     });
-    ResultRow2& r = rows[it->second];
+    ResultRow2& r = rows_[it->second.row];
     r.metrics["bobs"] = static_cast<double>(done.size());
     for (const char* m : {"normalized_length", "bob_beats_or_ties", "alice_beats_bob"}) {
       double sum = 0.0;
-      for (const auto* b : done) sum += b->metrics().contains(m) ? b->metrics().at(m) : 0.0;
+      for (const auto* b : done) sum += b->metrics.contains(m) ? b->metrics.at(m) : 0.0;
       r.metrics[Cat("bob_mean_", m)] = sum / static_cast<double>(done.size());
-      if (best->metrics().contains(m)) r.metrics[Cat("bob_best_", m)] = best->metrics().at(m);
+      if (best->metrics.contains(m)) r.metrics[Cat("bob_best_", m)] = best->metrics.at(m);
     }
   }
-  return rows;
+  alices_.clear();
+  bobs_.clear();
+  return std::exchange(rows_, {});
+}
+
+std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply) {
+  RowBuilder b;
+  for (const auto& j : reply.jobs()) b.Add(j);
+  return b.Take();
 }
 
 std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by) {

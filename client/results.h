@@ -19,6 +19,26 @@ struct ResultRow2 {
   std::map<std::string, double> metrics;
 };
 
+// Rows are built job by job as the jobs arrive (`tells local` builds them while the sweep
+// runs); Take adds the Bob summaries to the Alice rows once every job is in. A Bob's
+// regularizer, beta and info_in_return are her Alice's, empty if the Alice is not among
+// the jobs added.
+class RowBuilder {
+ public:
+  void Add(const v1::JobSummary& job);
+  size_t size() const { return rows_.size(); }
+  std::vector<ResultRow2> Take();
+
+ private:
+  struct Alice {
+    size_t row = 0;
+    std::map<std::string, std::string> source;  // the fields her Bobs take from her config
+  };
+  std::vector<ResultRow2> rows_;
+  std::map<int64_t, Alice> alices_;
+  std::map<int64_t, std::vector<size_t>> bobs_;  // Alice job id -> her Bobs' rows, in order
+};
+
 std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply);
 
 struct GroupRow {

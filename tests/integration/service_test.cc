@@ -11,10 +11,9 @@
 #include <thread>
 #include <tuple>
 
-#include <google/protobuf/util/message_differencer.h>
-
 #include "client/commands.h"
 #include "client/connection.h"
+#include "client/results.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "tests/integration/harness.h"
@@ -429,8 +428,8 @@ TEST(Service, ResultsGatheredWhileASweepRunsAreWhatOneFetchGives) {
         return follower.held() >= 10;
       },
       std::chrono::seconds(60)));
-  const int64_t held = follower.held();
-  EXPECT_LE(held, 60);
+  const size_t held = follower.held();
+  EXPECT_LE(held, 60u);
   v1::ResultsReply whole;
   ASSERT_TRUE(WaitFor(
       [&] {
@@ -438,22 +437,21 @@ TEST(Service, ResultsGatheredWhileASweepRunsAreWhatOneFetchGives) {
         return whole.sweep().state() == "done";
       },
       std::chrono::seconds(120)));
-  v1::ResultsReply gathered;
+  std::vector<ResultRow2> gathered;
   ASSERT_TRUE(follower.Finish(&gathered).ok());
-  ASSERT_EQ(gathered.jobs_size(), 60);
-  for (int i = 0; i < 60; ++i) {
-    EXPECT_EQ(gathered.jobs(i).id(), i + 1);
-    EXPECT_EQ(gathered.jobs(i).state(), v1::JOB_STATE_DONE);
-    EXPECT_FALSE(gathered.jobs(i).metrics().empty());
-  }
-  ASSERT_EQ(whole.jobs_size(), 60);
-  for (int i = 0; i < 60; ++i) {
-    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(gathered.jobs(i), whole.jobs(i)))
+  const std::vector<ResultRow2> rows = BuildRows(whole);
+  ASSERT_EQ(gathered.size(), 60u);
+  ASSERT_EQ(rows.size(), 60u);
+  for (size_t i = 0; i < 60; ++i) {
+    EXPECT_EQ(gathered[i].fields.at("job"), std::to_string(i + 1));
+    EXPECT_EQ(gathered[i].fields.at("state"), "done");
+    EXPECT_EQ(gathered[i].metrics.size(), whole.jobs(static_cast<int>(i)).metrics().size());
+    EXPECT_FALSE(gathered[i].metrics.empty());
+    EXPECT_EQ(gathered[i].fields, rows[i].fields)
         << "job " << i + 1 << "; " << held << " were held before the end";
+    EXPECT_EQ(gathered[i].metrics, rows[i].metrics) << "job " << i + 1;
   }
-  EXPECT_EQ(gathered.sweep().id(), whole.sweep().id());
-  EXPECT_EQ(gathered.sweep().state(), "done");
-  EXPECT_EQ(follower.held(), 0);  // handed over
+  EXPECT_EQ(follower.held(), 0u);  // handed over
 }
 
 TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {

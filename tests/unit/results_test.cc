@@ -1,0 +1,113 @@
+// Result rows (client/results.h): built job by job in any order they arrive, with the
+// Bob summaries SPEC.md defines, and numbers printed as printf's %g would.
+#include "client/results.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "nlohmann/json.hpp"
+
+namespace tells {
+namespace {
+
+v1::JobSummary Job(int64_t id, const std::string& role, int64_t alice, const nlohmann::json& config,
+                   const std::map<std::string, double>& metrics, v1::JobState state = v1::JOB_STATE_DONE) {
+  v1::JobSummary j;
+  j.set_id(id);
+  j.set_role(role);
+  j.set_alice_job(alice);
+  j.set_config_json(config.dump());
+  j.set_state(state);
+  for (const auto& [k, v] : metrics) (*j.mutable_metrics())[k] = v;
+  return j;
+}
+
+// Two Alices, three Bobs of the first (one failed), one of the second, one of an Alice
+// not in the reply.
+v1::ResultsReply Sweep() {
+  v1::ResultsReply r;
+  const nlohmann::json a1 = {
+      {"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"}, {"beta", 0.025}, {"seed", 1}};
+  const nlohmann::json a2 = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "state"},
+                             {"beta", -0.5},    {"seed", 2},        {"info_in_return", true}};
+  const nlohmann::json bob = {{"role", "bob"}, {"game", "nav5x5"}, {"seed", 7}};
+  *r.add_jobs() = Job(1, "alice", 0, a1, {{"exact_reward", 0.9}});
+  *r.add_jobs() = Job(2, "alice", 0, a2, {{"exact_reward", 0.8}});
+  *r.add_jobs() = Job(3, "bob", 1, bob, {{"normalized_length", 1.5}, {"bob_beats_or_ties", 0.25}});
+  *r.add_jobs() = Job(4, "bob", 1, bob, {{"normalized_length", 1.25}, {"bob_beats_or_ties", 0.75}});
+  *r.add_jobs() = Job(5, "bob", 1, bob, {{"normalized_length", 0.5}}, v1::JOB_STATE_FAILED);
+  *r.add_jobs() = Job(6, "bob", 2, bob, {{"normalized_length", 2.0}, {"alice_beats_bob", 1.0}});
+  *r.add_jobs() = Job(7, "bob", 99, bob, {{"normalized_length", 3.0}});
+  return r;
+}
+
+TEST(ResultRows, BobsShowTheirAliceAndAliceRowsSummariseTheirFinishedBobs) {
+  const auto rows = BuildRows(Sweep());
+  ASSERT_EQ(rows.size(), 7u);
+  EXPECT_EQ(rows[0].fields.at("regularizer"), "action");
+  EXPECT_EQ(rows[0].fields.at("beta"), "0.025");
+  EXPECT_EQ(rows[0].fields.at("seed"), "1");
+  EXPECT_EQ(rows[0].fields.at("alice_job"), "");
+  EXPECT_EQ(rows[2].fields.at("regularizer"), "action");  // her Alice's
+  EXPECT_EQ(rows[2].fields.at("seed"), "7");              // its own
+  EXPECT_EQ(rows[2].fields.at("alice_job"), "1");
+  EXPECT_EQ(rows[5].fields.at("info_in_return"), "true");
+  EXPECT_EQ(rows[6].fields.at("regularizer"), "");  // her Alice is not there
+  EXPECT_EQ(rows[4].fields.at("state"), "failed");
+  // Alice 1: Bobs 3 and 4 finished (5 failed and does not count); best is 4.
+  const auto& m = rows[0].metrics;
+  EXPECT_EQ(m.at("bobs"), 2.0);
+  EXPECT_DOUBLE_EQ(m.at("bob_mean_normalized_length"), 1.375);
+  EXPECT_DOUBLE_EQ(m.at("bob_best_normalized_length"), 1.25);
+  EXPECT_DOUBLE_EQ(m.at("bob_mean_bob_beats_or_ties"), 0.5);
+  EXPECT_DOUBLE_EQ(m.at("bob_best_bob_beats_or_ties"), 0.75);
+  EXPECT_DOUBLE_EQ(m.at("bob_mean_alice_beats_bob"), 0.0);  // missing counts as 0 in the mean
+  EXPECT_FALSE(m.contains("bob_best_alice_beats_bob"));
+  EXPECT_EQ(rows[1].metrics.at("bobs"), 1.0);
+  EXPECT_DOUBLE_EQ(rows[1].metrics.at("bob_best_alice_beats_bob"), 1.0);
+  EXPECT_EQ(rows[2].metrics.size(), 2u);  // a Bob's own metrics only
+}
+
+// What `tells local` does: jobs added a few at a time as they finish, in whatever order
+// (a Bob may come before her Alice), give the rows of one build over the whole reply
+// (in the order added).
+TEST(ResultRows, BuiltJobByJobInAnyOrderTheyAreTheRowsOfOneBuild) {
+  const v1::ResultsReply sweep = Sweep();
+  const auto whole = BuildRows(sweep);
+  const std::vector<int> order = {2, 0, 5, 1, 3, 6, 4};  // indices into the reply
+  RowBuilder b;
+  for (int i : order) b.Add(sweep.jobs(i));
+  EXPECT_EQ(b.size(), 7u);
+  const auto rows = b.Take();
+  EXPECT_EQ(b.size(), 0u);
+  ASSERT_EQ(rows.size(), 7u);
+  for (size_t k = 0; k < order.size(); ++k) {
+    EXPECT_EQ(rows[k].fields, whole[static_cast<size_t>(order[k])].fields) << "row " << k;
+    EXPECT_EQ(rows[k].metrics, whole[static_cast<size_t>(order[k])].metrics) << "row " << k;
+  }
+}
+
+TEST(ResultRows, NumbersArePrintedAsPrintfsG) {
+  std::vector<double> values = {0.0,       -0.0,     1.0,       -1.0,     0.1,    1.0 / 3.0,
+                                2.0 / 3.0, 123456.0, 1234567.0, 1e-5,     1.5e-4, 9.9999995,
+                                99999.95,  1e300,    -2.5e-308, 4.9e-324, 0.025,  18000.0};
+  values.push_back(std::numeric_limits<double>::infinity());
+  values.push_back(-std::numeric_limits<double>::infinity());
+  values.push_back(std::numeric_limits<double>::quiet_NaN());
+  for (int i = 0; i < 2000; ++i) values.push_back(std::ldexp(std::sin(i * 0.7) * 7.0, (i % 80) - 40));
+  for (int digits : {kCsvDigits, kTableDigits, 1, 17}) {
+    for (double v : values) {
+      char want[64];
+      std::snprintf(want, sizeof want, "%.*g", digits, v);
+      EXPECT_EQ(FormatNumber(v, digits), want) << v << " with " << digits << " digits";
+    }
+  }
+}
+
+}  // namespace
+}  // namespace tells
