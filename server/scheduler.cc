@@ -583,7 +583,19 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     SetJobLocked(jobs_.at(r.id), r);
     dirty_.insert(r.id);  // written behind, with the next batch or tick
   }
+  // The last waiting job is out: the journal is folded into the database while the last
+  // jobs run, so that the checkpoint at the end of the work (Complete) has only their
+  // results to copy and a coordinator stopped then does not wait for a long one. At most
+  // once a second, for work that trickles in (a Bob or two per finished Alice).
+  if (!out.empty() && now - drained_checkpoint_ms_ >= 1000 && NothingPendingLocked()) {
+    drained_checkpoint_ms_ = now;
+    store_->CheckpointSoon();
+  }
   return out;
+}
+
+bool Scheduler::NothingPendingLocked() const {
+  return std::all_of(sweeps_.begin(), sweeps_.end(), [](const auto& s) { return s.second.pending.empty(); });
 }
 
 size_t Scheduler::LeasedJobs() {
@@ -797,8 +809,7 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
     }
     // Nothing left to run: the database may as well be made whole now, while clients read
     // their results, rather than when the coordinator closes it.
-    if (leased_.empty() &&
-        std::all_of(sweeps_.begin(), sweeps_.end(), [](const auto& s) { return s.second.pending.empty(); })) {
+    if (leased_.empty() && NothingPendingLocked()) {
       store_->CheckpointSoon();
     }
   }

@@ -181,6 +181,8 @@ class Scheduler {
   // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
   absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
   void Notify();
+  // No sweep has a job waiting to be leased.
+  bool NothingPendingLocked() const;
   // Heartbeat's requeue of jobs leased to `worker` that it does not hold (see Heartbeat).
   void RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob>& running,
                            const std::vector<int64_t>& delivering, int64_t now, HeartbeatResult* out);
@@ -199,6 +201,7 @@ class Scheduler {
   int64_t next_job_id_ = 1;
   int64_t next_lease_id_ = 1;
   int64_t next_worker_ = 1;
+  int64_t drained_checkpoint_ms_ = 0;  // when TryLease last asked for a checkpoint
   std::function<void()> on_pending_;
   // Jobs whose lease changed in memory but not yet in the store. Leases are written
   // behind (with the next batch or tick): losing one in a crash only makes the job

@@ -51,6 +51,8 @@ class FlakyStore final : public Store {
   }
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
+  int checkpoints_asked = 0;
+  void CheckpointSoon() override { ++checkpoints_asked; }
 
  private:
   Store* inner_;
@@ -324,6 +326,41 @@ TEST_F(SchedulerTest, AStoppingWorkerIsLeasedNothingAndHasNoShare) {
   EXPECT_NE(refused.status().message().find("stopping"), std::string::npos) << refused.status();
   EXPECT_EQ(scheduler_->TryLease(staying, 64)->size(), 4u);  // the only live worker: all of it
   scheduler_->Leaving("nobody");                             // unknown workers are ignored
+}
+
+// The store is asked to fold its journal into the database when the last waiting job is
+// leased (at most once a second) and when nothing is left to run, not on other leases.
+TEST_F(SchedulerTest, TheStoreIsAskedToCheckpointWhenTheLastJobsAreOutAndWhenAllIsDone) {
+  const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});  // 2 Alices, 2 Bobs each
+  const std::string w = Worker();
+  auto a1 = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(a1.size(), 1u);
+  EXPECT_EQ(flaky_.checkpoints_asked, 0);  // an Alice still waits
+  auto a2 = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(a2.size(), 1u);
+  EXPECT_EQ(flaky_.checkpoints_asked, 1);  // nothing waits now
+  EXPECT_TRUE(scheduler_->TryLease(w, 1)->empty());
+  EXPECT_EQ(flaky_.checkpoints_asked, 1);  // a lease of nothing asks nothing
+  now_ += 100;
+  EXPECT_TRUE(*scheduler_->Complete(w, a1[0].job_id, a1[0].lease_id, a1[0].key, Run(a1[0])));
+  auto bobs = *scheduler_->TryLease(w, 2);  // her two Bobs: nothing waits again, but too soon
+  ASSERT_EQ(bobs.size(), 2u);
+  EXPECT_EQ(flaky_.checkpoints_asked, 1);
+  now_ += 1000;
+  EXPECT_TRUE(*scheduler_->Complete(w, a2[0].job_id, a2[0].lease_id, a2[0].key, Run(a2[0])));
+  auto b1 = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(b1.size(), 1u);
+  EXPECT_EQ(flaky_.checkpoints_asked, 1);  // one of her Bobs still waits
+  auto b2 = *scheduler_->TryLease(w, 1);
+  ASSERT_EQ(b2.size(), 1u);
+  EXPECT_EQ(flaky_.checkpoints_asked, 2);  // a second later, the last one is out
+  for (const auto* l : {&bobs[0], &bobs[1], &b1[0]}) {
+    EXPECT_TRUE(*scheduler_->Complete(w, l->job_id, l->lease_id, l->key, Run(*l)));
+  }
+  EXPECT_EQ(flaky_.checkpoints_asked, 2);  // one is still running
+  EXPECT_TRUE(*scheduler_->Complete(w, b2[0].job_id, b2[0].lease_id, b2[0].key, Run(b2[0])));
+  EXPECT_EQ(flaky_.checkpoints_asked, 3);  // all done
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
 }
 
 TEST_F(SchedulerTest, LeasedJobsCountsWhatIsOut) {
