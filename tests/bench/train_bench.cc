@@ -2,6 +2,8 @@
 //   build/tests/bench/train_bench --benchmark_min_time=2
 #include <benchmark/benchmark.h>
 
+#include "nlohmann/json.hpp"
+#include "worker/job/job.h"
 #include "worker/train/alice.h"
 #include "worker/train/bob.h"
 #include "worker/train/exact.h"
@@ -31,6 +33,19 @@ void BM_AliceKeydoorAction250k(benchmark::State& s) { RunAlice(s, "keydoor", Reg
 BENCHMARK(BM_AliceNavAction100k)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_AliceNavState100k)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_AliceKeydoorAction250k)->Unit(benchmark::kMillisecond);
+
+// A whole short job as a worker runs it: training, exact evaluation and the result
+// document (sched_bench's jobs: ~10 ms each, of which writing the document is a share).
+void BM_AliceJob18k(benchmark::State& state) {
+  int64_t seed = 1;
+  for (auto _ : state) {
+    const nlohmann::json job = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+                                {"beta", 0.025},   {"seed", seed++},   {"steps", 18000}};
+    auto r = RunJob(*ParseJob(job, "bench", "."));
+    benchmark::DoNotOptimize(r);
+  }
+}
+BENCHMARK(BM_AliceJob18k)->Unit(benchmark::kMillisecond);
 
 void RunBob(benchmark::State& state, const char* game_name, int eval_episodes) {
   const GamePtr g = *Game::Builtin(game_name);

@@ -4,11 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <thread>
 
+#include "worker/train/sha256.h"
 #include "worker/train/strings.h"
 
 namespace tells {
@@ -114,6 +116,37 @@ TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
   EXPECT_EQ(t2, bob_first);
   EXPECT_EQ(t3, bob_first);
   EXPECT_EQ(json::parse(bob_first)["job"]["alice_policy_digest"], result["policy"]["digest"]);
+}
+
+// Results are bytes that stay put: a change to what a job of this training version writes
+// (its numbers, their formatting, the members' order) changes these digests. If the
+// change is meant, it comes with a new kTrainingVersion (job keys, and so the result
+// cache, depend on it) and the new digests here.
+TEST(Job, ThisTrainingVersionWritesTheseBytes) {
+  ASSERT_EQ(kTrainingVersion, "tells-train/2");
+  const std::string alice = *RunJob(*ParseJob(SmallAlice(), "a", "."));
+  EXPECT_EQ(Sha256Hex(alice), "0f17544e17eeb39dafcef004cd8a0542420367f0aa42ac63d3ade886dcf6b98c");
+  const json result = json::parse(alice);
+  const json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
+                    {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
+  EXPECT_EQ(Sha256Hex(*RunJob(*ParseJob(bob, "b", "."))),
+            "4ff6e4cee0a3b39b4e5783fedbe717ab05abc4695c61d525f6e9e88d2955f2f0");
+  // The digest member is the last, and is that of the document without it.
+  nlohmann::ordered_json without = nlohmann::ordered_json::parse(alice);
+  const std::string digest = without["digest"];
+  without.erase("digest");
+  EXPECT_EQ(Sha256Hex(without.dump()), digest);
+  const size_t tail = Cat(R"(,"digest":")", digest, "\"}\n").size();
+  EXPECT_EQ(alice.substr(alice.size() - tail), Cat(R"(,"digest":")", digest, "\"}\n"));
+  EXPECT_TRUE(without.dump() + "\n" == alice.substr(0, alice.size() - tail) + "}\n");
+  // Curve values carry 7 significant digits.
+  for (const auto& [name, series] : result["curves"].items()) {
+    for (const auto& v : series) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.7g", v.get<double>());
+      ASSERT_EQ(std::strtod(buf, nullptr), v.get<double>()) << name;
+    }
+  }
 }
 
 TEST(Job, CustomMapFileIsEmbedded) {

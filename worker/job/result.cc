@@ -1,7 +1,6 @@
 // Runs a parsed job and writes its result document.
+#include <charconv>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 
 #include "worker/job/job.h"
 #include "worker/train/exact.h"
@@ -14,10 +13,16 @@ namespace {
 using ojson = nlohmann::ordered_json;
 
 // Curve values to 7 significant digits: more than any plot needs, and a third of the text.
+// The digits are printf's %.7g and read back exactly (to_chars and from_chars are both
+// correctly rounded, as glibc's printf and strtod are), at a fraction of their cost: a
+// job's 2,500 curve points took ~5% of a short job's time through snprintf and strtod.
 double Round7(double v) {
+  if (!std::isfinite(v)) return v;
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.7g", v);
-  return std::strtod(buf, nullptr);
+  const auto end = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, 7).ptr;
+  double out = v;
+  std::from_chars(buf, end, out);
+  return out;
 }
 
 ojson CurvesJson(const Curves& curves) {
@@ -99,8 +104,13 @@ absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control
   result["metrics"] = std::move((*body)["metrics"]);
   result["curves"] = std::move((*body)["curves"]);
   if (body->contains("policy")) result["policy"] = std::move((*body)["policy"]);
-  result["digest"] = Sha256Hex(result.dump());
-  return result.dump() + "\n";
+  // The digest is of the document without it, and is its last member: the document is
+  // written once, and the digest goes in before its closing brace.
+  std::string text = result.dump();
+  const std::string digest = Sha256Hex(text);
+  text.pop_back();
+  text += Cat(R"(,"digest":")", digest, "\"}\n");
+  return text;
 }
 
 }  // namespace tells
