@@ -14,12 +14,13 @@ namespace {
 
 constexpr int kFrameHeader = 24;        // bytes before each page in a WAL frame
 constexpr size_t kMaxGather = 1 << 20;  // written out at the latest when this much is gathered
+constexpr size_t kMaxFrame = kFrameHeader + (64 << 10);  // SQLite's largest page, with its header
 // The most handed to the platform's VFS in one call: its reads and writes keep only the
 // low 17 bits of a length (SQLite itself never asks for more than a 64 KiB page).
 constexpr size_t kMaxCall = 124 << 10;
 constexpr size_t kMaxAhead = kMaxCall;      // the most read ahead at once
 constexpr int kSkip = 4;                    // frames a read in order may skip
-constexpr size_t kKeepCapacity = 64 << 10;  // buffers larger than this are freed once empty
+constexpr size_t kKeepCapacity = 64 << 10;  // read-ahead buffers larger than this are freed once empty
 
 std::atomic<uint64_t> g_wal_writes{0}, g_wal_write_calls{0}, g_commit_flushes{0}, g_late_flushes{0},
     g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0};
@@ -83,7 +84,7 @@ int Flush(File* f) {
   }
   Bump();
   g_buffered.fetch_sub(s.gathered.size(), std::memory_order_relaxed);
-  Release(s.gathered);
+  s.gathered.clear();  // its capacity is kept: see Write
   return rc;
 }
 
@@ -188,6 +189,10 @@ int Write(sqlite3_file* file, const void* data, int amount, sqlite3_int64 offset
     if (int rc = Flush(f); rc != SQLITE_OK) return rc;
   }
   if (s.gathered.empty()) s.start = offset;
+  // The buffer is made its largest once and kept (~1 MB per connection that writes a
+  // WAL): grown and freed with each transaction, it cost a commit of a few hundred KB
+  // its reallocations and a page fault per fresh 4 KB (~5% of a submit's time here).
+  if (s.gathered.capacity() < kMaxGather + kMaxFrame) s.gathered.reserve(kMaxGather + kMaxFrame);
   const auto* bytes = static_cast<const char*>(data);
   s.gathered.insert(s.gathered.end(), bytes, bytes + amount);
   g_buffered.fetch_add(static_cast<uint64_t>(amount), std::memory_order_relaxed);
