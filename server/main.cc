@@ -27,14 +27,7 @@
 #include "server/store.h"
 #include "worker/train/strings.h"
 
-static double TT() {
-  struct timespec ts;
-  clock_gettime(CLOCK_REALTIME, &ts);
-  return (ts.tv_sec % 1000) + ts.tv_nsec * 1e-9;
-}
-#define T(x) fprintf(stderr, "T %.4f %s\n", TT(), x)
 int main(int argc, char** argv) {
-  T("main");
   tells::SetUpProcess();
   // SIGTERM and SIGINT are held from the start, in every thread (threads inherit the
   // mask), and taken by sigwait below: a stop asked for while starting up is not lost,
@@ -101,9 +94,7 @@ int main(int argc, char** argv) {
     }
     auth = *a;
   }
-  T("parsed");
   auto store = tells::OpenSqliteStore(db);
-  T("store");
   if (!store.ok()) {
     std::cerr << "tells-coordinator: " << store.status().message() << "\n";
     return 1;
@@ -114,7 +105,6 @@ int main(int argc, char** argv) {
   options.max_attempts = max_attempts;
   options.limits.max_jobs = max_sweep_jobs;
   auto scheduler = tells::Scheduler::Create(store->get(), options);
-  T("scheduler");
   if (!scheduler.ok()) {
     std::cerr << "tells-coordinator: " << db << ": " << scheduler.status().message() << "\n";
     return 1;
@@ -153,9 +143,7 @@ int main(int argc, char** argv) {
   builder.SetMaxSendMessageSize(64 << 20);
   builder.RegisterService(&client_service);
   builder.RegisterService(&worker_service);
-  T("build");
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  T("started");
   if (!server || port == 0) {
     std::cerr << "tells-coordinator: cannot listen on " << listen << "\n";
     return 1;
