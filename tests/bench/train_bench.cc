@@ -47,6 +47,18 @@ void BM_AliceJob18k(benchmark::State& state) {
 }
 BENCHMARK(BM_AliceJob18k)->Unit(benchmark::kMillisecond);
 
+// What a worker does with a leased job's text before training: parse, validate, fill in
+// the defaults, key it.
+void BM_ParseAliceJob(benchmark::State& state) {
+  const std::string text =
+      R"({"role":"alice","game":"nav5x5","regularizer":"action","beta":0.025,"seed":7,"steps":18000})";
+  for (auto _ : state) {
+    auto spec = ParseJobText(text, "bench", ".");
+    benchmark::DoNotOptimize(spec);
+  }
+}
+BENCHMARK(BM_ParseAliceJob)->Unit(benchmark::kMicrosecond);
+
 void RunBob(benchmark::State& state, const char* game_name, int eval_episodes) {
   const GamePtr g = *Game::Builtin(game_name);
   AliceConfig ac;
