@@ -122,9 +122,7 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   if (bob) {
     bobs_[j.alice_job()].push_back(rows_.size());
   } else if (j.role() == "alice") {
-    Alice& a = alices_[j.id()];
-    a.row = rows_.size();
-    for (const char* f : kAliceFields) a.source[f] = r.fields[f];
+    alices_[j.id()] = rows_.size();
   }
   rows_.push_back(std::move(r));
 }
@@ -134,17 +132,17 @@ std::vector<ResultRow2> RowBuilder::Take() {
     auto it = alices_.find(alice);
     if (it == alices_.end()) continue;
     // Her Bobs show her config; her row, their best (lowest normalized_length) and mean.
+    ResultRow2& r = rows_[it->second];
     std::vector<const ResultRow2*> done;
     for (size_t b : list) {
       ResultRow2& bob = rows_[b];
-      for (const auto& [f, v] : it->second.source) bob.fields[f] = v;
+      for (const char* f : kAliceFields) bob.fields[f] = r.fields.at(f);
       if (bob.fields.at("state") == "done" && bob.metrics.contains("normalized_length")) done.push_back(&bob);
     }
     if (done.empty()) continue;
     const auto* best = *std::min_element(done.begin(), done.end(), [](const auto* a, const auto* b) {
       return a->metrics.at("normalized_length") < b->metrics.at("normalized_length");
     });
-    ResultRow2& r = rows_[it->second.row];
     r.metrics["bobs"] = static_cast<double>(done.size());
     for (const char* m : {"normalized_length", "bob_beats_or_ties", "alice_beats_bob"}) {
       double sum = 0.0;

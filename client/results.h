@@ -30,12 +30,8 @@ class RowBuilder {
   std::vector<ResultRow2> Take();
 
  private:
-  struct Alice {
-    size_t row = 0;
-    std::map<std::string, std::string> source;  // the fields her Bobs take from her config
-  };
   std::vector<ResultRow2> rows_;
-  std::map<int64_t, Alice> alices_;
+  std::map<int64_t, size_t> alices_;             // Alice job id -> her row
   std::map<int64_t, std::vector<size_t>> bobs_;  // Alice job id -> her Bobs' rows, in order
 };
 

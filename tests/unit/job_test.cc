@@ -136,9 +136,9 @@ TEST(Job, ThisTrainingVersionWritesTheseBytes) {
   const std::string digest = without["digest"];
   without.erase("digest");
   EXPECT_EQ(Sha256Hex(without.dump()), digest);
-  const size_t tail = Cat(R"(,"digest":")", digest, "\"}\n").size();
-  EXPECT_EQ(alice.substr(alice.size() - tail), Cat(R"(,"digest":")", digest, "\"}\n"));
-  EXPECT_TRUE(without.dump() + "\n" == alice.substr(0, alice.size() - tail) + "}\n");
+  const std::string tail = Cat(R"(,"digest":")", digest, "\"}\n");
+  EXPECT_EQ(alice.substr(alice.size() - tail.size()), tail);
+  EXPECT_TRUE(without.dump() + "\n" == alice.substr(0, alice.size() - tail.size()) + "}\n");
   // Curve values carry 7 significant digits.
   for (const auto& [name, series] : result["curves"].items()) {
     for (const auto& v : series) {
