@@ -4,7 +4,7 @@ target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 # tells_job parses and keys job documents; the server never trains.
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_runtime tells_warnings)
 
-add_library(tells_rpc rpc.cc)
+add_library(tells_rpc rpc.cc log_sink.cc)
 target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_runtime tells_warnings)
 
 add_executable(tells-coordinator main.cc)

@@ -7,21 +7,23 @@
 #include <pthread.h>
 #include <signal.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
-#include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 
 #include "CLI/CLI.hpp"
 #include "common/runtime.h"
 #include "server/auth.h"
+#include "server/log_sink.h"
 #include "server/rpc.h"
 #include "server/scheduler.h"
 #include "server/store.h"
@@ -76,8 +78,9 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  auto logger = spdlog::stderr_logger_mt("tells");
-  spdlog::set_default_logger(logger);
+  // Bursts of lines (a group of completions, a lease's jobs) go out in one write.
+  spdlog::set_default_logger(
+      std::make_shared<spdlog::logger>("tells", std::make_shared<tells::GroupedFdSink>(STDERR_FILENO)));
   spdlog::set_level(spdlog::level::from_str(log_level));
   if (log_format == "json") {
     spdlog::set_pattern(R"({"time":"%Y-%m-%dT%H:%M:%S.%e%z","level":"%l","msg":"%v"})");

@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "common/runtime.h"
+#include "server/log_sink.h"
 #include "worker/job/job.h"
 #include "worker/train/strings.h"
 
@@ -170,6 +171,7 @@ namespace {
 // Puts leased jobs into a reply, one log line each.
 void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
                google::protobuf::RepeatedPtrField<v1::LeasedJob>* out) {
+  LogGroup lines;
   for (const auto& l : leases) {
     auto* j = out->Add();
     j->set_job_id(l.job_id);
@@ -524,6 +526,7 @@ void CompletionWriter::Loop() {
 }
 
 void CompletionWriter::Write(std::vector<Item> items) {
+  LogGroup lines;  // a line per result, written together once the group is answered
   std::vector<Completion> group;
   for (auto& item : items) {
     for (auto& c : item.completions) group.push_back(std::move(c));

@@ -35,7 +35,8 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-void Log(const std::string& msg) {
+// A log line: local time to the millisecond, the program, the message.
+std::string LogLine(const std::string& msg) {
   const auto now = std::chrono::system_clock::now();
   const auto t = std::chrono::system_clock::to_time_t(now);
   const auto ms =
@@ -45,8 +46,16 @@ void Log(const std::string& msg) {
   localtime_r(&t, &local);
   const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &local);
   std::snprintf(buf + n, sizeof buf - n, ".%03d", static_cast<int>(ms));
-  std::cerr << Cat(buf, " tells-worker ", msg, "\n") << std::flush;  // one write: stderr is unbuffered
+  return Cat(buf, " tells-worker ", msg, "\n");
 }
+
+// Lines go out in one write each (stderr is unbuffered), several at once where a burst is
+// known (a delivery's outcomes): a system call costs a few microseconds on these VMs.
+void WriteLog(const std::string& lines) {
+  if (!lines.empty()) std::cerr << lines << std::flush;
+}
+
+void Log(const std::string& msg) { WriteLog(LogLine(msg)); }
 
 double ThreadCpuMs() {
   timespec ts{};
@@ -560,21 +569,25 @@ class Daemon {
       for (auto& o : *batch) Settle(o);
       return true;
     }
+    std::string lines;  // one line per result, written together (before anything Keep logs)
     for (int i = 0; i < reply.outcomes_size(); ++i) {
       const v1::CompleteOutcome& out = reply.outcomes(i);
       Outgoing& o = (*batch)[i];
       const auto code = static_cast<grpc::StatusCode>(out.code());
       if (code == grpc::StatusCode::OK) {
-        Log(Cat("job ", o.job_id, out.accepted() ? " delivered" : " was already done: result dropped"));
+        lines += LogLine(
+            Cat("job ", o.job_id, out.accepted() ? " delivered" : " was already done: result dropped"));
         Settle(o);
       } else if (KeepFor(code)) {
-        Log(Cat("job ", o.job_id, ": result not recorded (", out.error(), "); kept"));
+        WriteLog(lines + LogLine(Cat("job ", o.job_id, ": result not recorded (", out.error(), "); kept")));
+        lines.clear();
         Keep(std::move(o));
       } else {
-        Log(Cat("job ", o.job_id, ": result refused (", out.error(), "); dropped"));
+        lines += LogLine(Cat("job ", o.job_id, ": result refused (", out.error(), "); dropped"));
         Settle(o);
       }
     }
+    WriteLog(lines);
     return true;
   }
 

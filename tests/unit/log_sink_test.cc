@@ -1,0 +1,87 @@
+#include "server/log_sink.h"
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <memory>
+#include <string>
+#include <thread>
+
+namespace tells {
+namespace {
+
+// The coordinator's default logger on a pipe: what has been written so far can be read
+// back without blocking.
+class LogSinkTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_EQ(pipe(fds_), 0);
+    ASSERT_EQ(fcntl(fds_[0], F_SETFL, O_NONBLOCK), 0);
+    ASSERT_GE(fcntl(fds_[1], F_SETPIPE_SZ, 1 << 20), 1 << 20);  // room for everything a test logs
+    previous_ = spdlog::default_logger();
+    auto logger = std::make_shared<spdlog::logger>("test", std::make_shared<GroupedFdSink>(fds_[1]));
+    logger->set_pattern("%v");
+    spdlog::set_default_logger(logger);
+  }
+  void TearDown() override {
+    spdlog::set_default_logger(previous_);
+    close(fds_[0]);
+    close(fds_[1]);
+  }
+  // Everything written to the pipe since the last call.
+  std::string Written() {
+    std::string out;
+    char buf[4096];
+    ssize_t n = 0;
+    while ((n = read(fds_[0], buf, sizeof buf)) > 0) out.append(buf, static_cast<size_t>(n));
+    return out;
+  }
+
+  int fds_[2] = {-1, -1};
+  std::shared_ptr<spdlog::logger> previous_;
+};
+
+TEST_F(LogSinkTest, ALineOutsideAGroupIsWrittenAtOnce) {
+  spdlog::info("one");
+  EXPECT_EQ(Written(), "one\n");
+  spdlog::warn("two");
+  EXPECT_EQ(Written(), "two\n");
+}
+
+TEST_F(LogSinkTest, LinesInAGroupWaitForItsEndAndKeepTheirOrder) {
+  {
+    LogGroup group;
+    spdlog::info("a");
+    {
+      LogGroup inner;  // groups nest: only the outermost writes
+      spdlog::info("b");
+    }
+    EXPECT_EQ(Written(), "");
+    spdlog::info("c");
+    EXPECT_EQ(Written(), "");
+  }
+  EXPECT_EQ(Written(), "a\nb\nc\n");
+  spdlog::info("d");
+  EXPECT_EQ(Written(), "d\n");
+}
+
+TEST_F(LogSinkTest, ALineFromAnotherThreadWritesWhatAGroupHoldsFirst) {
+  LogGroup group;
+  spdlog::info("held");
+  std::thread([] { spdlog::info("elsewhere"); }).join();
+  EXPECT_EQ(Written(), "held\nelsewhere\n");
+  spdlog::info("later");
+  EXPECT_EQ(Written(), "");
+}
+
+TEST_F(LogSinkTest, AGroupDoesNotHoldMoreThanItsLimit) {
+  LogGroup group;
+  const std::string line(1000, 'x');
+  for (int i = 0; i < 100; ++i) spdlog::info(line);  // ~100 KB
+  EXPECT_GE(Written().size(), size_t{64} << 10);
+}
+
+}  // namespace
+}  // namespace tells
