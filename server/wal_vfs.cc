@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstdio>
 #include <cstring>
 #include <mutex>
 #include <new>
@@ -23,7 +24,15 @@ constexpr int kSkip = 4;                    // frames a read in order may skip
 constexpr size_t kKeepCapacity = 64 << 10;  // read-ahead buffers larger than this are freed once empty
 
 std::atomic<uint64_t> g_wal_writes{0}, g_wal_write_calls{0}, g_commit_flushes{0}, g_late_flushes{0},
-    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0};
+    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0}, g_db_writes{0}, g_db_write_calls{0};
+
+// Set when a checkpoint's gathered database writes failed where SQLite could not be told
+// (see FlushCheckpoint): from then on every file of this VFS refuses to be read or written,
+// so nothing trusts pages the database file may not have. A restart recovers: the first
+// connection rebuilds the WAL index from the WAL, which still holds every page.
+std::atomic<int> g_poison{SQLITE_OK};
+std::atomic<bool> g_fail_checkpoint_end{false};  // tests: the flush at a checkpoint's end fails
+std::atomic<bool> g_refuse_space{false};         // tests: a size hint's space cannot be had
 
 // Bumped by everything that could change what a WAL holds or what may be read from it:
 // read-ahead taken at one value is used only while it is still that value.
@@ -35,6 +44,9 @@ sqlite3_vfs* g_root = nullptr;  // the platform's VFS
 struct State {
   std::mutex mu;  // a WAL's: its connection's thread, and FlushAllWals from any other
   bool wal = false;
+  bool db = false;          // a main database file
+  bool checkpoint = false;  // db: between SQLite's CKPT_START and CKPT_DONE on this file
+  bool gather_db = false;   // db: this checkpoint's writes are gathered
   // Frames gathered for one write: `gathered` holds the bytes of [start, start + size).
   std::vector<char> gathered;
   sqlite3_int64 start = 0;
@@ -74,16 +86,18 @@ void Release(std::vector<char>& v) {
 int Flush(File* f) {
   State& s = *f->state;
   if (s.gathered.empty()) return SQLITE_OK;
-  Bump();  // before and after: a read-ahead overlapping this write is never used
+  if (s.wal) Bump();  // before and after: a read-ahead overlapping this write is never used
   int rc = SQLITE_OK;
   for (size_t done = 0; done < s.gathered.size() && rc == SQLITE_OK; done += kMaxCall) {
     const size_t n = std::min(kMaxCall, s.gathered.size() - done);
     rc = Real(f)->xWrite(f->real, s.gathered.data() + done, static_cast<int>(n),
                          s.start + static_cast<sqlite3_int64>(done));
-    g_wal_write_calls.fetch_add(1, std::memory_order_relaxed);
+    (s.wal ? g_wal_write_calls : g_db_write_calls).fetch_add(1, std::memory_order_relaxed);
   }
-  Bump();
-  g_buffered.fetch_sub(s.gathered.size(), std::memory_order_relaxed);
+  if (s.wal) {
+    Bump();
+    g_buffered.fetch_sub(s.gathered.size(), std::memory_order_relaxed);
+  }
   s.gathered.clear();  // its capacity is kept: see Write
   return rc;
 }
@@ -93,11 +107,36 @@ int FlushFirst(File* f) {
   return Flush(f);
 }
 
-// The same, for the methods that do not otherwise touch the state.
+int Poisoned() { return g_poison.load(std::memory_order_acquire); }
+
+// The same, for the methods that do not otherwise touch the state; they fail once the
+// VFS is poisoned.
 int FlushLocked(File* f) {
-  if (!f->state->wal) return SQLITE_OK;
+  if (int rc = Poisoned(); rc != SQLITE_OK) return rc;
+  if (!f->state->wal && !f->state->db) return SQLITE_OK;
   std::lock_guard lock(f->state->mu);
   return FlushFirst(f);
+}
+
+// The end of a checkpoint's copy loop (SQLITE_FCNTL_CKPT_DONE, whose result SQLite
+// ignores): what is gathered must be in the file before SQLite records the pages as
+// copied, and a failure here cannot be reported. The space was reserved beforehand, so
+// this does not fail for want of it; should it fail anyway, the VFS is poisoned.
+void FlushCheckpoint(File* f) {
+  State& s = *f->state;
+  int rc = g_fail_checkpoint_end.load() && !s.gathered.empty() ? SQLITE_IOERR_WRITE : Flush(f);
+  if (rc != SQLITE_OK) {
+    s.gathered.clear();
+    int expected = SQLITE_OK;
+    g_poison.compare_exchange_strong(expected, SQLITE_IOERR_WRITE);
+    sqlite3_log(rc, "tells WAL VFS: a checkpoint's write failed where SQLite cannot be told");
+    std::fprintf(stderr,
+                 "tells WAL VFS: a checkpoint's write to the database file failed (SQLite error %d); the "
+                 "store refuses all work until the program restarts (no commit is lost)\n",
+                 rc);
+  }
+  s.checkpoint = false;
+  s.gather_db = false;
 }
 
 // A frame header is a commit's if its second field (the database size after the commit,
@@ -114,6 +153,10 @@ std::vector<File*> g_wal_files;  // every open WAL, for FlushAllWals
 int Close(sqlite3_file* file) {
   File* f = Cast(file);
   int rc = SQLITE_OK;
+  if (f->state->db) {
+    std::lock_guard lock(f->state->mu);
+    rc = Poisoned() != SQLITE_OK ? Poisoned() : Flush(f);
+  }
   if (f->state->wal) {
     {
       std::lock_guard lock(f->state->mu);
@@ -132,7 +175,14 @@ int Close(sqlite3_file* file) {
 int Read(sqlite3_file* file, void* out, int amount, sqlite3_int64 offset) {
   File* f = Cast(file);
   State& s = *f->state;
-  if (!s.wal) return Real(f)->xRead(f->real, out, amount, offset);
+  if (int rc = Poisoned(); rc != SQLITE_OK) return rc;
+  if (!s.wal) {
+    if (s.db) {
+      std::lock_guard lock(s.mu);
+      if (int rc = Flush(f); rc != SQLITE_OK) return rc;
+    }
+    return Real(f)->xRead(f->real, out, amount, offset);
+  }
   std::lock_guard lock(s.mu);
   if (int rc = FlushFirst(f); rc != SQLITE_OK) return rc;
   g_wal_reads.fetch_add(1, std::memory_order_relaxed);
@@ -175,9 +225,38 @@ int Read(sqlite3_file* file, void* out, int amount, sqlite3_int64 offset) {
   return SQLITE_OK;
 }
 
+// A checkpoint copies pages into the database file one write each, in page order, and
+// most of them extend the file (the pages a sweep's results add): runs of adjacent pages
+// are gathered into one write. A gathered write fails where SQLite hears of it (the next
+// write, a sync, a read, any lock or file control), except the last, at the end of the
+// copy (FlushCheckpoint): so pages are gathered only once the space the checkpoint needs
+// is reserved (SQLITE_FCNTL_SIZE_HINT, see FileControl), and a failure there anyway
+// poisons the VFS.
+int WriteDatabase(File* f, const void* data, int amount, sqlite3_int64 offset) {
+  State& s = *f->state;
+  std::lock_guard lock(s.mu);
+  g_db_writes.fetch_add(1, std::memory_order_relaxed);
+  const auto end = s.start + static_cast<sqlite3_int64>(s.gathered.size());
+  if (!s.gathered.empty() &&
+      (offset != end || s.gathered.size() + static_cast<size_t>(amount) > kMaxGather)) {
+    if (int rc = Flush(f); rc != SQLITE_OK) return rc;
+  }
+  if (!s.gather_db) {
+    g_db_write_calls.fetch_add(1, std::memory_order_relaxed);
+    return Real(f)->xWrite(f->real, data, amount, offset);
+  }
+  if (s.gathered.empty()) s.start = offset;
+  if (s.gathered.capacity() < kMaxGather + kMaxFrame) s.gathered.reserve(kMaxGather + kMaxFrame);
+  const auto* bytes = static_cast<const char*>(data);
+  s.gathered.insert(s.gathered.end(), bytes, bytes + amount);
+  return SQLITE_OK;
+}
+
 int Write(sqlite3_file* file, const void* data, int amount, sqlite3_int64 offset) {
   File* f = Cast(file);
   State& s = *f->state;
+  if (int rc = Poisoned(); rc != SQLITE_OK) return rc;
+  if (s.db) return WriteDatabase(f, data, amount, offset);
   if (!s.wal) return Real(f)->xWrite(f->real, data, amount, offset);
   std::lock_guard lock(s.mu);
   if (s.sticky != SQLITE_OK) return s.sticky;
@@ -207,6 +286,7 @@ int Write(sqlite3_file* file, const void* data, int amount, sqlite3_int64 offset
 
 int Truncate(sqlite3_file* file, sqlite3_int64 size) {
   File* f = Cast(file);
+  if (int rc = FlushLocked(f); rc != SQLITE_OK) return rc;
   if (f->state->wal) {
     std::lock_guard lock(f->state->mu);
     if (int rc = FlushFirst(f); rc != SQLITE_OK) return rc;
@@ -237,7 +317,7 @@ int Lock(sqlite3_file* file, int level) {
 
 int Unlock(sqlite3_file* file, int level) {
   File* f = Cast(file);
-  if (int rc = FlushLocked(f); rc != SQLITE_OK) return rc;
+  if (int rc = FlushLocked(f); rc != SQLITE_OK && Poisoned() == SQLITE_OK) return rc;
   Bump();
   return Real(f)->xUnlock(f->real, level);
 }
@@ -247,11 +327,49 @@ int CheckReservedLock(sqlite3_file* file, int* out) {
   return Real(f)->xCheckReservedLock(f->real, out);
 }
 
+// Grows a database file to `size` bytes with zeros, in large writes, so that its
+// filesystem has given it the space (Debian's SQLite, built without posix_fallocate,
+// would write a byte per 4 KB block for a size hint). True if the file now has it. The
+// pages written later replace the zeros; a file left longer by a failure is one SQLite
+// handles (it does not read past the database's size).
+bool Reserve(File* f, sqlite3_int64 size) {
+  if (g_refuse_space.load()) return false;
+  sqlite3_int64 have = 0;
+  if (Real(f)->xFileSize(f->real, &have) != SQLITE_OK) return false;
+  static const std::vector<char> zeros(kMaxCall, 0);
+  while (have < size) {
+    const auto n = static_cast<int>(std::min(static_cast<sqlite3_int64>(kMaxCall), size - have));
+    if (Real(f)->xWrite(f->real, zeros.data(), n, have) != SQLITE_OK) return false;
+    g_db_write_calls.fetch_add(1, std::memory_order_relaxed);
+    have += n;
+  }
+  return true;
+}
+
 int FileControl(sqlite3_file* file, int op, void* arg) {
   File* f = Cast(file);
+  State& s = *f->state;
+  if (s.db && op == SQLITE_FCNTL_CKPT_DONE) {
+    {
+      std::lock_guard lock(s.mu);
+      FlushCheckpoint(f);
+    }
+    return Real(f)->xFileControl(f->real, op, arg);
+  }
   if (int rc = FlushLocked(f); rc != SQLITE_OK) return rc;
   Bump();
-  return Real(f)->xFileControl(f->real, op, arg);
+  const int rc = Real(f)->xFileControl(f->real, op, arg);
+  if (s.db && op == SQLITE_FCNTL_CKPT_START) {
+    // Pages that overwrite the file need no new space: gathered unless the file must grow
+    // and that space cannot be had (below).
+    s.checkpoint = true;
+    s.gather_db = true;
+  } else if (s.db && op == SQLITE_FCNTL_SIZE_HINT && s.checkpoint) {
+    // The checkpoint will grow the file to this size. Only once the file has that space
+    // are its writes gathered, so that the last of them cannot fail for want of it.
+    s.gather_db = Reserve(f, *static_cast<const sqlite3_int64*>(arg));
+  }
+  return rc;
 }
 
 int SectorSize(sqlite3_file* file) {
@@ -284,12 +402,14 @@ void FlushAllWals() {
 
 int ShmMap(sqlite3_file* file, int page, int page_size, int extend, void volatile** out) {
   File* f = Cast(file);
+  if (int rc = Poisoned(); rc != SQLITE_OK) return rc;
   Bump();
   return Real(f)->xShmMap(f->real, page, page_size, extend, out);
 }
 
 int ShmLock(sqlite3_file* file, int offset, int n, int flags) {
   File* f = Cast(file);
+  if (int rc = Poisoned(); rc != SQLITE_OK && (flags & SQLITE_SHM_LOCK) != 0) return rc;
   Bump();
   return Real(f)->xShmLock(f->real, offset, n, flags);
 }
@@ -361,6 +481,7 @@ int Open(sqlite3_vfs* /*vfs*/, sqlite3_filename name, sqlite3_file* file, int fl
     return SQLITE_NOMEM;
   }
   f->state->wal = (flags & SQLITE_OPEN_WAL) != 0;
+  f->state->db = (flags & SQLITE_OPEN_MAIN_DB) != 0;
   if (f->state->wal) {
     std::lock_guard lock(g_files_mu);
     g_wal_files.push_back(f);
@@ -430,7 +551,14 @@ WalVfsStats GetWalVfsStats() {
   s.wal_reads = g_wal_reads.load();
   s.wal_read_calls = g_wal_read_calls.load();
   s.buffered_bytes = g_buffered.load();
+  s.db_writes = g_db_writes.load();
+  s.db_write_calls = g_db_write_calls.load();
+  s.poisoned = g_poison.load() != SQLITE_OK;
   return s;
 }
+
+void FailCheckpointEndForTest(bool fail) { g_fail_checkpoint_end = fail; }
+void ClearPoisonForTest() { g_poison = SQLITE_OK; }
+void RefuseSpaceForTest(bool refuse) { g_refuse_space = refuse; }
 
 }  // namespace tells

@@ -104,6 +104,7 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
     const auto r = s.Tells(args);
     ASSERT_EQ(r.code, 0) << r.out << r.err;
     EXPECT_NE(r.out.find(c.says), std::string::npos) << c.says << "\n" << r.out;
+    if (!c.flags.empty()) EXPECT_NE(r.out.find(", 2 workers of "), std::string::npos) << r.out;
     for (int job = 1; job <= 4; ++job) {  // one CSV row per job: "N,alice,action,0.025,N,,done,..."
       std::string row = "\n";
       row += std::to_string(job) + ",alice,action,0.025," + std::to_string(job) + ",,done,";
@@ -112,10 +113,15 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
     EXPECT_EQ(Query(c.db, "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
     EXPECT_FALSE(fs::exists(c.db + ".logs/coordinator.sock")) << "the socket outlives the coordinator";
   }
-  // Two workers, as asked for: their names in the coordinator's log.
+  // Two workers, as asked for, each with its log. (Not both in the coordinator's log: one
+  // of them may run all four short jobs before the other has registered.)
+  for (const char* w : {"/long.db.logs/worker0.log", "/long.db.logs/worker1.log"}) {
+    EXPECT_TRUE(fs::exists(deep + w)) << w;
+  }
   const std::string log = Slurp(deep + "/long.db.logs/coordinator.log");
-  EXPECT_NE(log.find("worker local0-"), std::string::npos) << log;
-  EXPECT_NE(log.find("worker local1-"), std::string::npos) << log;
+  EXPECT_TRUE(log.find("worker local0-") != std::string::npos ||
+              log.find("worker local1-") != std::string::npos)
+      << log;
 }
 
 // A mistyped --group-by is refused before anything starts (it used to be found only

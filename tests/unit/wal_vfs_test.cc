@@ -127,6 +127,114 @@ TEST(WalVfs, ACheckpointReadsAheadAndLeavesAWholeDatabase) {
   sqlite3_close(plain);
 }
 
+// What the database file alone holds (no WAL): a copy of it opened with SQLite's own VFS.
+std::string FileAlone(const std::string& path, const std::string& sql) {
+  const std::string copy = path + ".alone";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(copy + suffix);
+  std::filesystem::copy_file(path, copy);
+  sqlite3* plain = Open(copy, nullptr);
+  std::string out = QueryText(plain, "PRAGMA integrity_check") + " " + QueryText(plain, sql);
+  sqlite3_close(plain);
+  return out;
+}
+
+const char* const kDigest = "SELECT group_concat(hex(substr(doc, 1, 8)) || length(doc)) FROM t";
+
+// A table of `rows` documents of 27 KB committed one by one, and a second connection
+// that knows the file is in WAL mode, to checkpoint with.
+sqlite3* FillAndOpenCheckpointer(const std::string& path, sqlite3** db, int rows) {
+  *db = OpenWal(path);
+  Exec(*db, "CREATE TABLE t(id INTEGER PRIMARY KEY, doc BLOB)");
+  for (int i = 1; i <= rows; ++i) Exec(*db, "INSERT INTO t(doc) VALUES(randomblob(27000))");
+  sqlite3* checkpointer = OpenWal(path);
+  Exec(checkpointer, "SELECT count(*) FROM t");
+  return checkpointer;
+}
+
+TEST(WalVfs, ACheckpointWritesRunsOfAdjacentPagesTogether) {
+  const std::string path = FreshPath("gathered");
+  sqlite3* db = nullptr;
+  sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 100);
+  const std::string digest = QueryText(db, kDigest);
+  const WalVfsStats before = GetWalVfsStats();
+  int frames = 0;
+  int copied = 0;
+  ASSERT_EQ(sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &copied),
+            SQLITE_OK);
+  const WalVfsStats after = GetWalVfsStats();
+  EXPECT_EQ(copied, frames);
+  const uint64_t writes = after.db_writes - before.db_writes;
+  const uint64_t calls = after.db_write_calls - before.db_write_calls;
+  EXPECT_GT(writes, 600u);
+  EXPECT_LT(calls, writes / 10) << calls << " writes to the file for " << writes << " pages";
+  EXPECT_FALSE(after.poisoned);
+  // Every page is in the file before SQLite counts the checkpoint done.
+  EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
+  sqlite3_close(checkpointer);
+  sqlite3_close(db);
+}
+
+TEST(WalVfs, WithoutTheSpaceItNeedsACheckpointWritesPageByPage) {
+  const std::string path = FreshPath("no_space");
+  sqlite3* db = nullptr;
+  sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 20);
+  const std::string digest = QueryText(db, kDigest);
+  RefuseSpaceForTest(true);
+  const WalVfsStats before = GetWalVfsStats();
+  ASSERT_EQ(sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr),
+            SQLITE_OK);
+  const WalVfsStats after = GetWalVfsStats();
+  RefuseSpaceForTest(false);
+  EXPECT_GT(after.db_writes - before.db_writes, 100u);
+  EXPECT_EQ(after.db_write_calls - before.db_write_calls, after.db_writes - before.db_writes);
+  EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
+  sqlite3_close(checkpointer);
+  sqlite3_close(db);
+}
+
+// The case gathering could get wrong: a partial checkpoint (a reader holds an older
+// snapshot) records its pages as copied with no call after the last write that could
+// fail. If that write fails, nothing may read the database again until a restart, and
+// the restart finds every commit.
+TEST(WalVfs, AFailedLastCheckpointWriteStopsAllReadsAndARestartLosesNothing) {
+  const std::string path = FreshPath("poisoned");
+  sqlite3* db = nullptr;
+  sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 20);
+  sqlite3* reader = OpenWal(path);
+  Exec(reader, "BEGIN");
+  EXPECT_EQ(Query(reader, "SELECT count(*) FROM t"), 20);  // holds its snapshot
+  for (int i = 0; i < 10; ++i) Exec(db, "INSERT INTO t(doc) VALUES(randomblob(27000))");
+  const std::string digest = QueryText(db, kDigest);
+  FailCheckpointEndForTest(true);
+  int frames = 0;
+  int copied = 0;
+  sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &copied);
+  FailCheckpointEndForTest(false);
+  EXPECT_GT(copied, 0);
+  EXPECT_LT(copied, frames);  // partial: the reader's snapshot holds the rest back
+  EXPECT_TRUE(GetWalVfsStats().poisoned);
+  Exec(reader, "COMMIT");
+  // A new read would take the pages the checkpoint claims from the file: it fails instead.
+  sqlite3_stmt* s = nullptr;
+  int rc = sqlite3_prepare_v2(db, kDigest, -1, &s, nullptr);
+  if (rc == SQLITE_OK) rc = sqlite3_step(s);
+  sqlite3_finalize(s);
+  EXPECT_NE(rc, SQLITE_ROW);
+  EXPECT_NE(rc, SQLITE_DONE);
+  EXPECT_NE(sqlite3_exec(db, "INSERT INTO t(doc) VALUES(zeroblob(10))", nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(reader);
+  sqlite3_close(checkpointer);
+  sqlite3_close(db);
+  EXPECT_TRUE(std::filesystem::exists(path + "-wal"));  // the close could not checkpoint: kept
+  ClearPoisonForTest();                                 // a restart
+  sqlite3* plain = Open(path, nullptr);
+  EXPECT_EQ(QueryText(plain, "PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(Query(plain, "SELECT count(*) FROM t"), 30);
+  EXPECT_EQ(QueryText(plain, kDigest), digest);
+  sqlite3_close(plain);
+}
+
 TEST(WalVfs, AProcessKilledWhileCommittingLosesNoCommitItMade) {
   const std::string path = FreshPath("kill");
   {
