@@ -104,7 +104,9 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
     const auto r = s.Tells(args);
     ASSERT_EQ(r.code, 0) << r.out << r.err;
     EXPECT_NE(r.out.find(c.says), std::string::npos) << c.says << "\n" << r.out;
-    if (!c.flags.empty()) EXPECT_NE(r.out.find(", 2 workers of "), std::string::npos) << r.out;
+    if (!c.flags.empty()) {
+      EXPECT_NE(r.out.find(", 2 workers of "), std::string::npos) << r.out;
+    }
     for (int job = 1; job <= 4; ++job) {  // one CSV row per job: "N,alice,action,0.025,N,,done,..."
       std::string row = "\n";
       row += std::to_string(job) + ",alice,action,0.025," + std::to_string(job) + ",,done,";
