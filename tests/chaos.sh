@@ -6,8 +6,9 @@
 set -u
 B=${1:-build}; KILLS=${2:-10}
 B=$(cd "$B" && pwd)
-D=$(mktemp -d); trap 'kill $CP $W1 $W2 2>/dev/null; rm -rf "$D"' EXIT
-CP=0; W1=0; W2=0
+D=$(mktemp -d); CP=""; W1=""; W2=""
+stop() { for p in "$@"; do [ -n "$p" ] && kill "$p" 2>/dev/null; done; }  # never `kill 0`
+trap 'stop $CP $W1 $W2; rm -rf "$D"' EXIT
 cat > "$D/s.yaml" <<Y
 name: chaos
 game: nav5x5
@@ -55,7 +56,7 @@ for _ in $(seq 600); do
 done
 echo "$st"
 "$B/client/tells" results chaos --group-by '' --format csv > "$D/got.csv"
-kill $W1 $W2 2>/dev/null; wait $W1 $W2 2>/dev/null; kill $CP; wait $CP 2>/dev/null
+stop $W1 $W2; wait $W1 $W2 2>/dev/null; stop $CP; wait $CP 2>/dev/null
 fail=0
 check() { if [ "$2" = "$3" ]; then echo "ok: $1"; else echo "FAILED: $1: $2 (want $3)"; fail=1; fi; }
 check "integrity_check" "$(sqlite3 "$D/c.db" 'PRAGMA integrity_check')" ok

@@ -7,8 +7,9 @@
 set -u
 B=$(cd "${1:-build}" && pwd)
 D=$(mktemp -d); M=$D/disk; mkdir -p "$M"
-CP=0; WP=0
-trap 'kill $CP $WP 2>/dev/null; wait 2>/dev/null; umount "$M" 2>/dev/null; rm -rf "$D"' EXIT
+CP=""; WP=""
+stop() { for p in "$@"; do [ -n "$p" ] && kill "$p" 2>/dev/null; done; }  # never `kill 0`
+trap 'stop $CP $WP; wait 2>/dev/null; umount "$M" 2>/dev/null; rm -rf "$D"' EXIT
 mount -t tmpfs -o size=6m tmpfs "$M" || { echo "full_disk: cannot mount a tmpfs (not root?)"; exit 2; }
 printf 'name: full\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: 400\n  steps: 2000\n' > "$D/s.yaml"
 "$B/server/tells-coordinator" --listen 127.0.0.1:0 --db "$M/c.db" --port-file "$D/port" \
@@ -33,7 +34,7 @@ for _ in $(seq 240); do
   sleep 0.5
 done
 echo "$st"
-kill $WP; wait $WP 2>/dev/null; kill $CP; wait $CP 2>/dev/null
+stop $WP; wait $WP 2>/dev/null; stop $CP; wait $CP 2>/dev/null
 check "integrity_check" "$(sqlite3 "$M/c.db" 'PRAGMA integrity_check')" ok
 check "jobs done" "$(sqlite3 "$M/c.db" 'SELECT count(*) FROM jobs WHERE state = 4')" 400
 check "results recorded" "$(sqlite3 "$M/c.db" 'SELECT count(*) FROM results')" 400
