@@ -3,13 +3,14 @@
 # up, refuse the completions it cannot record (the worker keeps them in its spool), and
 # once there is room finish the sweep with every result recorded exactly once and
 # PRAGMA integrity_check ok. Needs root (it mounts a 6 MB tmpfs for the database); not
-# part of ctest:   sudo bash tests/full_disk.sh [build]
+# part of ctest:   sudo bash tests/full_disk.sh [build]   (KEEP=1: the coordinator's log
+# is kept as /tmp/full_disk_coordinator.log)
 set -u
 B=$(cd "${1:-build}" && pwd)
 D=$(mktemp -d); M=$D/disk; mkdir -p "$M"
 CP=""; WP=""
 stop() { for p in "$@"; do [ -n "$p" ] && kill "$p" 2>/dev/null; done; }  # never `kill 0`
-trap 'stop $CP $WP; wait 2>/dev/null; umount "$M" 2>/dev/null; rm -rf "$D"' EXIT
+trap 'stop $CP $WP; wait 2>/dev/null; umount "$M" 2>/dev/null; [ -n "${KEEP:-}" ] && cp "$D/coordinator.log" /tmp/full_disk_coordinator.log; rm -rf "$D"' EXIT
 mount -t tmpfs -o size=6m tmpfs "$M" || { echo "full_disk: cannot mount a tmpfs (not root?)"; exit 2; }
 printf 'name: full\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: 400\n  steps: 2000\n' > "$D/s.yaml"
 "$B/server/tells-coordinator" --listen 127.0.0.1:0 --db "$M/c.db" --port-file "$D/port" \

@@ -507,8 +507,11 @@ class Daemon {
           return;
         }
       }
+      const int64_t not_recorded = not_recorded_.load();
       const bool reached = batch.empty() || Send(&batch, /*lease=*/true);
-      if (reached && spool_dirty_.load()) DeliverSpool();
+      // New results all recorded: the coordinator records again, the spool need not wait.
+      if (reached && !batch.empty() && not_recorded_.load() == not_recorded) next_spool_try_ = {};
+      if (reached && spool_dirty_.load() && Clock::now() >= next_spool_try_) DeliverSpool();
     }
   }
 
@@ -563,7 +566,10 @@ class Daemon {
         Log(Cat("delivery of ", batch->size(), " results failed (", st.error_message(), "); kept in ",
                 o_.spool_dir));
         for (auto& o : *batch) Keep(std::move(o));
-        return code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED;
+        const bool reached =
+            code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED;
+        if (reached) not_recorded_ += static_cast<int64_t>(batch->size());
+        return reached;
       }
       Log(Cat(batch->size(), " results refused (", st.error_message(), "); dropped"));
       for (auto& o : *batch) Settle(o);
@@ -581,6 +587,7 @@ class Daemon {
       } else if (KeepFor(code)) {
         WriteLog(lines + LogLine(Cat("job ", o.job_id, ": result not recorded (", out.error(), "); kept")));
         lines.clear();
+        ++not_recorded_;
         Keep(std::move(o));
       } else {
         lines += LogLine(Cat("job ", o.job_id, ": result refused (", out.error(), "); dropped"));
@@ -655,6 +662,7 @@ class Daemon {
   // batch at a time, until done or the coordinator is away.
   void DeliverSpool() {
     spool_dirty_ = false;
+    const int64_t not_recorded = not_recorded_.load();
     std::vector<Outgoing> pending;
     {
       std::lock_guard lock(out_mu_);
@@ -688,6 +696,16 @@ class Daemon {
         for (auto& o : pending) stranded_.push_back(std::move(o));
         return;
       }
+    }
+    // A coordinator that is there but does not record results (its disk is full, say)
+    // is not sent the whole spool again with every new result: the next pass waits 1 s,
+    // then 2, 4, up to 16 s while the refusals go on, and none once one passes clean.
+    if (not_recorded_.load() > not_recorded) {
+      spool_pause_ms_ = std::clamp(2 * spool_pause_ms_, 1000, 16000);
+      next_spool_try_ = Clock::now() + std::chrono::milliseconds(spool_pause_ms_);
+    } else {
+      spool_pause_ms_ = 0;
+      next_spool_try_ = Clock::time_point{};
     }
   }
 
@@ -768,8 +786,13 @@ class Daemon {
   std::vector<Outgoing> stranded_;       // not delivered and not spooled (guarded by out_mu_)
   std::set<int64_t> delivering_;         // jobs of the results posted and not settled (out_mu_)
   std::atomic<bool> spool_dirty_{true};  // the spool may hold results: try it (at start: from a previous run)
-  std::atomic<int> held_{0};             // queue_.size() + busy_, for Idle()
-  std::deque<v1::LeasedJob> queue_;      // leased, not started (guarded by mu_)
+  std::atomic<int64_t> not_recorded_{0};  // results a reachable coordinator did not record
+  // When the delivery thread next passes over the spool, and the pause it waited last
+  // (the delivery thread's, and the last pass's once it has stopped).
+  Clock::time_point next_spool_try_{};
+  int spool_pause_ms_ = 0;
+  std::atomic<int> held_{0};                  // queue_.size() + busy_, for Idle()
+  std::deque<v1::LeasedJob> queue_;           // leased, not started (guarded by mu_)
   grpc::ClientContext* lease_ctx_ = nullptr;  // the lease call in flight (guarded by mu_)
   int busy_ = 0;                              // slots running a job (guarded by mu_)
   int asking_ = 0;                            // jobs asked for by lease requests in flight (guarded by mu_)

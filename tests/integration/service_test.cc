@@ -13,6 +13,7 @@
 
 #include "client/commands.h"
 #include "client/connection.h"
+#include "client/process.h"
 #include "client/results.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
@@ -586,6 +587,86 @@ TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"4"});
   EXPECT_TRUE(WaitFor([&] { return spooled() == 0; }, std::chrono::seconds(5)));
   EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
+}
+
+// A coordinator that leases jobs one at a time and records none of their results, as one
+// whose disk is full answers: RESOURCE_EXHAUSTED for each. It counts the results sent.
+class RefusingCoordinator final : public v1::Workers::Service {
+ public:
+  explicit RefusingCoordinator(int jobs) : jobs_(jobs) {}
+  grpc::Status Register(grpc::ServerContext*, const v1::RegisterRequest*, v1::RegisterReply* r) override {
+    r->set_worker_id("refused-1");
+    r->set_heartbeat_ms(300);
+    r->set_lease_ms(600000);
+    return grpc::Status::OK;
+  }
+  grpc::Status Lease(grpc::ServerContext*, const v1::LeaseRequest*, v1::LeaseReply* r) override {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // a job every 100 ms or so
+    const int id = ++leased_;
+    if (id > jobs_) return grpc::Status::OK;
+    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+                    {"beta", 0.0},     {"seed", id},       {"steps", 1000}};
+    auto spec = ParseJob(j, "test", ".");
+    auto* l = r->add_jobs();
+    l->set_job_id(id);
+    l->set_lease_id(id);
+    l->set_job_json(j.dump());
+    l->set_key(spec.ok() ? spec->key : "");
+    return grpc::Status::OK;
+  }
+  grpc::Status Heartbeat(grpc::ServerContext*, const v1::HeartbeatRequest*, v1::HeartbeatReply*) override {
+    return grpc::Status::OK;
+  }
+  grpc::Status CompleteBatch(grpc::ServerContext*, const v1::CompleteBatchRequest* req,
+                             v1::CompleteBatchReply* r) override {
+    sent_ += req->results_size();
+    for (int i = 0; i < req->results_size(); ++i) {
+      auto* o = r->add_outcomes();
+      o->set_code(static_cast<int32_t>(grpc::StatusCode::RESOURCE_EXHAUSTED));
+      o->set_error("sqlite: database or disk is full");
+    }
+    return grpc::Status::OK;
+  }
+  int sent() const { return sent_.load(); }
+
+ private:
+  const int jobs_;
+  std::atomic<int> leased_{0};
+  std::atomic<int> sent_{0};
+};
+
+// A worker whose results a reachable coordinator keeps refusing (full disk) keeps them all
+// in its spool, but does not send the whole spool again with every new result: the
+// passes over it slow down. Without that, n results cost ~n^2/2 sends.
+TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
+  Stack s("refused");
+  constexpr int kJobs = 40;
+  RefusingCoordinator fake(kJobs);
+  int port = 0;
+  grpc::ServerBuilder b;
+  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  b.RegisterService(&fake);
+  auto server = b.BuildAndStart();
+  ASSERT_NE(port, 0);
+  const std::string spool = s.dir() + "/spool";
+  const pid_t w = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(port), "--slots",
+                         "1", "--name", "w", "--spool", spool},
+                        s.dir() + "/worker.log");
+  auto spooled = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(spool, ec)) n += e.path().extension() == ".json";
+    return n;
+  };
+  const bool all = WaitFor([&] { return spooled() == kJobs; }, std::chrono::seconds(60));
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const int sent = fake.sent();
+  kill(w, SIGKILL);
+  waitpid(w, nullptr, 0);
+  server->Shutdown();
+  EXPECT_TRUE(all) << spooled() << " spooled; worker log:\n" << Slurp(s.dir() + "/worker.log");
+  EXPECT_GE(sent, kJobs);              // each at least once
+  EXPECT_LT(sent, 6 * kJobs) << sent;  // resending the spool with every result: ~kJobs^2/2 = 800
 }
 
 TEST(Service, SigtermedWorkerHandsItsJobBack) {
