@@ -7,6 +7,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -639,7 +640,7 @@ class Daemon {
 
   // Reads a spooled result back. Returns false when there is nothing to deliver (gone,
   // or unreadable and dropped).
-  static bool ReadSpooled(const fs::path& file, Outgoing* o) {
+  bool ReadSpooled(const fs::path& file, Outgoing* o) {
     std::string text;
     if (!ReadWholeFile(file.string(), &text)) return false;
     const auto nl = text.find('\n');
@@ -648,6 +649,15 @@ class Daemon {
       Log(Cat("dropping unreadable spool file ", file.string()));
       std::error_code ec;
       fs::remove(file, ec);
+      // Its job (named in the file's name, job-ID-LEASE.json) is no longer on its way: the
+      // heartbeats stop listing it, and the coordinator runs it again.
+      const std::string name = file.filename().string();
+      int64_t job = 0;
+      if (name.rfind("job-", 0) == 0 &&
+          std::from_chars(name.data() + 4, name.data() + name.size(), job).ec == std::errc()) {
+        std::lock_guard lock(out_mu_);
+        delivering_.erase(job);
+      }
       return false;
     }
     o->job_id = meta.value("job_id", int64_t{0});

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <thread>
 #include <tuple>
@@ -667,6 +668,43 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
   EXPECT_TRUE(all) << spooled() << " spooled; worker log:\n" << Slurp(s.dir() + "/worker.log");
   EXPECT_GE(sent, kJobs);              // each at least once
   EXPECT_LT(sent, 6 * kJobs) << sent;  // resending the spool with every result: ~kJobs^2/2 = 800
+}
+
+// A spooled result that cannot be read back is dropped, and its job is no longer listed
+// as on its way: the coordinator, back, runs it again within heartbeats instead of
+// waiting for the lease (60 s here) to run out.
+TEST(Service, AnUnreadableSpooledResultIsDroppedAndItsJobRunsAgainSoon) {
+  Stack s("unreadable");
+  const std::vector<std::string> flags = {"--lease-ms", "60000", "--heartbeat-ms", "300"};
+  s.StartCoordinator(flags);
+  const int port = s.port();
+  s.StartWorker("w");
+  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
+  ASSERT_TRUE(
+      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
+              std::chrono::seconds(30)));
+  s.KillCoordinator(SIGKILL);
+  const std::string spool = s.dir() + "/spool-w";
+  std::vector<std::filesystem::path> files;
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        std::error_code ec;
+        for (const auto& e : std::filesystem::directory_iterator(spool, ec)) {
+          if (e.path().extension() == ".json") files.push_back(e.path());
+        }
+        return !files.empty();
+      },
+      std::chrono::seconds(20)))
+      << Slurp(s.dir() + "/worker-w.log");
+  for (const auto& f : files) std::ofstream(f, std::ios::trunc) << "not a spooled result";
+  const auto back = std::chrono::steady_clock::now();
+  s.StartCoordinator(flags, port);
+  const auto watch = s.Tells({"watch", "long"});
+  ASSERT_EQ(watch.code, 0) << watch.out << watch.err;
+  EXPECT_LT(std::chrono::steady_clock::now() - back, std::chrono::seconds(30))
+      << Slurp(s.dir() + "/worker-w.log");
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
+  EXPECT_NE(Slurp(s.dir() + "/worker-w.log").find("dropping unreadable spool file"), std::string::npos);
 }
 
 TEST(Service, SigtermedWorkerHandsItsJobBack) {
