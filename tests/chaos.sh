@@ -7,7 +7,7 @@ set -u
 B=${1:-build}; KILLS=${2:-10}
 B=$(cd "$B" && pwd)
 D=$(mktemp -d); CP=""; W1=""; W2=""
-stop() { for p in "$@"; do [ -n "$p" ] && kill "$p" 2>/dev/null; done; }  # never `kill 0`
+. "$(dirname "$0")/script_lib.sh"
 trap 'stop $CP $W1 $W2; rm -rf "$D"' EXIT
 cat > "$D/s.yaml" <<Y
 name: chaos
@@ -48,17 +48,9 @@ for k in $(seq "$KILLS"); do
        coordinator --listen "127.0.0.1:$PORT"; worker 2 ;;
   esac
 done
-st=""
-for _ in $(seq 600); do
-  st=$("$B/client/tells" status chaos 2>/dev/null | head -1)
-  case "$st" in *"chaos: done"*) break ;; esac
-  sleep 0.5
-done
-echo "$st"
+wait_done "$B/client/tells" chaos 300
 "$B/client/tells" results chaos --group-by '' --format csv > "$D/got.csv"
 stop $W1 $W2; wait $W1 $W2 2>/dev/null; stop $CP; wait $CP 2>/dev/null
-fail=0
-check() { if [ "$2" = "$3" ]; then echo "ok: $1"; else echo "FAILED: $1: $2 (want $3)"; fail=1; fi; }
 check "integrity_check" "$(sqlite3 "$D/c.db" 'PRAGMA integrity_check')" ok
 check "jobs done" "$(sqlite3 "$D/c.db" 'SELECT count(*) FROM jobs WHERE state = 4')" 96
 check "results recorded" "$(sqlite3 "$D/c.db" 'SELECT count(*) FROM results')" 96

@@ -9,7 +9,7 @@ set -u
 B=$(cd "${1:-build}" && pwd)
 D=$(mktemp -d); M=$D/disk; mkdir -p "$M"
 CP=""; WP=""
-stop() { for p in "$@"; do [ -n "$p" ] && kill "$p" 2>/dev/null; done; }  # never `kill 0`
+. "$(dirname "$0")/script_lib.sh"
 trap 'stop $CP $WP; wait 2>/dev/null; umount "$M" 2>/dev/null; [ -n "${KEEP:-}" ] && cp "$D/coordinator.log" /tmp/full_disk_coordinator.log; rm -rf "$D"' EXIT
 mount -t tmpfs -o size=6m tmpfs "$M" || { echo "full_disk: cannot mount a tmpfs (not root?)"; exit 2; }
 printf 'name: full\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: 400\n  steps: 2000\n' > "$D/s.yaml"
@@ -21,20 +21,12 @@ export TELLS_COORDINATOR=127.0.0.1:$(cat "$D/port")
 "$B/client/tells" submit "$D/s.yaml" > /dev/null || { echo "full_disk: submit failed"; exit 1; }
 "$B/worker/tells-worker" --coordinator "$TELLS_COORDINATOR" --slots 2 --name fw --spool "$D/spool" > "$D/worker.log" 2>&1 &
 WP=$!
-fail=0
-check() { if [ "$2" = "$3" ]; then echo "ok: $1"; else echo "FAILED: $1: $2 (want $3)"; fail=1; fi; }
 for _ in $(seq 300); do grep -q "disk is full" "$D/coordinator.log" && break; sleep 0.1; done
 check "the disk filled and completions were refused" "$(grep -c 'disk is full' "$D/coordinator.log" | awk '{print ($1 > 0)}')" 1
 sleep 2
 check "the coordinator is up on a full disk" "$(kill -0 $CP 2>/dev/null && echo up)" up
 mount -o remount,size=64m "$M"
-st=""
-for _ in $(seq 240); do
-  st=$("$B/client/tells" status full 2>/dev/null | head -1)
-  case "$st" in *"full: done"*) break ;; esac
-  sleep 0.5
-done
-echo "$st"
+wait_done "$B/client/tells" full 120
 stop $WP; wait $WP 2>/dev/null; stop $CP; wait $CP 2>/dev/null
 check "integrity_check" "$(sqlite3 "$M/c.db" 'PRAGMA integrity_check')" ok
 check "jobs done" "$(sqlite3 "$M/c.db" 'SELECT count(*) FROM jobs WHERE state = 4')" 400

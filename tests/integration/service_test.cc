@@ -560,29 +560,43 @@ TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpi
   EXPECT_NE(log.find("done by real"), std::string::npos) << log;
 }
 
-// Results stay in the worker's memory until recorded; one finished while the coordinator
-// is down goes to the spool on disk, and from there to the restarted coordinator.
-TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
-  Stack s("away");
-  s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"});
-  const int port = s.port();
+// The result files in a worker's spool directory.
+std::vector<std::filesystem::path> SpooledFiles(const std::string& spool) {
+  std::vector<std::filesystem::path> files;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(spool, ec)) {
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  }
+  return files;
+}
+
+// A coordinator with `flags` and a worker "w" run kLong until a Bob runs; then the
+// coordinator is killed, and the worker spools what it finishes meanwhile. `*port` is the
+// coordinator's, to restart it on. Call through ASSERT_NO_FATAL_FAILURE.
+void LoseTheCoordinatorWhileABobRuns(Stack& s, const std::vector<std::string>& flags, int* port) {
+  s.StartCoordinator(flags);
+  *port = s.port();
   s.StartWorker("w");
   ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
   ASSERT_TRUE(
       WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
               std::chrono::seconds(30)));
   s.KillCoordinator(SIGKILL);
+}
+
+// Results stay in the worker's memory until recorded; one finished while the coordinator
+// is down goes to the spool on disk, and from there to the restarted coordinator.
+TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
+  Stack s("away");
+  const std::vector<std::string> flags = {"--lease-ms", "20000", "--heartbeat-ms", "300"};
+  int port = 0;
+  ASSERT_NO_FATAL_FAILURE(LoseTheCoordinatorWhileABobRuns(s, flags, &port));
   const std::string spool = s.dir() + "/spool-w";
-  auto spooled = [&] {
-    size_t n = 0;
-    std::error_code ec;
-    for (const auto& e : std::filesystem::directory_iterator(spool, ec)) n += e.path().extension() == ".json";
-    return n;
-  };
+  auto spooled = [&] { return SpooledFiles(spool).size(); };
   ASSERT_TRUE(WaitFor([&] { return spooled() > 0; }, std::chrono::seconds(20)))
       << "nothing spooled; worker log:\n"
       << Slurp(s.dir() + "/worker-w.log");
-  s.StartCoordinator({"--lease-ms", "20000", "--heartbeat-ms", "300"}, port);
+  s.StartCoordinator(flags, port);
   const auto watch = s.Tells({"watch", "long"});
   ASSERT_EQ(watch.code, 0) << watch.out << watch.err;
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM results"), std::vector<std::string>{"4"});
@@ -653,13 +667,8 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
   const pid_t w = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(port), "--slots",
                          "1", "--name", "w", "--spool", spool},
                         s.dir() + "/worker.log");
-  auto spooled = [&] {
-    int n = 0;
-    std::error_code ec;
-    for (const auto& e : std::filesystem::directory_iterator(spool, ec)) n += e.path().extension() == ".json";
-    return n;
-  };
-  const bool all = WaitFor([&] { return spooled() == kJobs; }, std::chrono::seconds(60));
+  auto spooled = [&] { return SpooledFiles(spool).size(); };
+  const bool all = WaitFor([&] { return spooled() == size_t{kJobs}; }, std::chrono::seconds(60));
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const int sent = fake.sent();
   kill(w, SIGKILL);
@@ -676,22 +685,12 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
 TEST(Service, AnUnreadableSpooledResultIsDroppedAndItsJobRunsAgainSoon) {
   Stack s("unreadable");
   const std::vector<std::string> flags = {"--lease-ms", "60000", "--heartbeat-ms", "300"};
-  s.StartCoordinator(flags);
-  const int port = s.port();
-  s.StartWorker("w");
-  ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
-  ASSERT_TRUE(
-      WaitFor([&] { return !Query(s.db(), "SELECT id FROM jobs WHERE role = 'bob' AND state = 3").empty(); },
-              std::chrono::seconds(30)));
-  s.KillCoordinator(SIGKILL);
-  const std::string spool = s.dir() + "/spool-w";
+  int port = 0;
+  ASSERT_NO_FATAL_FAILURE(LoseTheCoordinatorWhileABobRuns(s, flags, &port));
   std::vector<std::filesystem::path> files;
   ASSERT_TRUE(WaitFor(
       [&] {
-        std::error_code ec;
-        for (const auto& e : std::filesystem::directory_iterator(spool, ec)) {
-          if (e.path().extension() == ".json") files.push_back(e.path());
-        }
+        files = SpooledFiles(s.dir() + "/spool-w");
         return !files.empty();
       },
       std::chrono::seconds(20)))

@@ -58,6 +58,23 @@ sqlite3* OpenWal(const std::string& path) {
   return db;
 }
 
+// A passive checkpoint on `db`, and what the VFS counted while it ran.
+struct Checkpointed {
+  int rc = SQLITE_ERROR;
+  int frames = 0;  // in the WAL
+  int copied = 0;  // of them, into the database file
+  WalVfsStats before, after;
+  uint64_t db_writes() const { return after.db_writes - before.db_writes; }
+  uint64_t db_write_calls() const { return after.db_write_calls - before.db_write_calls; }
+};
+Checkpointed Checkpoint(sqlite3* db) {
+  Checkpointed c;
+  c.before = GetWalVfsStats();
+  c.rc = sqlite3_wal_checkpoint_v2(db, nullptr, SQLITE_CHECKPOINT_PASSIVE, &c.frames, &c.copied);
+  c.after = GetWalVfsStats();
+  return c;
+}
+
 TEST(WalVfs, EachCommitIsWrittenInOneGoBeforeSqliteReturnsFromIt) {
   const std::string path = FreshPath("commit");
   sqlite3* db = OpenWal(path);
@@ -106,17 +123,13 @@ TEST(WalVfs, ACheckpointReadsAheadAndLeavesAWholeDatabase) {
       QueryText(db, "SELECT group_concat(hex(substr(doc, 1, 8)) || length(doc)) FROM t");
   sqlite3* checkpointer = OpenWal(path);
   Exec(checkpointer, "SELECT count(*) FROM t");  // knows the file is in WAL mode
-  const WalVfsStats before = GetWalVfsStats();
-  int frames = 0;
-  int copied = 0;
-  ASSERT_EQ(sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &copied),
-            SQLITE_OK);
-  const WalVfsStats after = GetWalVfsStats();
-  EXPECT_EQ(copied, frames);
-  EXPECT_GT(frames, 700);
-  const uint64_t reads = after.wal_reads - before.wal_reads;
-  const uint64_t calls = after.wal_read_calls - before.wal_read_calls;
-  EXPECT_GE(reads, static_cast<uint64_t>(frames) / 2);
+  const Checkpointed c = Checkpoint(checkpointer);
+  ASSERT_EQ(c.rc, SQLITE_OK);
+  EXPECT_EQ(c.copied, c.frames);
+  EXPECT_GT(c.frames, 700);
+  const uint64_t reads = c.after.wal_reads - c.before.wal_reads;
+  const uint64_t calls = c.after.wal_read_calls - c.before.wal_read_calls;
+  EXPECT_GE(reads, static_cast<uint64_t>(c.frames) / 2);
   EXPECT_LT(calls, reads / 4) << calls << " reads of the WAL for " << reads << " pages";
   sqlite3_close(checkpointer);
   sqlite3_close(db);
@@ -156,18 +169,13 @@ TEST(WalVfs, ACheckpointWritesRunsOfAdjacentPagesTogether) {
   sqlite3* db = nullptr;
   sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 100);
   const std::string digest = QueryText(db, kDigest);
-  const WalVfsStats before = GetWalVfsStats();
-  int frames = 0;
-  int copied = 0;
-  ASSERT_EQ(sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &copied),
-            SQLITE_OK);
-  const WalVfsStats after = GetWalVfsStats();
-  EXPECT_EQ(copied, frames);
-  const uint64_t writes = after.db_writes - before.db_writes;
-  const uint64_t calls = after.db_write_calls - before.db_write_calls;
-  EXPECT_GT(writes, 600u);
-  EXPECT_LT(calls, writes / 10) << calls << " writes to the file for " << writes << " pages";
-  EXPECT_FALSE(after.poisoned);
+  const Checkpointed c = Checkpoint(checkpointer);
+  ASSERT_EQ(c.rc, SQLITE_OK);
+  EXPECT_EQ(c.copied, c.frames);
+  EXPECT_GT(c.db_writes(), 600u);
+  EXPECT_LT(c.db_write_calls(), c.db_writes() / 10)
+      << c.db_write_calls() << " writes to the file for " << c.db_writes() << " pages";
+  EXPECT_FALSE(c.after.poisoned);
   // Every page is in the file before SQLite counts the checkpoint done.
   EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
   sqlite3_close(checkpointer);
@@ -180,13 +188,11 @@ TEST(WalVfs, WithoutTheSpaceItNeedsACheckpointWritesPageByPage) {
   sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 20);
   const std::string digest = QueryText(db, kDigest);
   RefuseSpaceForTest(true);
-  const WalVfsStats before = GetWalVfsStats();
-  ASSERT_EQ(sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr),
-            SQLITE_OK);
-  const WalVfsStats after = GetWalVfsStats();
+  const Checkpointed c = Checkpoint(checkpointer);
   RefuseSpaceForTest(false);
-  EXPECT_GT(after.db_writes - before.db_writes, 100u);
-  EXPECT_EQ(after.db_write_calls - before.db_write_calls, after.db_writes - before.db_writes);
+  ASSERT_EQ(c.rc, SQLITE_OK);
+  EXPECT_GT(c.db_writes(), 100u);
+  EXPECT_EQ(c.db_write_calls(), c.db_writes());
   EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
   sqlite3_close(checkpointer);
   sqlite3_close(db);
@@ -206,13 +212,11 @@ TEST(WalVfs, AFailedLastCheckpointWriteStopsAllReadsAndARestartLosesNothing) {
   for (int i = 0; i < 10; ++i) Exec(db, "INSERT INTO t(doc) VALUES(randomblob(27000))");
   const std::string digest = QueryText(db, kDigest);
   FailCheckpointEndForTest(true);
-  int frames = 0;
-  int copied = 0;
-  sqlite3_wal_checkpoint_v2(checkpointer, nullptr, SQLITE_CHECKPOINT_PASSIVE, &frames, &copied);
+  const Checkpointed c = Checkpoint(checkpointer);  // its outcome is SQLite's to choose
   FailCheckpointEndForTest(false);
-  EXPECT_GT(copied, 0);
-  EXPECT_LT(copied, frames);  // partial: the reader's snapshot holds the rest back
-  EXPECT_TRUE(GetWalVfsStats().poisoned);
+  EXPECT_GT(c.copied, 0);
+  EXPECT_LT(c.copied, c.frames);  // partial: the reader's snapshot holds the rest back
+  EXPECT_TRUE(c.after.poisoned);
   Exec(reader, "COMMIT");
   // A new read would take the pages the checkpoint claims from the file: it fails instead.
   sqlite3_stmt* s = nullptr;
