@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "nlohmann/json.hpp"
+#include "worker/job/job.h"
 #include "worker/train/sha256.h"
 
 namespace tells {
@@ -266,7 +267,7 @@ absl::StatusOr<ResultParts> PartsOf(const std::vector<Member>& members, std::str
 // Canonical form: `{...,"digest":"<64 hex digits>"}` whose digest is that of the same
 // bytes with the digest member cut out. Returns nullopt when `doc` is not in that form.
 std::optional<absl::StatusOr<ResultParts>> ReadCanonical(std::string_view doc) {
-  constexpr std::string_view kDigest = ",\"digest\":\"";
+  constexpr std::string_view kDigest = kDigestMember;  // as the worker writes it (worker/job/job.h)
   constexpr size_t kHex = 64;
   constexpr size_t kTail = kDigest.size() + kHex + 2;  // + "}
   if (doc.size() <= kTail + 1 || doc.front() != '{' || doc.substr(doc.size() - 2) != "\"}") {

@@ -66,6 +66,10 @@ std::string PolicyDigest(std::string_view pi_array_dump);
 // Runs the job and returns its result document (result.cc):
 //   {"job": ..., "key": ..., "metrics": {...}, "curves": {...}, "policy": {...}, "digest": ...}
 // written with a fixed key order and number formatting, so that equal results are equal bytes.
+// The document is compact and ends with kDigestMember, 64 hex digits and `"}` (then a
+// newline): the canonical form, whose digest is that of the same bytes with the digest
+// member cut out, and which the coordinator reads without a DOM (server/result_doc.cc).
+inline constexpr std::string_view kDigestMember = ",\"digest\":\"";
 absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control = nullptr);
 
 }  // namespace tells

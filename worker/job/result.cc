@@ -109,7 +109,7 @@ absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control
   std::string text = result.dump();
   const std::string digest = Sha256Hex(text);
   text.pop_back();
-  text += Cat(R"(,"digest":")", digest, "\"}\n");
+  text += Cat(kDigestMember, digest, "\"}\n");
   return text;
 }
 
