@@ -27,6 +27,7 @@
 #include "server/rpc.h"
 #include "server/scheduler.h"
 #include "server/store.h"
+#include "server/wal_vfs.h"
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
@@ -176,8 +177,14 @@ int main(int argc, char** argv) {
   store->reset();
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
-  spdlog::info("stopped ({} ms of CPU used)", 1000 * (usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
-                                                  (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) / 1000);
+  // What the run cost, for benchmarks (tests/bench/sched_bench reads the first figure).
+  auto ms = [](const timeval& t) { return 1000 * static_cast<int64_t>(t.tv_sec) + t.tv_usec / 1000; };
+  const tells::WalVfsStats vfs = tells::GetWalVfsStats();
+  spdlog::info(
+      "stopped ({} ms of CPU used: {} user, {} system; {} page faults; WAL: {} writes (two a frame) in "
+      "{} calls; database file: {} page writes in {} calls)",
+      ms(usage.ru_utime) + ms(usage.ru_stime), ms(usage.ru_utime), ms(usage.ru_stime), usage.ru_minflt,
+      vfs.wal_writes, vfs.wal_write_calls, vfs.db_writes, vfs.db_write_calls);
   spdlog::shutdown();
   std::fflush(nullptr);
   std::_Exit(0);

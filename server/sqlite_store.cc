@@ -443,6 +443,7 @@ class SqliteStore final : public Store {
   enum StmtId {
     kUpsertSweep,
     kUpsertJob,
+    kUpdateJobKey,
     kInsertResult,
     kInsertMetric,
     kInsertPolicy,
@@ -459,10 +460,13 @@ class SqliteStore final : public Store {
         "worker, "
         "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, "
         "?, ?) "
-        "ON CONFLICT(id) DO UPDATE SET key = excluded.key, state = excluded.state, attempts = "
-        "excluded.attempts, "
+        "ON CONFLICT(id) DO UPDATE SET state = excluded.state, attempts = excluded.attempts, "
         "lease_id = excluded.lease_id, worker = excluded.worker, lease_expiry_ms = excluded.lease_expiry_ms, "
         "reused = excluded.reused, error = excluded.error, updated_ms = excluded.updated_ms",
+        // A job's key changes rarely (a Bob's, once her Alice's policy is known): set only
+        // then. A key in the upsert's SET rewrites its jobs_by_key entry, a random leaf of
+        // that index, with every lease and completion, even when the key is the same.
+        "UPDATE jobs SET key = ?2 WHERE id = ?1 AND key <> ?2",
         "INSERT INTO results(key, digest, curves_json, policy_digest, created_ms) VALUES (?, ?, ?, NULLIF(?, "
         "''), ?) "
         "ON CONFLICT(key) DO NOTHING",
@@ -480,7 +484,9 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
-  // Binds arguments 1..n (int64, int, bool, std::string) and steps once.
+  // Binds arguments 1..n (int64, int, bool, std::string) and steps once. Strings are bound
+  // in place, not copied (a result's curves are ~20 KB): the bindings are cleared before
+  // Run returns, so the statement never holds a pointer past its arguments' lifetime.
   template <class... Args>
   absl::Status Run(StmtId id, const Args&... args) {
     sqlite3_stmt* s = stmts_[id]->get();
@@ -489,6 +495,7 @@ class SqliteStore final : public Store {
     (Bind(s, ++i, args), ...);
     const int rc = sqlite3_step(s);
     sqlite3_reset(s);
+    sqlite3_clear_bindings(s);
     if (rc != SQLITE_DONE) return Error("write");
     return absl::OkStatus();
   }
@@ -497,7 +504,7 @@ class SqliteStore final : public Store {
   static void Bind(sqlite3_stmt* s, int i, bool v) { sqlite3_bind_int(s, i, v ? 1 : 0); }
   static void Bind(sqlite3_stmt* s, int i, double v) { sqlite3_bind_double(s, i, v); }
   static void Bind(sqlite3_stmt* s, int i, const std::string& v) {
-    sqlite3_bind_text(s, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    sqlite3_bind_text(s, i, v.data(), static_cast<int>(v.size()), SQLITE_STATIC);
   }
 
   absl::Status ApplyLocked(const Batch& b) {
@@ -526,6 +533,7 @@ class SqliteStore final : public Store {
           !st.ok()) {
         return st;
       }
+      if (auto st = Run(kUpdateJobKey, r.id, r.key); !st.ok()) return st;
     }
     for (const auto& r : b.workers) {
       if (auto st = Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed);

@@ -8,6 +8,9 @@
 #include <filesystem>
 #include <thread>
 
+#include "server/wal_vfs.h"
+#include "worker/train/sha256.h"
+
 namespace tells {
 namespace {
 
@@ -85,6 +88,22 @@ TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
   EXPECT_EQ(*store_->GetJobConfig(1), "{}");
   EXPECT_EQ(store_->GetSweepJobConfigs(1, 1, 1)->at(1), "{}");
   EXPECT_EQ(store_->GetJobConfig(99).status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_P(StoreContract, AJobsNewKeyIsStored) {
+  // A Bob's key is known only once her Alice's policy is: the job row changes its key.
+  ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 2)).ok());
+  Batch b;
+  JobRow j = store_->Load()->jobs[1];
+  j.key = "bob-key";
+  j.state = JobState::kLeased;
+  b.jobs.push_back(j);
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Reopen();
+  const auto jobs = store_->Load()->jobs;
+  EXPECT_EQ(jobs[0].key, "k1");
+  EXPECT_EQ(jobs[1].key, "bob-key");
+  EXPECT_EQ(jobs[1].state, JobState::kLeased);
 }
 
 TEST_P(StoreContract, ResultsAreInsertedOnce) {
@@ -194,6 +213,32 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   sqlite3_close(db);
   auto newer = OpenSqliteStore(path);
   EXPECT_EQ(newer.status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
+  // Every lease and completion rewrites job rows. With the key among the columns an
+  // update sets, SQLite rewrites each row's jobs_by_key entry, a random leaf of that index
+  // (keys are hashes), even when the key is the same: ~30 more WAL frames for these 32
+  // jobs, whose rows themselves fill ~3 pages.
+  const std::string path = ::testing::TempDir() + "/store_key_index.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  auto s = *OpenSqliteStore(path);
+  Batch sweep = SweepWithJobs(1, 1, 4000);
+  for (auto& j : sweep.jobs) j.key = Sha256Hex(j.key);  // spread over the index, like real keys
+  ASSERT_TRUE(s->Apply(sweep).ok());
+  Batch leases;
+  for (int i = 100; i < 132; ++i) {
+    JobRow j = sweep.jobs[i];
+    j.state = JobState::kLeased;
+    j.lease_id = i;
+    j.worker = "w-1";
+    leases.jobs.push_back(j);
+  }
+  const uint64_t before = GetWalVfsStats().wal_writes;
+  ASSERT_TRUE(s->Apply(leases).ok());
+  const uint64_t frames = (GetWalVfsStats().wal_writes - before) / 2;  // two writes a frame
+  EXPECT_LE(frames, 8u);
+  EXPECT_EQ(s->Load()->jobs[131].state, JobState::kLeased);
 }
 
 TEST(SqliteStore, BackupIsAConsistentCopy) {
