@@ -10,6 +10,7 @@
 
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
+#include "worker/train/sha256.h"
 #include "worker/train/strings.h"
 
 namespace tells {
@@ -68,6 +69,44 @@ const std::set<std::string>& SweepFields(bool alice) {
 struct Axis {
   std::string field;
   std::vector<std::pair<json, YAML::Node>> values;
+};
+
+// The document (keys sorted, as stored) and the key text (the normalised job's own order,
+// as JobKey hashes it) of a job whose seed is a placeholder, cut around the seed's value:
+// a job that differs only in its seed is the two halves with its digits between them,
+// the same bytes the JSON writer gives (Sweep.EverySeedsJobIsWhatParsingItAloneGives).
+class SeedSplice {
+ public:
+  static std::optional<SeedSplice> Of(nlohmann::ordered_json normalized) {
+    normalized["seed"] = kPlaceholder;
+    SeedSplice s;
+    if (!Cut(json(normalized).dump(), &s.doc_head_, &s.doc_tail_)) return std::nullopt;
+    if (!Cut(Cat(kTrainingVersion, "\n", normalized.dump()), &s.key_head_, &s.key_tail_)) return std::nullopt;
+    return s;
+  }
+  PlannedAlice Job(int64_t seed) const {
+    char digits[24];
+    const auto end = std::to_chars(digits, digits + sizeof digits, seed).ptr;
+    const std::string_view d(digits, static_cast<size_t>(end - digits));
+    std::string doc;
+    doc.reserve(doc_head_.size() + d.size() + doc_tail_.size());
+    doc.append(doc_head_).append(d).append(doc_tail_);
+    return PlannedAlice{std::move(doc), Sha256Hex(Cat(key_head_, d), key_tail_)};
+  }
+
+ private:
+  static constexpr int64_t kPlaceholder = std::numeric_limits<int64_t>::min();
+  // Splits `text` around its one `"seed":<placeholder>` value.
+  static bool Cut(const std::string& text, std::string* head, std::string* tail) {
+    const std::string member = Cat("\"seed\":", kPlaceholder);
+    const size_t at = text.find(member);
+    if (at == std::string::npos || text.find(member, at + 1) != std::string::npos) return false;
+    const size_t value = at + member.size() - Cat(kPlaceholder).size();
+    *head = text.substr(0, value);
+    *tail = text.substr(at + member.size());
+    return true;
+  }
+  std::string doc_head_, doc_tail_, key_head_, key_tail_;
 };
 
 class Expander {
@@ -142,10 +181,23 @@ class Expander {
       s.shrink_to_fit();
       return s;
     };
+    // A Bob's document does not depend on her Alice: each is made once.
+    std::vector<std::string> bob_configs;
+    bob_configs.reserve(bob_count);
+    for (const auto& bconfig : Grid(bob_axes)) {
+      for (const auto& [bseed, bnode] : bob_seeds) {
+        json b = BaseJob(false);
+        for (const auto& [k, v] : bconfig.items()) b[k] = v;
+        b["seed"] = bseed;
+        bob_configs.push_back(fitted(b));
+      }
+    }
     for (const auto& config : Grid(alice_axes)) {
       // Jobs that differ only in their seed are parsed once: the seeds are checked
-      // already, and a seed changes nothing in the normalised job but itself.
+      // already, and a seed changes nothing in the normalised job but itself. Their
+      // documents and keys are the first's with the seed's digits in its place.
       std::optional<JobSpec> first;
+      std::optional<SeedSplice> splice;
       for (const auto& [seed, node] : seeds) {
         if (!first) {
           json job = BaseJob(true);
@@ -154,19 +206,16 @@ class Expander {
           auto spec = ParseJob(job, Where(source_, node.Mark()), ".");
           if (!spec.ok()) return spec.status();
           first = *std::move(spec);
+          plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
+          if (seeds.size() > 1) splice = SeedSplice::Of(first->normalized);
+        } else if (splice) {
+          plan.alices.push_back(splice->Job(seed.get<int64_t>()));
         } else {
           first->normalized["seed"] = seed.get<int64_t>();
           first->key = JobKey(first->normalized);
+          plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
         }
-        plan.alices.push_back(PlannedAlice{fitted(first->normalized), first->key});
-        for (const auto& bconfig : Grid(bob_axes)) {
-          for (const auto& [bseed, bnode] : bob_seeds) {
-            json b = BaseJob(false);
-            for (const auto& [k, v] : bconfig.items()) b[k] = v;
-            b["seed"] = bseed;
-            plan.bobs.push_back(PlannedBob{plan.alices.size() - 1, fitted(b)});
-          }
-        }
+        for (const auto& b : bob_configs) plan.bobs.push_back(PlannedBob{plan.alices.size() - 1, b});
       }
     }
     return plan;

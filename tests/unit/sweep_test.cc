@@ -57,6 +57,19 @@ bob:
 
 // Jobs that differ only in their seed are parsed once and re-keyed: each must be exactly
 // what parsing it alone gives.
+// Every Alice's document and key are those of her job parsed alone, and no two are equal.
+void ExpectEachAliceIsWhatParsingItAloneGives(const SweepPlan& plan) {
+  std::set<std::string> keys;
+  for (const auto& a : plan.alices) {
+    auto spec = ParseJob(nlohmann::json::parse(a.config_json), "test", ".");
+    ASSERT_TRUE(spec.ok()) << spec.status();
+    EXPECT_EQ(spec->key, a.key) << a.config_json;
+    EXPECT_EQ(nlohmann::json(spec->normalized).dump(), a.config_json);
+    keys.insert(a.key);
+  }
+  EXPECT_EQ(keys.size(), plan.alices.size());
+}
+
 TEST(Sweep, EverySeedsJobIsWhatParsingItAloneGives) {
   auto plan = Expand(R"(name: seeds
 game: keydoor
@@ -69,15 +82,7 @@ alice:
 )");
   ASSERT_TRUE(plan.ok()) << plan.status();
   ASSERT_EQ(plan->alices.size(), 16u);
-  std::set<std::string> keys;
-  for (const auto& a : plan->alices) {
-    auto spec = ParseJob(nlohmann::json::parse(a.config_json), "test", ".");
-    ASSERT_TRUE(spec.ok()) << spec.status();
-    EXPECT_EQ(spec->key, a.key) << a.config_json;
-    EXPECT_EQ(nlohmann::json(spec->normalized).dump(), a.config_json);
-    keys.insert(a.key);
-  }
-  EXPECT_EQ(keys.size(), 16u);
+  ExpectEachAliceIsWhatParsingItAloneGives(*plan);
   EXPECT_EQ(nlohmann::json::parse(plan->alices[2].config_json)["seed"], 9007199254740992);
 }
 
@@ -125,6 +130,20 @@ TEST(Sweep, MapFilesTravelWithTheSweep) {
   const auto job = nlohmann::json::parse(plan->alices[0].config_json);
   EXPECT_EQ(job["game"], "mine");
   EXPECT_TRUE(job.contains("map"));
+  // Seeds of a map's jobs (the map's text is in each document), and their Bobs.
+  auto seeded = ExpandSweep(
+      "name: x\ngame: mine.txt\nalice:\n  beta: [0, 0.5]\n  seeds: [3, 1, 2]\n"
+      "bob:\n  per_alice: 2\n",
+      "s.yaml", files, SweepLimits());
+  ASSERT_TRUE(seeded.ok()) << seeded.status();
+  ASSERT_EQ(seeded->alices.size(), 6u);
+  ExpectEachAliceIsWhatParsingItAloneGives(*seeded);
+  ASSERT_EQ(seeded->bobs.size(), 12u);
+  for (size_t i = 0; i < seeded->bobs.size(); ++i) {
+    EXPECT_EQ(seeded->bobs[i].alice, i / 2);
+    EXPECT_EQ(seeded->bobs[i].config_json, seeded->bobs[i % 2].config_json);
+    EXPECT_EQ(nlohmann::json::parse(seeded->bobs[i].config_json)["seed"], 1 + i % 2);
+  }
   const std::map<std::string, std::string> bad = {{"bad.txt", "map:\nG0 Q G1\n"}};
   auto err = ExpandSweep("name: x\ngame: bad.txt\nalice:\n  beta: 0\n", "s.yaml", bad, SweepLimits());
   EXPECT_EQ(std::string(err.status().message()),
