@@ -495,9 +495,9 @@ class SqliteStore final : public Store {
     (Bind(s, ++i, args), ...);
     const int rc = sqlite3_step(s);
     sqlite3_reset(s);
+    absl::Status st = rc == SQLITE_DONE ? absl::OkStatus() : Error("write");  // before anything else
     sqlite3_clear_bindings(s);
-    if (rc != SQLITE_DONE) return Error("write");
-    return absl::OkStatus();
+    return st;
   }
   static void Bind(sqlite3_stmt* s, int i, int64_t v) { sqlite3_bind_int64(s, i, v); }
   static void Bind(sqlite3_stmt* s, int i, int32_t v) { sqlite3_bind_int(s, i, v); }
