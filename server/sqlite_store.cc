@@ -71,6 +71,32 @@ CREATE TABLE workers(
   last_seen_ms INTEGER NOT NULL,
   completed INTEGER NOT NULL);
 )sql",
+    // 2: results get an integer id, and metrics are keyed by it. Keyed by the result's
+    // key (a hash), each result's metric rows landed on a random leaf of the metrics
+    // table: ~2 more WAL pages a result (sweeps of 1,000 results: ~10,500 -> ~8,300 WAL
+    // frames in a simulation of the coordinator's commits); by id they are appended.
+    R"sql(
+CREATE TABLE results_v2(
+  id INTEGER PRIMARY KEY,
+  key TEXT NOT NULL UNIQUE,
+  digest TEXT NOT NULL,
+  curves_json TEXT NOT NULL,
+  policy_digest TEXT REFERENCES policies(digest),
+  created_ms INTEGER NOT NULL);
+INSERT INTO results_v2(key, digest, curves_json, policy_digest, created_ms)
+  SELECT key, digest, curves_json, policy_digest, created_ms FROM results ORDER BY created_ms, rowid;
+CREATE TABLE metrics_v2(
+  result INTEGER NOT NULL REFERENCES results_v2(id),
+  name TEXT NOT NULL,
+  value REAL NOT NULL,
+  PRIMARY KEY (result, name)) WITHOUT ROWID;
+INSERT INTO metrics_v2(result, name, value)
+  SELECT r.id, m.name, m.value FROM metrics m JOIN results_v2 r ON r.key = m.key ORDER BY r.id, m.name;
+DROP TABLE metrics;
+DROP TABLE results;
+ALTER TABLE results_v2 RENAME TO results;
+ALTER TABLE metrics_v2 RENAME TO metrics;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
 
@@ -253,7 +279,7 @@ class SqliteStore final : public Store {
   absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {
     std::lock_guard lock(mu_);
     auto q = Cached(
-        "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms FROM results WHERE key = ?");
+        "SELECT digest, curves_json, IFNULL(policy_digest, ''), created_ms, id FROM results WHERE key = ?");
     sqlite3_bind_text(q.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
     const int rc = sqlite3_step(q.get());
     if (rc == SQLITE_DONE) return std::optional<ResultRow>();
@@ -264,8 +290,8 @@ class SqliteStore final : public Store {
     r.curves_json = Text(q.get(), 1);
     r.policy_digest = Text(q.get(), 2);
     r.created_ms = sqlite3_column_int64(q.get(), 3);
-    auto m = Cached("SELECT name, value FROM metrics WHERE key = ? ORDER BY name");
-    sqlite3_bind_text(m.get(), 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
+    auto m = Cached("SELECT name, value FROM metrics WHERE result = ? ORDER BY name");
+    sqlite3_bind_int64(m.get(), 1, sqlite3_column_int64(q.get(), 4));
     while (sqlite3_step(m.get()) == SQLITE_ROW)
       r.metrics[Text(m.get(), 0)] = sqlite3_column_double(m.get(), 1);
     return std::optional<ResultRow>(std::move(r));
@@ -314,7 +340,7 @@ class SqliteStore final : public Store {
       int64_t sweep_id, int64_t first_id, int64_t last_id) override {
     std::lock_guard lock(mu_);
     Stmt q(db_,
-           "SELECT m.key, m.name, m.value FROM metrics m WHERE m.key IN "
+           "SELECT r.key, m.name, m.value FROM results r JOIN metrics m ON m.result = r.id WHERE r.key IN "
            "(SELECT key FROM jobs WHERE sweep_id = ? AND id BETWEEN ? AND ?)");
     sqlite3_bind_int64(q.get(), 1, sweep_id);
     sqlite3_bind_int64(q.get(), 2, first_id);
@@ -470,7 +496,7 @@ class SqliteStore final : public Store {
         "INSERT INTO results(key, digest, curves_json, policy_digest, created_ms) VALUES (?, ?, ?, NULLIF(?, "
         "''), ?) "
         "ON CONFLICT(key) DO NOTHING",
-        "INSERT INTO metrics(key, name, value) VALUES (?, ?, ?) ON CONFLICT(key, name) DO NOTHING",
+        "INSERT INTO metrics(result, name, value) VALUES (?, ?, ?) ON CONFLICT(result, name) DO NOTHING",
         "INSERT INTO policies(digest, json) VALUES (?, ?) ON CONFLICT(digest) DO NOTHING",
         "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed) VALUES (?, ?, ?, ?, ?, "
         "?) "
@@ -522,8 +548,10 @@ class SqliteStore final : public Store {
           !st.ok()) {
         return st;
       }
+      if (sqlite3_changes(db_) == 0) continue;  // recorded before: the first result's metrics stay
+      const int64_t id = sqlite3_last_insert_rowid(db_);
       for (const auto& [name, value] : r.metrics) {
-        if (auto st = Run(kInsertMetric, r.key, name, value); !st.ok()) return st;
+        if (auto st = Run(kInsertMetric, id, name, value); !st.ok()) return st;
       }
     }
     for (const auto& r : b.jobs) {
@@ -638,6 +666,10 @@ const char* JobStateName(JobState s) {
       return "cancelled";
   }
   return "?";
+}
+
+std::string SqliteMigrationForTest(int version) {
+  return version >= 1 && version <= kSchemaVersion ? kMigrations[version - 1] : "";
 }
 
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path) {

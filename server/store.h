@@ -146,6 +146,9 @@ class Store {
 
 // Opens (creating or migrating) the SQLite database at `path`.
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path);
+// Tests only: the SQL that takes a database from schema version `version - 1` to
+// `version` (1: the first schema), to make files as earlier coordinators wrote them.
+std::string SqliteMigrationForTest(int version);
 std::unique_ptr<Store> NewMemoryStore();
 
 }  // namespace tells

@@ -205,7 +205,7 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
     sqlite3_finalize(st);
     return v;
   };
-  EXPECT_EQ(scalar("PRAGMA user_version"), "1");
+  EXPECT_EQ(scalar("PRAGMA user_version"), "2");
   EXPECT_EQ(scalar("PRAGMA journal_mode"), "wal");
   EXPECT_EQ(scalar("PRAGMA integrity_check"), "ok");
   // A file from a newer coordinator is refused rather than damaged.
@@ -239,6 +239,73 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
   const uint64_t frames = (GetWalVfsStats().wal_writes - before) / 2;  // two writes a frame
   EXPECT_LE(frames, 8u);
   EXPECT_EQ(s->Load()->jobs[131].state, JobState::kLeased);
+}
+
+TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
+  // Schema 2 keys metrics by an integer result id instead of the result's key.
+  const std::string path = ::testing::TempDir() + "/store_v1.db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  auto exec = [&](const std::string& sql) {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err);
+    EXPECT_EQ(rc, SQLITE_OK) << (err ? err : "") << "\n" << sql;
+    sqlite3_free(err);
+  };
+  exec(SqliteMigrationForTest(1));
+  exec(
+      "INSERT INTO sweeps VALUES (1, 's', 's.yaml', 'name: s', 0, 0, 1000);"
+      "INSERT INTO jobs VALUES (1, 1, 'alice', NULL, '{}', 'k1', 4, 1, 0, '', 0, 0, '', 1000),"
+      " (2, 1, 'alice', NULL, '{}', 'k2', 4, 1, 0, '', 0, 0, '', 1000);"
+      "INSERT INTO policies VALUES ('p1', '{\"pi\": []}');"
+      "INSERT INTO results VALUES ('k2', 'd2', '{}', NULL, 6), ('k1', 'd1', '{\"c\": [1]}', 'p1', 5);"
+      "INSERT INTO metrics VALUES ('k1', 'm', 1.5), ('k1', 'n', 0.1), ('k2', 'm', 2.5);"
+      "PRAGMA user_version=1;");
+  sqlite3_close(db);
+
+  auto s = OpenSqliteStore(path);
+  ASSERT_TRUE(s.ok()) << s.status();
+  auto k1 = (*s)->GetResult("k1");
+  ASSERT_TRUE(k1.ok() && k1->has_value());
+  EXPECT_EQ((*k1)->digest, "d1");
+  EXPECT_EQ((*k1)->curves_json, "{\"c\": [1]}");
+  EXPECT_EQ((*k1)->policy_digest, "p1");
+  EXPECT_EQ((*k1)->metrics, (std::map<std::string, double>{{"m", 1.5}, {"n", 0.1}}));  // exact
+  auto metrics = (*s)->GetSweepMetrics(1, 1, 2);
+  ASSERT_TRUE(metrics.ok());
+  EXPECT_EQ(metrics->size(), 2u);
+  EXPECT_EQ(metrics->at("k2"), (std::map<std::string, double>{{"m", 2.5}}));
+  // New results go in beside the migrated ones.
+  Batch b;
+  b.results.push_back(ResultRow{"k3", "d3", {{"m", 3.5}}, "{}", "p1", 7});
+  ASSERT_TRUE((*s)->Apply(b).ok());
+  s->reset();
+  auto again = *OpenSqliteStore(path);
+  EXPECT_EQ((*again->GetResult("k3"))->metrics, (std::map<std::string, double>{{"m", 3.5}}));
+  EXPECT_EQ((*again->GetResult("k2"))->created_ms, 6);
+  again.reset();
+
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  auto rows = [&](const char* sql) {
+    std::vector<std::string> out;
+    sqlite3_stmt* st = nullptr;
+    sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
+    while (sqlite3_step(st) == SQLITE_ROW) {
+      const auto* t = sqlite3_column_text(st, 0);
+      out.emplace_back(t ? reinterpret_cast<const char*>(t) : "");
+    }
+    sqlite3_finalize(st);
+    return out;
+  };
+  EXPECT_EQ(rows("PRAGMA user_version"), std::vector<std::string>{"2"});
+  EXPECT_EQ(rows("PRAGMA integrity_check"), std::vector<std::string>{"ok"});
+  EXPECT_TRUE(rows("PRAGMA foreign_key_check").empty());
+  EXPECT_EQ(rows("SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),
+            std::vector<std::string>{"results"});
+  EXPECT_EQ(rows("SELECT r.key || ':' || m.name FROM metrics m JOIN results r ON r.id = m.result ORDER BY 1"),
+            (std::vector<std::string>{"k1:m", "k1:n", "k2:m", "k3:m"}));
+  sqlite3_close(db);
 }
 
 TEST(SqliteStore, BackupIsAConsistentCopy) {
