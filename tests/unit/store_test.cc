@@ -191,23 +191,28 @@ TEST_P(StoreContract, BatchIsAtomic) {
 INSTANTIATE_TEST_SUITE_P(Stores, StoreContract, ::testing::Values("sqlite", "memory"),
                          [](const auto& param_info) { return param_info.param; });
 
+// The first column of every row `sql` gives, as text, read with SQLite's own VFS.
+std::vector<std::string> Column(sqlite3* db, const char* sql) {
+  std::vector<std::string> out;
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
+  while (sqlite3_step(st) == SQLITE_ROW) {
+    const auto* t = sqlite3_column_text(st, 0);
+    out.emplace_back(t ? reinterpret_cast<const char*>(t) : "");
+  }
+  sqlite3_finalize(st);
+  return out;
+}
+
 TEST(SqliteStore, SchemaVersionAndPragmas) {
   const std::string path = ::testing::TempDir() + "/store_schema.db";
   for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  auto scalar = [&](const char* sql) {
-    sqlite3_stmt* st = nullptr;
-    sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
-    std::string v =
-        sqlite3_step(st) == SQLITE_ROW ? reinterpret_cast<const char*>(sqlite3_column_text(st, 0)) : "";
-    sqlite3_finalize(st);
-    return v;
-  };
-  EXPECT_EQ(scalar("PRAGMA user_version"), "2");
-  EXPECT_EQ(scalar("PRAGMA journal_mode"), "wal");
-  EXPECT_EQ(scalar("PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"2"});
+  EXPECT_EQ(Column(db, "PRAGMA journal_mode"), std::vector<std::string>{"wal"});
+  EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   // A file from a newer coordinator is refused rather than damaged.
   sqlite3_exec(db, "PRAGMA user_version=99", nullptr, nullptr, nullptr);
   sqlite3_close(db);
@@ -287,24 +292,14 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  auto rows = [&](const char* sql) {
-    std::vector<std::string> out;
-    sqlite3_stmt* st = nullptr;
-    sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
-    while (sqlite3_step(st) == SQLITE_ROW) {
-      const auto* t = sqlite3_column_text(st, 0);
-      out.emplace_back(t ? reinterpret_cast<const char*>(t) : "");
-    }
-    sqlite3_finalize(st);
-    return out;
-  };
-  EXPECT_EQ(rows("PRAGMA user_version"), std::vector<std::string>{"2"});
-  EXPECT_EQ(rows("PRAGMA integrity_check"), std::vector<std::string>{"ok"});
-  EXPECT_TRUE(rows("PRAGMA foreign_key_check").empty());
-  EXPECT_EQ(rows("SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"2"});
+  EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
+  EXPECT_TRUE(Column(db, "PRAGMA foreign_key_check").empty());
+  EXPECT_EQ(Column(db, "SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),
             std::vector<std::string>{"results"});
-  EXPECT_EQ(rows("SELECT r.key || ':' || m.name FROM metrics m JOIN results r ON r.id = m.result ORDER BY 1"),
-            (std::vector<std::string>{"k1:m", "k1:n", "k2:m", "k3:m"}));
+  EXPECT_EQ(
+      Column(db, "SELECT r.key || ':' || m.name FROM metrics m JOIN results r ON r.id = m.result ORDER BY 1"),
+      (std::vector<std::string>{"k1:m", "k1:n", "k2:m", "k3:m"}));
   sqlite3_close(db);
 }
 
