@@ -1,8 +1,8 @@
 // What the kernel costs on this machine, for reading the service's figures (README
 // "Speed"): the coordinator's CPU beside the jobs is much of it system calls, page faults
-// and page-cache work, whose price differs by an order of magnitude between a bare machine
-// and a guest like the one the figures come from (a PVM guest pays the hypervisor for
-// every page-table change). Each figure is the median of 5 runs.
+// and page-cache work, whose price depends on the machine (in a PVM guest like the one
+// the figures come from, page-table changes go through the hypervisor), so figures from
+// two machines compare only with these beside them. Each figure is the median of 5 runs.
 //   build/tests/bench/machine_bench [DIR]   (DIR: where to write a scratch file; default /tmp)
 #include <fcntl.h>
 #include <sys/mman.h>
