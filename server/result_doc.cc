@@ -98,8 +98,20 @@ class Scanner {
   static const char* ArrayAt(const char* p, const char* end, int depth) {
     p = Space(p + 1, end);  // past the '['
     if (p < end && *p == ']') return p + 1;
+    // Most of a result's bytes are arrays of numbers written without spaces: a number
+    // followed at once by a comma is read straight on, without the general steps.
+    const bool numbers = depth + 1 <= kMaxDepth;
     while (true) {
-      p = ValueAt(Space(p, end), end, depth + 1);
+      p = Space(p, end);
+      if (numbers && p < end && (IsDigit(*p) || *p == '-')) {
+        p = NumberAt(p, end);
+        if (p != nullptr && p < end && *p == ',') {
+          ++p;
+          continue;
+        }
+      } else {
+        p = ValueAt(p, end, depth + 1);
+      }
       if (p == nullptr) return nullptr;
       p = Space(p, end);
       if (p >= end) return nullptr;

@@ -145,16 +145,22 @@ TEST(ResultDocument, DuplicateMembersAreRefused) {
 }
 
 TEST(IsJson, AcceptsValuesAndRefusesTheRest) {
-  for (const char* ok : {"0", "-0.5e+3", "\"a\\u00e9\\n\"", "[]", "{}", " {\"a\": [true, false, null]} ",
-                         "\"\xc3\xa9\"", "1E5"}) {
+  for (const char* ok :
+       {"0", "-0.5e+3", "\"a\\u00e9\\n\"", "[]", "{}", " {\"a\": [true, false, null]} ", "\"\xc3\xa9\"",
+        "1E5", "[1,-2.5,3e-2,0]", "[ 1 , 2 ]", "[1,[2,-3],{\"a\":4},\"b\"]"}) {
     EXPECT_TRUE(IsJson(ok)) << ok;
   }
-  for (const char* bad : {"", "01", "1.", ".5", "-", "[1,]", "{\"a\"}", "{\"a\":1,}", "tru", "\"\\x\"",
-                          "\"\x01\"", "\"\xc3\"", "\"\xff\"", "[1] 2", "{'a':1}"}) {
+  for (const char* bad :
+       {"",       "01",      "1.",       ".5",       "-",        "[1,]",  "{\"a\"}", "{\"a\":1,}",
+        "tru",    "\"\\x\"", "\"\x01\"", "\"\xc3\"", "\"\xff\"", "[1] 2", "{'a':1}", "[1,-]",
+        "[1,01]", "[1.,2]",  "[1e,2]",   "[1,2,]",   "[-1,",     "[1,2",  "[1,,2]",  "[1,x]"}) {
     EXPECT_FALSE(IsJson(bad)) << bad;
   }
   EXPECT_TRUE(IsJson(std::string(64, '[') + std::string(64, ']')));
   EXPECT_FALSE(IsJson(std::string(100, '[') + std::string(100, ']')));  // deeper than 64
+  // A number counts as a level of its own, in an array as anywhere else.
+  EXPECT_TRUE(IsJson(std::string(64, '[') + "1,2" + std::string(64, ']')));
+  EXPECT_FALSE(IsJson(std::string(65, '[') + "1,2" + std::string(65, ']')));
 }
 
 }  // namespace
