@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <filesystem>
 #include <thread>
@@ -13,28 +14,42 @@
 namespace tells {
 
 pid_t Spawn(const std::vector<std::string>& argv, const std::string& log_path) {
-  // Everything the child needs is made before fork: between fork and exec a child of a
-  // threaded process may only make async-signal-safe calls (no malloc).
+  // Everything the child needs is made before it exists: it shares this process's memory
+  // until it execs (vfork), so it makes system calls only, and no malloc.
   std::vector<char*> args;
   args.reserve(argv.size() + 1);
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
+  const char* log = log_path.c_str();
   const pid_t parent = getpid();
-  const pid_t pid = fork();
-  if (pid != 0) return pid;
-  // Child. The death signal comes when the *thread* that forked ends, so call Spawn from
-  // a thread that lives as long as the child should.
-  prctl(PR_SET_PDEATHSIG, SIGTERM);
-  if (getppid() != parent) _exit(127);
-  const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-  if (fd >= 0) {
-    dup2(fd, STDOUT_FILENO);
-    dup2(fd, STDERR_FILENO);
+  // vfork, not fork: a fork copies the page tables of this (threaded, gRPC-linked)
+  // process, and every page either process writes afterwards is copied on its first
+  // write, which on a VM costs a page fault each (README "Speed"). This thread waits
+  // until the child has exec'd or exited; the child reports a failed exec here.
+  volatile int exec_errno = 0;
+  const pid_t pid = vfork();
+  if (pid == 0) {
+    // Child. The death signal comes when the *thread* that started it ends, so call
+    // Spawn from a thread that lives as long as the child should.
+    prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (getppid() != parent) _exit(127);
+    const int fd = open(log, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd >= 0) {
+      dup2(fd, STDOUT_FILENO);
+      dup2(fd, STDERR_FILENO);
+    }
+    const int devnull = open("/dev/null", O_RDONLY | O_CLOEXEC);
+    if (devnull >= 0) dup2(devnull, STDIN_FILENO);
+    execv(args[0], args.data());
+    exec_errno = errno;
+    _exit(127);
   }
-  const int devnull = open("/dev/null", O_RDONLY);
-  if (devnull >= 0) dup2(devnull, STDIN_FILENO);
-  execv(args[0], args.data());
-  _exit(127);
+  if (pid > 0 && exec_errno != 0) {
+    waitpid(pid, nullptr, 0);
+    errno = exec_errno;
+    return -1;
+  }
+  return pid;
 }
 
 bool Exited(pid_t pid, int* status) { return waitpid(pid, status, WNOHANG) == pid; }
