@@ -8,8 +8,10 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <condition_variable>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -87,20 +89,24 @@ int Local(const LocalOptions& o) {
                              port_file.string(), "--heartbeat-ms", "1000", "--lease-ms", "10000"},
                             (logs / "coordinator.log").string());
   if (coord < 0) {
-    std::cerr << "tells: local: cannot start " << coordinator << "\n";
+    std::cerr << "tells: local: cannot start " << coordinator << ": " << std::strerror(errno) << "\n";
     return 1;
   }
   // Workers start with the address they will find the coordinator at: on a Unix socket
   // that is known now, so they start beside it and register as soon as it listens (a
   // worker retries within milliseconds at first); on TCP only once it has said its port.
-  std::vector<pid_t> workers;
+  std::vector<pid_t> workers;  // only started ones: a pid of -1 would signal every process
   workers.reserve(n);
-  auto start_workers = [&](const std::string& address) {
+  // Returns why a worker could not be started, or "".
+  auto start_workers = [&](const std::string& address) -> std::string {
     for (int i = 0; i < n; ++i) {
-      workers.push_back(Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
-                               Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
-                              (logs / Cat("worker", i, ".log")).string()));
+      const pid_t w = Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
+                             Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
+                            (logs / Cat("worker", i, ".log")).string());
+      if (w < 0) return Cat("cannot start ", worker, ": ", std::strerror(errno));
+      workers.push_back(w);
     }
+    return "";
   };
   auto give_up = [&](const std::string& why) {
     for (pid_t w : workers) Stop(w, 2000);
@@ -108,7 +114,9 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: " << why << "\n";
     return 1;
   };
-  if (use_socket) start_workers(listen);
+  if (use_socket) {
+    if (auto why = start_workers(listen); !why.empty()) return give_up(why);
+  }
   // The client's session (its own loopback stack): made while the coordinator starts. Its
   // channel is closed before the coordinator is stopped, which would otherwise wait for it
   // to close (this client notices the coordinator's goodbye only at its next call).
@@ -132,7 +140,7 @@ int Local(const LocalOptions& o) {
   if (port.empty()) return give_up("the coordinator did not start listening");
   const std::string address = use_socket ? listen : "127.0.0.1:" + port;
   if (!use_socket) {
-    start_workers(address);
+    if (auto why = start_workers(address); !why.empty()) return give_up(why);
     open_session(address);
   }
   std::cout << "tells local: coordinator on " << address << ", " << n << (n == 1 ? " worker" : " workers")

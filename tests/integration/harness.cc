@@ -80,7 +80,8 @@ int Stack::KillWorker(pid_t pid, int sig) {
   return status;
 }
 
-CliResult Stack::Tells(const std::vector<std::string>& args, const std::vector<std::string>& env) const {
+CliResult Stack::Tells(const std::vector<std::string>& args, const std::vector<std::string>& env,
+                       const std::string& program) const {
   const std::string out = dir_ + "/cli.out", err = dir_ + "/cli.err";
   const pid_t pid = fork();
   if (pid == 0) {
@@ -91,7 +92,7 @@ CliResult Stack::Tells(const std::vector<std::string>& args, const std::vector<s
     unsetenv("TELLS_TOKEN");
     unsetenv("TELLS_COORDINATOR");
     for (const auto& kv : env) putenv(const_cast<char*>(kv.c_str()));
-    std::vector<std::string> argv = {TELLS_CLI_BIN, "--coordinator", address()};
+    std::vector<std::string> argv = {program.empty() ? TELLS_CLI_BIN : program, "--coordinator", address()};
     argv.insert(argv.end(), args.begin(), args.end());
     std::vector<char*> a;
     for (auto& s : argv) a.push_back(s.data());

@@ -36,8 +36,9 @@ class Stack {
   void KillCoordinator(int sig);  // sends sig and reaps
   pid_t StartWorker(const std::string& name, int slots = 1, const std::vector<std::string>& extra = {});
   int KillWorker(pid_t pid, int sig);  // sends sig, waits for the exit, returns the wait status
-  // Runs `tells --coordinator ADDRESS args...`.
-  CliResult Tells(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) const;
+  // Runs `tells --coordinator ADDRESS args...` (the built tells, or `program`).
+  CliResult Tells(const std::vector<std::string>& args, const std::vector<std::string>& env = {},
+                  const std::string& program = "") const;
   // Writes a file into the stack's directory and returns its path.
   std::string Write(const std::string& name, const std::string& text) const;
 

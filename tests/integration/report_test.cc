@@ -2,6 +2,7 @@
 // images are valid PNG/SVG of the expected size, the summary has every expected row.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -137,6 +138,36 @@ TEST(Local, AnUnknownGroupByFieldIsRefusedBeforeTheStackStarts) {
   EXPECT_NE(r.err.find("--group-by: unknown field 'betta'"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(db)) << "the coordinator was started";
   EXPECT_FALSE(fs::exists(db + ".logs")) << "the stack was started";
+}
+
+// Whether any running process has `text` in its command line.
+bool AnyProcessMentions(const std::string& text) {
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    std::string cmdline = Slurp((e.path() / "cmdline").string());
+    std::replace(cmdline.begin(), cmdline.end(), '\0', ' ');
+    if (cmdline.find(text) != std::string::npos) return true;
+  }
+  return false;
+}
+
+// A worker program that cannot be started ends `tells local` with the reason, and the
+// coordinator it had started is stopped. (A failed start is pid -1, which, kept among
+// the workers, would have had SIGTERM sent to every process there is.)
+TEST(Local, AWorkerProgramThatCannotStartStopsTheStackWithTheReason) {
+  Stack s("local-noworker");
+  const fs::path bin = fs::canonical(s.dir()) / "bin";
+  fs::create_directories(bin);
+  fs::copy_file(TELLS_CLI_BIN, bin / "tells");
+  fs::create_symlink(TELLS_COORDINATOR_BIN, bin / "tells-coordinator");
+  s.Write("bin/tells-worker", "#!/bin/sh\n");  // not executable
+  const std::string db = s.dir() + "/noworker.db";
+  const auto r = s.Tells({"local", TinySweep(s, 2), "--db", db}, {}, (bin / "tells").string());
+  EXPECT_EQ(r.code, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find("cannot start " + (bin / "tells-worker").string() + ": Permission denied"),
+            std::string::npos)
+      << r.err;
+  EXPECT_TRUE(WaitFor([&] { return !AnyProcessMentions(db); }, std::chrono::seconds(5)))
+      << "the coordinator was left running";
 }
 
 }  // namespace
