@@ -42,6 +42,10 @@ Coordinator Start(const std::string& dir, const std::string& db) {
   c.pid = tells::Spawn({TELLS_COORDINATOR_BIN, "--listen", "127.0.0.1:0", "--db", db, "--port-file",
                         port_file, "--log-level", "warn", "--max-sweep-jobs", "1000000"},
                        dir + "/coordinator.log");
+  if (c.pid < 0) {
+    std::perror(TELLS_COORDINATOR_BIN);
+    std::exit(1);
+  }
   for (int i = 0; i < 300; ++i) {
     std::ifstream in(port_file);
     int port = 0;

@@ -68,7 +68,11 @@ pid_t Stack::StartWorker(const std::string& name, int slots, const std::vector<s
                                    dir_ + "/spool-" + name};
   argv.insert(argv.end(), extra.begin(), extra.end());
   const pid_t pid = Spawn(argv, dir_ + "/worker-" + name + ".log");
-  workers_.push_back(pid);
+  if (pid > 0) {
+    workers_.push_back(pid);
+  } else {
+    ADD_FAILURE() << "cannot start " << TELLS_WORKER_BIN;
+  }
   return pid;
 }
 
