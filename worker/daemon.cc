@@ -476,7 +476,7 @@ class Daemon {
     bool wake = false;
     {
       std::lock_guard lock(out_mu_);
-      delivering_.insert(o.job_id);
+      delivering_.emplace(o.job_id, o.lease_id);
       outbox_.push_back(std::move(o));
       // Wake the delivery thread only when it has a decision to make: the first result
       // starts a gathering period, a full batch ends it.
@@ -631,7 +631,7 @@ class Daemon {
   void Settle(const Outgoing& o) {
     {
       std::lock_guard lock(out_mu_);
-      delivering_.erase(o.job_id);
+      delivering_.erase({o.job_id, o.lease_id});
     }
     if (o.file.empty()) return;
     std::error_code ec;
@@ -649,14 +649,19 @@ class Daemon {
       Log(Cat("dropping unreadable spool file ", file.string()));
       std::error_code ec;
       fs::remove(file, ec);
-      // Its job (named in the file's name, job-ID-LEASE.json) is no longer on its way: the
-      // heartbeats stop listing it, and the coordinator runs it again.
+      // Its result (named in the file's name, job-ID-LEASE.json) is no longer on its way:
+      // the heartbeats stop listing its job, and the coordinator runs it again.
       const std::string name = file.filename().string();
+      const char* end = name.data() + name.size();
       int64_t job = 0;
-      if (name.rfind("job-", 0) == 0 &&
-          std::from_chars(name.data() + 4, name.data() + name.size(), job).ec == std::errc()) {
-        std::lock_guard lock(out_mu_);
-        delivering_.erase(job);
+      int64_t lease = 0;
+      if (name.rfind("job-", 0) == 0) {
+        const auto [after_job, parsed] = std::from_chars(name.data() + 4, end, job);
+        if (parsed == std::errc() && after_job < end && *after_job == '-' &&
+            std::from_chars(after_job + 1, end, lease).ec == std::errc()) {
+          std::lock_guard lock(out_mu_);
+          delivering_.erase({job, lease});
+        }
       }
       return false;
     }
@@ -734,7 +739,11 @@ class Daemon {
     }
     // Read after the running jobs: a job leaves running_ only once it is in delivering_.
     std::lock_guard lock(out_mu_);
-    for (int64_t id : delivering_) req.add_delivering(id);
+    int64_t last = 0;  // a job with two results on their way (two leases) is listed once
+    for (const auto& [id, lease] : delivering_) {
+      if (id != last) req.add_delivering(id);
+      last = id;
+    }
     req.set_holds_all(true);
     return req;
   }
@@ -792,9 +801,11 @@ class Daemon {
   std::string worker_id_;
   int heartbeat_ms_ = 1000;
   std::map<int64_t, std::shared_ptr<Running>> running_;
-  std::deque<Outgoing> outbox_;          // finished, not yet sent (guarded by out_mu_)
-  std::vector<Outgoing> stranded_;       // not delivered and not spooled (guarded by out_mu_)
-  std::set<int64_t> delivering_;         // jobs of the results posted and not settled (out_mu_)
+  std::deque<Outgoing> outbox_;     // finished, not yet sent (guarded by out_mu_)
+  std::vector<Outgoing> stranded_;  // not delivered and not spooled (guarded by out_mu_)
+  // (job, lease) of the results posted and not settled (out_mu_): a job run twice (its
+  // first lease lost) has both results here until each is settled.
+  std::set<std::pair<int64_t, int64_t>> delivering_;
   std::atomic<bool> spool_dirty_{true};  // the spool may hold results: try it (at start: from a previous run)
   std::atomic<int64_t> not_recorded_{0};  // results a reachable coordinator did not record
   // When the delivery thread next passes over the spool, and the pause it waited last
