@@ -555,12 +555,17 @@ class SqliteStore final : public Store {
       }
     }
     for (const auto& r : b.jobs) {
+      const int64_t last_insert = sqlite3_last_insert_rowid(db_);
       if (auto st = Run(kUpsertJob, r.id, r.sweep_id, r.role, r.alice_job, r.config_json, r.key,
                         static_cast<int32_t>(r.state), r.attempts, r.lease_id, r.worker, r.lease_expiry_ms,
                         r.reused, r.error, r.updated_ms);
           !st.ok()) {
         return st;
       }
+      // A row just inserted has its key; an upsert that updated leaves the last inserted
+      // rowid as it was (so when it was this job's already, the key is set to be sure).
+      const bool inserted = last_insert != r.id && sqlite3_last_insert_rowid(db_) == r.id;
+      if (inserted) continue;
       if (auto st = Run(kUpdateJobKey, r.id, r.key); !st.ok()) return st;
     }
     for (const auto& r : b.workers) {

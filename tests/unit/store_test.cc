@@ -47,7 +47,7 @@ Batch SweepWithJobs(int64_t sweep, int64_t first_job, int n) {
     j.config_json = "{}";
     j.key = "k" + std::to_string(first_job + i);
     j.state = JobState::kPending;
-    b.jobs.push_back(j);
+    b.jobs.push_back(std::move(j));
   }
   return b;
 }
@@ -94,16 +94,31 @@ TEST_P(StoreContract, AJobsNewKeyIsStored) {
   // A Bob's key is known only once her Alice's policy is: the job row changes its key.
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 2)).ok());
   Batch b;
-  JobRow j = store_->Load()->jobs[1];
+  JobRow j = store_->Load()->jobs[1];  // the row inserted last
   j.key = "bob-key";
   j.state = JobState::kLeased;
   b.jobs.push_back(j);
   ASSERT_TRUE(store_->Apply(b).ok());
   Reopen();
-  const auto jobs = store_->Load()->jobs;
+  auto jobs = store_->Load()->jobs;
   EXPECT_EQ(jobs[0].key, "k1");
   EXPECT_EQ(jobs[1].key, "bob-key");
   EXPECT_EQ(jobs[1].state, JobState::kLeased);
+  // A row inserted earlier, and a row inserted and changed in one batch.
+  Batch c;
+  jobs[0].key = "first-key";
+  c.jobs.push_back(jobs[0]);
+  Batch more = SweepWithJobs(1, 3, 1);
+  more.jobs[0].key = "fresh-key";
+  c.jobs.push_back(more.jobs[0]);
+  more.jobs[0].key = "fresh-key-2";
+  c.jobs.push_back(more.jobs[0]);
+  ASSERT_TRUE(store_->Apply(c).ok());
+  Reopen();
+  jobs = store_->Load()->jobs;
+  ASSERT_EQ(jobs.size(), 3u);
+  EXPECT_EQ(jobs[0].key, "first-key");
+  EXPECT_EQ(jobs[2].key, "fresh-key-2");
 }
 
 TEST_P(StoreContract, ResultsAreInsertedOnce) {
