@@ -637,6 +637,12 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
           job.row.worker == worker_id) {
         job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
+      } else if (job.row.state == JobState::kPending && job.row.worker.empty() &&
+                 job.row.lease_id == r.lease_id) {
+        // This very lease was given back (Fail clears the worker): a heartbeat sent before
+        // the hand-back or the failure arrived after it. Re-attaching would leave the job
+        // leased to a worker that no longer runs it until the lease expires.
+        out.cancel.push_back(r.job_id);
       } else if (job.row.state == JobState::kPending) {
         // Its lease expired while the worker was unreachable, or was lost in a coordinator
         // crash before it was written; the worker is still running it: re-attach.

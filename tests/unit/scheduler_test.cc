@@ -427,6 +427,34 @@ TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
 }
 
+// A heartbeat can arrive after the worker gave the same lease back (a stopping worker's
+// last heartbeat, built while it handed its queued jobs back): it must not take the job
+// again, which would leave it leased to a worker that is gone until the lease expires.
+// A lease that merely expired is still re-attached.
+TEST_F(SchedulerTest, AHeartbeatAfterAHandBackOrAFailureDoesNotTakeTheJobAgain) {
+  const SweepInfo s = *scheduler_->Submit(kTwoAlices, "two.yaml", 0, {});
+  const std::string w = scheduler_->Register("leaving", 2)->worker_id;
+  auto leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  scheduler_->Leaving(w);  // as the Fail call of a hand-back does
+  ASSERT_TRUE(scheduler_->Fail(w, leases[0].job_id, leases[0].lease_id, "worker stopping", true).ok());
+  ASSERT_TRUE(scheduler_->Fail(w, leases[1].job_id, leases[1].lease_id, "boom", false).ok());
+  const auto hb = scheduler_->Heartbeat(
+      w, {{leases[0].job_id, leases[0].lease_id, 0.0}, {leases[1].job_id, leases[1].lease_id, 0.5}});
+  EXPECT_EQ(hb.cancel, (std::vector<int64_t>{leases[0].job_id, leases[1].job_id}));
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 2);
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 0);
+  const std::string other = scheduler_->Register("other", 2)->worker_id;
+  auto again = *scheduler_->TryLease(other, 2);
+  ASSERT_EQ(again.size(), 2u);
+  // Expired (the worker was away): its heartbeat takes the job back.
+  now_ += 1500;
+  ASSERT_TRUE(scheduler_->Tick().ok());
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 2);
+  EXPECT_TRUE(scheduler_->Heartbeat(other, {{again[0].job_id, again[0].lease_id, 0.5}}).cancel.empty());
+  EXPECT_EQ(Count(s.row.id, JobState::kLeased), 1);
+}
+
 TEST_F(SchedulerTest, AFailedWriteChangesNothingAndTheRetrySucceeds) {
   const SweepInfo s =
       *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
