@@ -633,17 +633,17 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         continue;
       }
       Job& job = it->second;
+      // This very lease was given back (Fail clears the worker and keeps the lease id): the
+      // heartbeat was sent before the hand-back or the failure and arrived after it.
+      // Re-attaching would leave the job leased to a worker that no longer runs it until
+      // the lease expired; it is cancelled below instead.
+      const bool given_back =
+          job.row.state == JobState::kPending && job.row.worker.empty() && job.row.lease_id == r.lease_id;
       if (job.row.state == JobState::kLeased && job.row.lease_id == r.lease_id &&
           job.row.worker == worker_id) {
         job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
-      } else if (job.row.state == JobState::kPending && job.row.worker.empty() &&
-                 job.row.lease_id == r.lease_id) {
-        // This very lease was given back (Fail clears the worker): a heartbeat sent before
-        // the hand-back or the failure arrived after it. Re-attaching would leave the job
-        // leased to a worker that no longer runs it until the lease expires.
-        out.cancel.push_back(r.job_id);
-      } else if (job.row.state == JobState::kPending) {
+      } else if (job.row.state == JobState::kPending && !given_back) {
         // Its lease expired while the worker was unreachable, or was lost in a coordinator
         // crash before it was written; the worker is still running it: re-attach.
         JobRow row = job.row;
@@ -655,7 +655,7 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
         dirty_.insert(r.job_id);
       } else if (job.row.state != JobState::kDone) {
-        out.cancel.push_back(r.job_id);  // cancelled, failed, or leased to someone else
+        out.cancel.push_back(r.job_id);  // cancelled, failed, leased to someone else, or given back
       }
     }
     if (delivering != nullptr) RequeueUnheldLocked(wit->second, running, *delivering, now, &out);
