@@ -18,8 +18,10 @@
 #include <iostream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <set>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -57,6 +59,20 @@ void WriteLog(const std::string& lines) {
 }
 
 void Log(const std::string& msg) { WriteLog(LogLine(msg)); }
+
+// A spooled result's file name, job-ID-LEASE.json, and the (job, lease) read back from
+// one (nullopt if the name is not of that form).
+std::string SpoolFileName(int64_t job, int64_t lease) { return Cat("job-", job, "-", lease, ".json"); }
+std::optional<std::pair<int64_t, int64_t>> SpoolFileIds(std::string_view name) {
+  if (!name.starts_with("job-")) return std::nullopt;
+  const char* end = name.data() + name.size();
+  int64_t job = 0;
+  int64_t lease = 0;
+  const auto [dash, parsed] = std::from_chars(name.data() + 4, end, job);
+  if (parsed != std::errc() || dash == end || *dash != '-') return std::nullopt;
+  if (std::from_chars(dash + 1, end, lease).ec != std::errc()) return std::nullopt;
+  return std::make_pair(job, lease);
+}
 
 double ThreadCpuMs() {
   timespec ts{};
@@ -603,7 +619,7 @@ class Daemon {
   // fails (disk full), it waits in memory for the next try.
   void Keep(Outgoing o) {
     if (o.file.empty()) {
-      const fs::path file = fs::path(o_.spool_dir) / Cat("job-", o.job_id, "-", o.lease_id, ".json");
+      const fs::path file = fs::path(o_.spool_dir) / SpoolFileName(o.job_id, o.lease_id);
       const json meta = {{"job_id", o.job_id}, {"lease_id", o.lease_id}, {"key", o.key}};
       bool written = false;
       {
@@ -649,19 +665,11 @@ class Daemon {
       Log(Cat("dropping unreadable spool file ", file.string()));
       std::error_code ec;
       fs::remove(file, ec);
-      // Its result (named in the file's name, job-ID-LEASE.json) is no longer on its way:
-      // the heartbeats stop listing its job, and the coordinator runs it again.
-      const std::string name = file.filename().string();
-      const char* end = name.data() + name.size();
-      int64_t job = 0;
-      int64_t lease = 0;
-      if (name.rfind("job-", 0) == 0) {
-        const auto [after_job, parsed] = std::from_chars(name.data() + 4, end, job);
-        if (parsed == std::errc() && after_job < end && *after_job == '-' &&
-            std::from_chars(after_job + 1, end, lease).ec == std::errc()) {
-          std::lock_guard lock(out_mu_);
-          delivering_.erase({job, lease});
-        }
+      // Its result (named in the file's name) is no longer on its way: the heartbeats stop
+      // listing its job, and the coordinator runs it again.
+      if (const auto ids = SpoolFileIds(file.filename().string())) {
+        std::lock_guard lock(out_mu_);
+        delivering_.erase(*ids);
       }
       return false;
     }
