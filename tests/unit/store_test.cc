@@ -14,14 +14,21 @@
 namespace tells {
 namespace {
 
+// A database path in the test directory, with no file, WAL or shared memory of an
+// earlier run left at it.
+std::string FreshDbPath(const std::string& name) {
+  const std::string path = ::testing::TempDir() + "/store_" + name + ".db";
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  return path;
+}
+
 class StoreContract : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
     if (GetParam() == "sqlite") {
       std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
       for (char& ch : name) ch = ch == '/' ? '_' : ch;
-      path_ = ::testing::TempDir() + "/store_" + name + ".db";
-      for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path_ + suffix);
+      path_ = FreshDbPath(name);
       store_ = *OpenSqliteStore(path_);
     } else {
       store_ = NewMemoryStore();
@@ -220,8 +227,7 @@ std::vector<std::string> Column(sqlite3* db, const char* sql) {
 }
 
 TEST(SqliteStore, SchemaVersionAndPragmas) {
-  const std::string path = ::testing::TempDir() + "/store_schema.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  const std::string path = FreshDbPath("schema");
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
@@ -240,8 +246,7 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
   // update sets, SQLite rewrites each row's jobs_by_key entry, a random leaf of that index
   // (keys are hashes), even when the key is the same: ~30 more WAL frames for these 32
   // jobs, whose rows themselves fill ~3 pages.
-  const std::string path = ::testing::TempDir() + "/store_key_index.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  const std::string path = FreshDbPath("key_index");
   auto s = *OpenSqliteStore(path);
   Batch sweep = SweepWithJobs(1, 1, 4000);
   for (auto& j : sweep.jobs) j.key = Sha256Hex(j.key);  // spread over the index, like real keys
@@ -263,8 +268,7 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
 
 TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   // Schema 2 keys metrics by an integer result id instead of the result's key.
-  const std::string path = ::testing::TempDir() + "/store_v1.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  const std::string path = FreshDbPath("v1");
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   auto exec = [&](const std::string& sql) {
@@ -319,11 +323,8 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
 }
 
 TEST(SqliteStore, BackupIsAConsistentCopy) {
-  const std::string path = ::testing::TempDir() + "/store_backup_src.db";
-  const std::string copy = ::testing::TempDir() + "/store_backup_copy.db";
-  for (const auto& p : {path, copy}) {
-    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(p + suffix);
-  }
+  const std::string path = FreshDbPath("backup_src");
+  const std::string copy = FreshDbPath("backup_copy");
   auto s = *OpenSqliteStore(path);
   ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 5)).ok());
   ASSERT_TRUE(s->Backup(copy).ok());
@@ -334,8 +335,7 @@ TEST(SqliteStore, BackupIsAConsistentCopy) {
 TEST(SqliteStore, TheWalIsCheckpointedInTheBackgroundWhileTheStoreIsOpen) {
   // The writer does not checkpoint (the checkpointer thread does): without it the WAL
   // would grow forever and the database file would stay at its first page.
-  const std::string path = ::testing::TempDir() + "/store_checkpoint.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  const std::string path = FreshDbPath("checkpoint");
   auto s = *OpenSqliteStore(path);
   const auto before = std::filesystem::file_size(path);
   for (int i = 0; i < 20; ++i) ASSERT_TRUE(s->Apply(SweepWithJobs(i + 1, 1000 * i + 1, 200)).ok());
@@ -352,8 +352,7 @@ TEST(SqliteStore, TheWalIsCheckpointedInTheBackgroundWhileTheStoreIsOpen) {
 TEST(SqliteStore, UnderSteadyWritesTheWalStartsOverInsteadOfGrowing) {
   // A checkpoint that runs beside the writer never finds every frame copied, and the WAL
   // rewinds only then: the checkpointer copies the last frames with writes held.
-  const std::string path = ::testing::TempDir() + "/store_steady.db";
-  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
+  const std::string path = FreshDbPath("steady");
   auto s = *OpenSqliteStore(path);
   ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 1)).ok());
   const std::string curves(40 * 1024, 'x');  // ~40 KB a result, one commit every ~5 ms

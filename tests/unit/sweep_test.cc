@@ -55,8 +55,6 @@ bob:
   EXPECT_NE(plan->alices[0].key, plan->alices[1].key);
 }
 
-// Jobs that differ only in their seed are parsed once and re-keyed: each must be exactly
-// what parsing it alone gives.
 // Every Alice's document and key are those of her job parsed alone, and no two are equal.
 void ExpectEachAliceIsWhatParsingItAloneGives(const SweepPlan& plan) {
   std::set<std::string> keys;
@@ -70,6 +68,8 @@ void ExpectEachAliceIsWhatParsingItAloneGives(const SweepPlan& plan) {
   EXPECT_EQ(keys.size(), plan.alices.size());
 }
 
+// Jobs that differ only in their seed are parsed once and re-keyed: each must be exactly
+// what parsing it alone gives.
 TEST(Sweep, EverySeedsJobIsWhatParsingItAloneGives) {
   auto plan = Expand(R"(name: seeds
 game: keydoor
