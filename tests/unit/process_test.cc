@@ -11,10 +11,10 @@
 #include <cerrno>
 #include <chrono>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <thread>
+
+#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -23,13 +23,6 @@ namespace fs = std::filesystem;
 
 std::string TempPath(const std::string& name) {
   return (fs::temp_directory_path() / ("tells-process-" + std::to_string(getpid()) + "-" + name)).string();
-}
-
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 
 TEST(Spawn, WritesTheChildsOutputToItsLogAndReportsItsExit) {
@@ -43,7 +36,9 @@ TEST(Spawn, WritesTheChildsOutputToItsLogAndReportsItsExit) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 3);  // its stdin is /dev/null
-  EXPECT_EQ(ReadAll(log), "out\nerr\n");
+  std::string text;
+  ASSERT_TRUE(ReadWholeFile(log, &text));
+  EXPECT_EQ(text, "out\nerr\n");
   fs::remove(log);
 }
 
