@@ -256,14 +256,16 @@ class Daemon {
     Register();
   }
 
-  // How many jobs to hold (running or queued): per slot, enough for ~80 ms of work at
-  // the jobs' recent pace, at least 2 (one ahead, so a slot never waits for a lease
-  // round trip) and at most 32. Short jobs then come several to a call; long ones are
-  // not hoarded while other workers idle (and the coordinator shares out the last jobs
-  // of a sweep evenly). REQUIRES: mu_ held.
+  // How many jobs to hold (running or queued): per slot, enough for ~400 ms of work at
+  // the jobs' recent pace (more than a result waits for company, kGather, so that the
+  // results' calls keep the queue topped up and the leaser need not call on its own), at
+  // least 2 (one ahead, so a slot never waits for a lease round trip) and at most 64.
+  // Short jobs then come many to a call; long ones are not hoarded while other workers
+  // idle (and the coordinator shares out the last jobs of a sweep evenly).
+  // REQUIRES: mu_ held.
   int HoldLocked() const {
     int per_slot = 2;
-    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(160.0 / job_ms_)), 2, 32);
+    if (job_ms_ > 0.0) per_slot = std::clamp(static_cast<int>(std::ceil(400.0 / job_ms_)), 2, 64);
     return per_slot * o_.slots;
   }
   // The queue runs low: the leaser asks on its own, without waiting for results to ride
@@ -307,7 +309,8 @@ class Daemon {
       int want = 0;
       {
         std::unique_lock lock(mu_);
-        low_cv_.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping() || LowLocked(); });
+        // Woken when the queue runs low and when stopping; the timeout is only a safety net.
+        low_cv_.wait_for(lock, std::chrono::milliseconds(1000), [&] { return stopping() || LowLocked(); });
         want = AskLocked();
       }
       if (stopping() || want <= 0) {
@@ -319,7 +322,10 @@ class Daemon {
       v1::LeaseRequest req;
       req.set_worker_id(WorkerId());
       req.set_max_jobs(std::min(want, 64));
-      req.set_wait_ms(500);  // short, so that a stopping worker is not held by a long poll
+      // An idle worker asks again every 5 s (every 0.5 s took ~2 ms of the coordinator's
+      // CPU a second per idle worker). A stopping worker is not held by the poll: the
+      // coordinator ends it when told (SayStopping), or it is cancelled.
+      req.set_wait_ms(5000);
       v1::LeaseReply reply;
       auto ctx = Context(10000);
       {
@@ -371,7 +377,7 @@ class Daemon {
       v1::LeasedJob job;
       {
         std::unique_lock lock(mu_);
-        jobs_cv_.wait_for(lock, std::chrono::milliseconds(200),
+        jobs_cv_.wait_for(lock, std::chrono::milliseconds(1000),
                           [&] { return stopping() || !queue_.empty(); });
         if (stopping()) return;
         if (queue_.empty()) continue;
@@ -484,9 +490,11 @@ class Daemon {
 
   static constexpr size_t kBatch = 32;             // results per CompleteBatch call
   static constexpr size_t kBatchBytes = 8u << 20;  // and bytes (the coordinator takes 16 MB)
-  // How long a finished result may wait for others to share its call. Not at the end:
-  // a worker with nothing left to run sends at once.
-  static constexpr auto kGather = std::chrono::milliseconds(100);
+  // How long a finished result may wait for others to share its call (kBatch of them
+  // end the wait sooner). Not at the end: a worker with nothing left to run sends at
+  // once. At 100 ms, 1,000 jobs of 10 ms on 2 slots went in ~57 calls of ~17; at 300 ms
+  // they go in ~32 full ones (README "Speed", session 12).
+  static constexpr auto kGather = std::chrono::milliseconds(300);
 
   void Post(Outgoing o) {
     bool wake = false;
