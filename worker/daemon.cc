@@ -169,7 +169,8 @@ class Daemon {
     const int64_t process_ms = 1000 * (usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
                                (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) / 1000;
     Log(Cat("stopped: ran ", jobs_run_, " jobs in ", static_cast<int64_t>(run_ms_), " ms (",
-            static_cast<int64_t>(cpu_ms_), " ms of CPU); the process used ", process_ms, " ms of CPU"));
+            static_cast<int64_t>(cpu_ms_), " ms of CPU); the process used ", process_ms,
+            " ms of CPU; results went in ", result_calls_.load(), " calls"));
     return 0;
   }
 
@@ -572,6 +573,7 @@ class Daemon {
     v1::CompleteBatchReply reply;
     auto ctx = Context(20000);
     const grpc::Status st = stub_->CompleteBatch(ctx.get(), req, &reply);
+    if (st.ok()) ++result_calls_;
     std::vector<v1::LeasedJob> refused;
     bool low = false;
     {
@@ -836,7 +838,8 @@ class Daemon {
   int64_t jobs_run_ = 0;                      // guarded by mu_, as is run_ms_
   double run_ms_ = 0.0;
   double cpu_ms_ = 0.0;
-  double job_ms_ = 0.0;  // moving average of job run times, 0 until one ran (guarded by mu_)
+  double job_ms_ = 0.0;                   // moving average of job run times, 0 until one ran (guarded by mu_)
+  std::atomic<int64_t> result_calls_{0};  // CompleteBatch calls answered
   std::atomic<bool> done_{false};
 };
 
