@@ -66,7 +66,7 @@ int Local(const LocalOptions& o) {
   if (!CheckGroupBy(o.group_by)) return 2;
   // One worker process with a slot per core unless told otherwise: a second process
   // costs its own start (~25 ms of CPU loading libraries), connections, heartbeats and
-  // calls, for nothing on one machine (README "Speed": ~0.2 s of CPU per 1,000 jobs).
+  // calls, for nothing on one machine (docs/speed-history.md: ~0.2 s of CPU per 1,000 jobs).
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const int n = std::max(1, o.workers);
   const int slots = o.slots > 0 ? o.slots : std::max(1, cores / n);

@@ -14,7 +14,7 @@ void SetUpProcess() {
   // and shrinks again as soon as 128 KB are free at its top, so the same pages are
   // handed back to the kernel and faulted in again job after job; on a virtual machine
   // each fault costs microseconds. Growing it 16 MB at a time, and keeping that much
-  // when it shrinks, cut the stack's CPU beyond the jobs by ~10% (README "Speed"). The
+  // when it shrinks, cut the stack's CPU beyond the jobs by ~10% (docs/speed-history.md). The
   // coordinator's RSS with 100,000 jobs is unchanged (service_bench); the larger trim and
   // mmap thresholds tried with it added ~20 MB there and nothing here.
   mallopt(M_TOP_PAD, 16 << 20);
