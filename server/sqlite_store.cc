@@ -21,7 +21,8 @@ namespace tells {
 namespace {
 
 // Migration i takes the schema from version i to i + 1. Never edit one that has shipped;
-// append a new one.
+// append a new one (and bring kSchema below up to date). New databases get kSchema
+// instead; the first migration is what version-1 files were made with.
 const char* const kMigrations[] = {
     R"sql(
 CREATE TABLE sweeps(
@@ -100,6 +101,61 @@ ALTER TABLE metrics_v2 RENAME TO metrics;
 };
 constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
 
+// The schema at kSchemaVersion, which a new database gets in one step instead of every
+// migration in turn (migration 2 alone rebuilt two empty tables and renamed them: ~3 of a
+// new coordinator's ~6 ms to open its database). Change it with every new migration: a
+// test checks that it makes the same tables, columns, constraints and indexes as the
+// migrations do (`SqliteStore.ANewDatabaseHasTheSchemaTheMigrationsMake`).
+const char* const kSchema = R"sql(
+CREATE TABLE sweeps(
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL,
+  source TEXT NOT NULL,
+  yaml TEXT NOT NULL,
+  priority INTEGER NOT NULL,
+  cancelled INTEGER NOT NULL CHECK (cancelled IN (0, 1)),
+  created_ms INTEGER NOT NULL);
+CREATE TABLE policies(
+  digest TEXT PRIMARY KEY,
+  json TEXT NOT NULL);
+CREATE TABLE jobs(
+  id INTEGER PRIMARY KEY,
+  sweep_id INTEGER NOT NULL REFERENCES sweeps(id),
+  role TEXT NOT NULL CHECK (role IN ('alice', 'bob')),
+  alice_job INTEGER REFERENCES jobs(id),
+  config_json TEXT NOT NULL,
+  key TEXT NOT NULL,
+  state INTEGER NOT NULL CHECK (state BETWEEN 1 AND 6),
+  attempts INTEGER NOT NULL,
+  lease_id INTEGER NOT NULL,
+  worker TEXT NOT NULL,
+  lease_expiry_ms INTEGER NOT NULL,
+  reused INTEGER NOT NULL,
+  error TEXT NOT NULL,
+  updated_ms INTEGER NOT NULL);
+CREATE INDEX jobs_by_sweep ON jobs(sweep_id);
+CREATE INDEX jobs_by_key ON jobs(key);
+CREATE TABLE workers(
+  id TEXT PRIMARY KEY,
+  name TEXT NOT NULL,
+  slots INTEGER NOT NULL,
+  registered_ms INTEGER NOT NULL,
+  last_seen_ms INTEGER NOT NULL,
+  completed INTEGER NOT NULL);
+CREATE TABLE results(
+  id INTEGER PRIMARY KEY,
+  key TEXT NOT NULL UNIQUE,
+  digest TEXT NOT NULL,
+  curves_json TEXT NOT NULL,
+  policy_digest TEXT REFERENCES policies(digest),
+  created_ms INTEGER NOT NULL);
+CREATE TABLE metrics(
+  result INTEGER NOT NULL REFERENCES results(id),
+  name TEXT NOT NULL,
+  value REAL NOT NULL,
+  PRIMARY KEY (result, name)) WITHOUT ROWID;
+)sql";
+
 class Stmt {
  public:
   Stmt(sqlite3* db, const char* sql) {
@@ -172,16 +228,26 @@ class SqliteStore final : public Store {
       return absl::FailedPreconditionError(Cat(path, ": database schema version ", version,
                                                " is newer than this coordinator's (", kSchemaVersion, ")"));
     }
-    for (int v = version; v < kSchemaVersion; ++v) {
+    // One transaction takes the schema to version `to`.
+    auto migrate = [&](const char* sql, int to) -> absl::Status {
       if (auto st = Exec("BEGIN IMMEDIATE"); !st.ok()) return st;
-      auto st = Exec(kMigrations[v]);
-      if (st.ok()) st = Exec(Cat("PRAGMA user_version=", v + 1).c_str());
+      auto st = Exec(sql);
+      if (st.ok()) st = Exec(Cat("PRAGMA user_version=", to).c_str());
       if (!st.ok()) {
         Exec("ROLLBACK").IgnoreError();
         return absl::InternalError(
-            Cat(path, ": migration to schema version ", v + 1, " failed: ", st.message()));
+            Cat(path, ": migration to schema version ", to, " failed: ", st.message()));
       }
-      if (auto c = Exec("COMMIT"); !c.ok()) return c;
+      return Exec("COMMIT");
+    };
+    // A database without a schema gets the current one in one step; an older one is
+    // migrated version by version.
+    if (version == 0) {
+      if (auto st = migrate(kSchema, kSchemaVersion); !st.ok()) return st;
+    } else {
+      for (int v = version; v < kSchemaVersion; ++v) {
+        if (auto st = migrate(kMigrations[v], v + 1); !st.ok()) return st;
+      }
     }
     // From here on a commit survives the process (WAL, as DESIGN.md asks) and a checkpoint
     // waits for the disk, so that it survives the machine too.

@@ -4,12 +4,14 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <thread>
 
 #include "server/wal_vfs.h"
 #include "worker/train/sha256.h"
+#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -17,7 +19,7 @@ namespace {
 // A database path in the test directory, with no file, WAL or shared memory of an
 // earlier run left at it.
 std::string FreshDbPath(const std::string& name) {
-  const std::string path = ::testing::TempDir() + "/store_" + name + ".db";
+  std::string path = ::testing::TempDir() + "/store_" + name + ".db";
   for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
   return path;
 }
@@ -46,15 +48,15 @@ class StoreContract : public ::testing::TestWithParam<std::string> {
 Batch SweepWithJobs(int64_t sweep, int64_t first_job, int n) {
   Batch b;
   b.sweeps.push_back(SweepRow{sweep, "s", "s.yaml", "name: s", 0, false, 1000});
+  b.jobs.resize(n);
   for (int i = 0; i < n; ++i) {
-    JobRow j;
+    JobRow& j = b.jobs[i];
     j.id = first_job + i;
     j.sweep_id = sweep;
     j.role = "alice";
     j.config_json = "{}";
-    j.key = "k" + std::to_string(first_job + i);
+    j.key = Cat("k", first_job + i);
     j.state = JobState::kPending;
-    b.jobs.push_back(std::move(j));
   }
   return b;
 }
@@ -239,6 +241,49 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   sqlite3_close(db);
   auto newer = OpenSqliteStore(path);
   EXPECT_EQ(newer.status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+// A new database gets the current schema in one step; an old one gets the migrations.
+// Both must end the same: every table, column, constraint and index, as SQLite stores
+// their definitions (quotes and spacing aside: a renamed table's name is quoted).
+TEST(SqliteStore, ANewDatabaseHasTheSchemaTheMigrationsMake) {
+  auto schema_of = [](const std::string& path) {
+    sqlite3* db = nullptr;
+    EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+    std::vector<std::string> out = Column(db, "PRAGMA user_version");
+    for (const std::string& row :
+         Column(db,
+                "SELECT type || ' ' || name || ' on ' || tbl_name || ': ' || coalesce(sql, '') "
+                "FROM sqlite_master ORDER BY type, name")) {
+      std::string flat;
+      for (char c : row) {
+        if (c == '"') continue;
+        if (std::isspace(static_cast<unsigned char>(c))) {
+          if (!flat.empty() && flat.back() != ' ') flat += ' ';
+          continue;
+        }
+        flat += c;
+      }
+      out.push_back(flat);
+    }
+    sqlite3_close(db);
+    return out;
+  };
+  const std::string fresh = FreshDbPath("schema_new");
+  { ASSERT_TRUE(OpenSqliteStore(fresh).ok()); }
+  const std::string old = FreshDbPath("schema_migrated");
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(old.c_str(), &db), SQLITE_OK);
+    const std::string v1 = SqliteMigrationForTest(1) + "PRAGMA user_version=1;";
+    ASSERT_EQ(sqlite3_exec(db, v1.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(db);
+  }
+  { ASSERT_TRUE(OpenSqliteStore(old).ok()); }
+  const auto made = schema_of(fresh);
+  const auto migrated = schema_of(old);
+  ASSERT_GT(made.size(), 10u);  // the version, 7 tables, their indexes
+  EXPECT_EQ(made, migrated);
 }
 
 TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
