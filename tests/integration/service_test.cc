@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <thread>
 #include <tuple>
 
@@ -677,6 +679,148 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
   EXPECT_TRUE(all) << spooled() << " spooled; worker log:\n" << Slurp(s.dir() + "/worker.log");
   EXPECT_GE(sent, kJobs);              // each at least once
   EXPECT_LT(sent, 6 * kJobs) << sent;  // resending the spool with every result: ~kJobs^2/2 = 800
+}
+
+// A coordinator that leases job 1 to one worker twice: its first result (lease 1) is
+// refused for a passing reason (a full disk) until `accept_first` is set, so the worker
+// keeps it; lease 2 comes with that refusal, and its result is recorded. It keeps every
+// heartbeat's list of jobs on their way.
+class TwiceLeasingCoordinator final : public v1::Workers::Service {
+ public:
+  using Clock = std::chrono::steady_clock;
+  struct Beat {
+    Clock::time_point at;
+    bool lists_job_1 = false;
+  };
+
+  grpc::Status Register(grpc::ServerContext*, const v1::RegisterRequest*, v1::RegisterReply* r) override {
+    r->set_worker_id("twice-1");
+    r->set_heartbeat_ms(100);
+    r->set_lease_ms(600000);
+    return grpc::Status::OK;
+  }
+  grpc::Status Lease(grpc::ServerContext*, const v1::LeaseRequest*, v1::LeaseReply* r) override {
+    if (!leased_.exchange(true)) {
+      AddJob(1, r->add_jobs());
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));  // nothing more: a short long-poll
+    }
+    return grpc::Status::OK;
+  }
+  grpc::Status Heartbeat(grpc::ServerContext*, const v1::HeartbeatRequest* req,
+                         v1::HeartbeatReply*) override {
+    const bool listed =
+        std::find(req->delivering().begin(), req->delivering().end(), 1) != req->delivering().end();
+    std::lock_guard lock(mu_);
+    beats_.push_back(Beat{Clock::now(), listed});
+    return grpc::Status::OK;
+  }
+  grpc::Status CompleteBatch(grpc::ServerContext*, const v1::CompleteBatchRequest* req,
+                             v1::CompleteBatchReply* r) override {
+    for (const auto& result : req->results()) {
+      auto* o = r->add_outcomes();
+      o->set_job_id(result.job_id());
+      if (result.lease_id() == 1 && !accept_first_.load()) {
+        o->set_code(static_cast<int32_t>(grpc::StatusCode::RESOURCE_EXHAUSTED));
+        o->set_error("sqlite: database or disk is full");
+        if (!second_leased_.exchange(true)) AddJob(2, r->add_jobs());  // the job again, as after an expiry
+        continue;
+      }
+      o->set_accepted(true);
+      std::lock_guard lock(mu_);
+      (result.lease_id() == 1 ? first_recorded_ : second_recorded_) = Clock::now();
+    }
+    return grpc::Status::OK;
+  }
+
+  void AcceptFirst() { accept_first_ = true; }
+  std::optional<Clock::time_point> SecondRecorded() {
+    std::lock_guard lock(mu_);
+    return second_recorded_;
+  }
+  std::optional<Clock::time_point> FirstRecorded() {
+    std::lock_guard lock(mu_);
+    return first_recorded_;
+  }
+  std::vector<Beat> Beats() {
+    std::lock_guard lock(mu_);
+    return beats_;
+  }
+
+ private:
+  static void AddJob(int64_t lease, v1::LeasedJob* l) {
+    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+                    {"beta", 0.0},     {"seed", 1},        {"steps", 1000}};
+    auto spec = ParseJob(j, "test", ".");
+    l->set_job_id(1);
+    l->set_lease_id(lease);
+    l->set_job_json(j.dump());
+    l->set_key(spec.ok() ? spec->key : "");
+  }
+
+  std::atomic<bool> leased_{false};
+  std::atomic<bool> second_leased_{false};
+  std::atomic<bool> accept_first_{false};
+  std::mutex mu_;
+  std::vector<Beat> beats_;                           // guarded by mu_
+  std::optional<Clock::time_point> first_recorded_;   // guarded by mu_
+  std::optional<Clock::time_point> second_recorded_;  // guarded by mu_
+};
+
+// One job, two results on their way from one worker (run under two leases: the first
+// kept after a refusal, the second recorded). The worker's heartbeats list the job as
+// on its way until both are settled: the second one's record must not take the first
+// one's entry with it (the coordinator would otherwise think the result lost and run the
+// job a third time).
+TEST(Service, AJobWithTwoResultsOnTheirWayStaysListedUntilBothAreRecorded) {
+  Stack s("twice");
+  TwiceLeasingCoordinator fake;
+  int port = 0;
+  grpc::ServerBuilder b;
+  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  b.RegisterService(&fake);
+  auto server = b.BuildAndStart();
+  ASSERT_NE(port, 0);
+  const pid_t w = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(port), "--slots",
+                         "1", "--name", "w", "--spool", s.dir() + "/spool"},
+                        s.dir() + "/worker.log");
+  ASSERT_GT(w, 0);
+  auto stop = [&] {
+    kill(w, SIGKILL);
+    waitpid(w, nullptr, 0);
+    server->Shutdown();
+  };
+  if (!WaitFor([&] { return fake.SecondRecorded().has_value(); }, std::chrono::seconds(30))) {
+    stop();
+    FAIL() << "the second result never came; worker log:\n" << Slurp(s.dir() + "/worker.log");
+  }
+  // Heartbeats come every 100 ms: the ones a little after the second result was recorded
+  // (and before the first is) must all list the job.
+  const auto second = *fake.SecondRecorded();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1300));
+  fake.AcceptFirst();
+  const bool first = WaitFor([&] { return fake.FirstRecorded().has_value(); }, std::chrono::seconds(30));
+  // Once both are recorded the job is no longer on its way.
+  auto unlisted_since_both = [&] {
+    const auto beats = fake.Beats();
+    return !beats.empty() && beats.back().at > *fake.FirstRecorded() + std::chrono::milliseconds(300) &&
+           !beats.back().lists_job_1;
+  };
+  const bool settled = first && WaitFor(unlisted_since_both, std::chrono::seconds(10));
+  stop();
+  int between = 0, listed = 0;
+  for (const auto& beat : fake.Beats()) {
+    if (beat.at < second + std::chrono::milliseconds(300) ||
+        beat.at > second + std::chrono::milliseconds(1300)) {
+      continue;
+    }
+    ++between;
+    listed += beat.lists_job_1 ? 1 : 0;
+  }
+  EXPECT_GE(between, 3) << Slurp(s.dir() + "/worker.log");
+  EXPECT_EQ(listed, between) << "heartbeats that left out the job still on its way: " << between - listed;
+  EXPECT_TRUE(first) << "the kept result was never delivered again";
+  EXPECT_TRUE(settled) << "the job stayed listed after both results were recorded";
 }
 
 // A spooled result that cannot be read back is dropped, and its job is no longer listed
