@@ -323,7 +323,7 @@ class Daemon {
       v1::LeaseRequest req;
       req.set_worker_id(WorkerId());
       req.set_max_jobs(std::min(want, 64));
-      // An idle worker asks again every 5 s (every 0.5 s took ~2 ms of the coordinator's
+      // An idle worker asks again every 5 s (every 0.5 s took ~3 ms of the coordinator's
       // CPU a second per idle worker). A stopping worker is not held by the poll: the
       // coordinator ends it when told (SayStopping), or it is cancelled.
       req.set_wait_ms(5000);
