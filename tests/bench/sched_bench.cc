@@ -53,6 +53,7 @@ double NowMs() {
 // delivery, the pace in between, and the CPU of the programs beside the jobs.
 struct Phases {
   double start_ms = -1, end_ms = -1, steady_pct = 0, coordinator_cpu_ms = -1, worker_rest_ms = 0;
+  int result_calls = 0;  // the workers' CompleteBatch calls
 };
 
 }  // namespace
@@ -137,6 +138,8 @@ int main(int argc, char** argv) {
           slot_cpu += in_jobs / 1000.0;
           const auto used = line.find("the process used ");
           if (used != std::string::npos) ph.worker_rest_ms += std::atof(line.c_str() + used + 17) - in_jobs;
+          const auto calls = line.find("results went in ");
+          if (calls != std::string::npos) ph.result_calls += std::atoi(line.c_str() + calls + 16);
         }
         if (line.find(" delivered") != std::string::npos)
           last_delivery_ms = std::max(last_delivery_ms, LogTimeMs(line));
@@ -202,8 +205,8 @@ int main(int argc, char** argv) {
     // Log times have millisecond resolution: the phases are a guide, the totals the figure.
     std::printf(
         "  where: %.0f ms to the first lease, %+.1f%% from it to the last delivery, %.0f ms from that "
-        "to the exit; coordinator %.0f ms of CPU, worker %.0f ms beside its jobs\n",
-        ph.start_ms, ph.steady_pct, ph.end_ms, ph.coordinator_cpu_ms, ph.worker_rest_ms);
+        "to the exit; coordinator %.0f ms of CPU, worker %.0f ms beside its jobs; results in %d calls\n",
+        ph.start_ms, ph.steady_pct, ph.end_ms, ph.coordinator_cpu_ms, ph.worker_rest_ms, ph.result_calls);
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());
