@@ -606,29 +606,47 @@ TEST(Service, AResultFinishedWhileTheCoordinatorIsAwayIsSpooledThenDelivered) {
   EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
 }
 
-// A coordinator that leases jobs one at a time and records none of their results, as one
-// whose disk is full answers: RESOURCE_EXHAUSTED for each. It counts the results sent.
-class RefusingCoordinator final : public v1::Workers::Service {
+// A stand-in for the coordinator's worker service, for tests of the worker against answers
+// the real one would not give: it registers the worker with its own id and heartbeat
+// interval (and a lease that never runs out); the test's class answers the rest.
+class FakeCoordinator : public v1::Workers::Service {
  public:
-  explicit RefusingCoordinator(int jobs) : jobs_(jobs) {}
+  FakeCoordinator(std::string worker_id, int heartbeat_ms)
+      : worker_id_(std::move(worker_id)), heartbeat_ms_(heartbeat_ms) {}
   grpc::Status Register(grpc::ServerContext*, const v1::RegisterRequest*, v1::RegisterReply* r) override {
-    r->set_worker_id("refused-1");
-    r->set_heartbeat_ms(300);
+    r->set_worker_id(worker_id_);
+    r->set_heartbeat_ms(heartbeat_ms_);
     r->set_lease_ms(600000);
     return grpc::Status::OK;
   }
+
+ protected:
+  // A short Alice job (1,000 steps) as a lease of it, with its key.
+  static void LeaseAlice(int64_t job_id, int64_t lease_id, int seed, v1::LeasedJob* l) {
+    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+                    {"beta", 0.0},     {"seed", seed},     {"steps", 1000}};
+    auto spec = ParseJob(j, "test", ".");
+    l->set_job_id(job_id);
+    l->set_lease_id(lease_id);
+    l->set_job_json(j.dump());
+    l->set_key(spec.ok() ? spec->key : "");
+  }
+
+ private:
+  const std::string worker_id_;
+  const int heartbeat_ms_;
+};
+
+// A coordinator that leases jobs one at a time and records none of their results, as one
+// whose disk is full answers: RESOURCE_EXHAUSTED for each. It counts the results sent.
+class RefusingCoordinator final : public FakeCoordinator {
+ public:
+  explicit RefusingCoordinator(int jobs) : FakeCoordinator("refused-1", 300), jobs_(jobs) {}
   grpc::Status Lease(grpc::ServerContext*, const v1::LeaseRequest*, v1::LeaseReply* r) override {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));  // a job every 100 ms or so
     const int id = ++leased_;
     if (id > jobs_) return grpc::Status::OK;
-    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
-                    {"beta", 0.0},     {"seed", id},       {"steps", 1000}};
-    auto spec = ParseJob(j, "test", ".");
-    auto* l = r->add_jobs();
-    l->set_job_id(id);
-    l->set_lease_id(id);
-    l->set_job_json(j.dump());
-    l->set_key(spec.ok() ? spec->key : "");
+    LeaseAlice(id, id, id, r->add_jobs());
     return grpc::Status::OK;
   }
   grpc::Status Heartbeat(grpc::ServerContext*, const v1::HeartbeatRequest*, v1::HeartbeatReply*) override {
@@ -685,7 +703,7 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
 // refused for a passing reason (a full disk) until `accept_first` is set, so the worker
 // keeps it; lease 2 comes with that refusal, and its result is recorded. It keeps every
 // heartbeat's list of jobs on their way.
-class TwiceLeasingCoordinator final : public v1::Workers::Service {
+class TwiceLeasingCoordinator final : public FakeCoordinator {
  public:
   using Clock = std::chrono::steady_clock;
   struct Beat {
@@ -693,15 +711,10 @@ class TwiceLeasingCoordinator final : public v1::Workers::Service {
     bool lists_job_1 = false;
   };
 
-  grpc::Status Register(grpc::ServerContext*, const v1::RegisterRequest*, v1::RegisterReply* r) override {
-    r->set_worker_id("twice-1");
-    r->set_heartbeat_ms(100);
-    r->set_lease_ms(600000);
-    return grpc::Status::OK;
-  }
+  TwiceLeasingCoordinator() : FakeCoordinator("twice-1", 100) {}
   grpc::Status Lease(grpc::ServerContext*, const v1::LeaseRequest*, v1::LeaseReply* r) override {
     if (!leased_.exchange(true)) {
-      AddJob(1, r->add_jobs());
+      LeaseAlice(1, 1, 1, r->add_jobs());
     } else {
       std::this_thread::sleep_for(std::chrono::milliseconds(200));  // nothing more: a short long-poll
     }
@@ -723,7 +736,8 @@ class TwiceLeasingCoordinator final : public v1::Workers::Service {
       if (result.lease_id() == 1 && !accept_first_.load()) {
         o->set_code(static_cast<int32_t>(grpc::StatusCode::RESOURCE_EXHAUSTED));
         o->set_error("sqlite: database or disk is full");
-        if (!second_leased_.exchange(true)) AddJob(2, r->add_jobs());  // the job again, as after an expiry
+        if (!second_leased_.exchange(true))
+          LeaseAlice(1, 2, 1, r->add_jobs());  // the job again, as after an expiry
         continue;
       }
       o->set_accepted(true);
@@ -748,16 +762,6 @@ class TwiceLeasingCoordinator final : public v1::Workers::Service {
   }
 
  private:
-  static void AddJob(int64_t lease, v1::LeasedJob* l) {
-    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
-                    {"beta", 0.0},     {"seed", 1},        {"steps", 1000}};
-    auto spec = ParseJob(j, "test", ".");
-    l->set_job_id(1);
-    l->set_lease_id(lease);
-    l->set_job_json(j.dump());
-    l->set_key(spec.ok() ? spec->key : "");
-  }
-
   std::atomic<bool> leased_{false};
   std::atomic<bool> second_leased_{false};
   std::atomic<bool> accept_first_{false};
