@@ -103,9 +103,12 @@ constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMi
 
 // The schema at kSchemaVersion, which a new database gets in one step instead of every
 // migration in turn (migration 2 alone rebuilt two empty tables and renamed them: ~3 of a
-// new coordinator's ~6 ms to open its database). Change it with every new migration: a
-// test checks that it makes the same tables, columns, constraints and indexes as the
-// migrations do (`SqliteStore.ANewDatabaseHasTheSchemaTheMigrationsMake`).
+// new coordinator's ~6 ms to open its database). It repeats tables of the first migration
+// on purpose: a shipped migration stays as it was, this follows the present, and sharing
+// text between them would tie the two until the next change to such a table. Change it
+// with every new migration: a test checks that it makes the same tables, columns,
+// constraints and indexes as the migrations do
+// (`SqliteStore.ANewDatabaseHasTheSchemaTheMigrationsMake`).
 const char* const kSchema = R"sql(
 CREATE TABLE sweeps(
   id INTEGER PRIMARY KEY,
