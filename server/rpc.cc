@@ -168,6 +168,9 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 namespace {
 
+// How often the hub ticks the scheduler: lease expiry, and the leases written behind.
+constexpr auto kTickEvery = std::chrono::milliseconds(100);
+
 // Puts leased jobs into a reply, one log line each.
 void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
                google::protobuf::RepeatedPtrField<v1::LeasedJob>* out) {
@@ -188,10 +191,11 @@ void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
 
 class LeaseCall final : public grpc::ServerUnaryReactor {
  public:
-  LeaseCall(grpc::CallbackServerContext* ctx, Scheduler* s, const v1::LeaseRequest& req,
+  LeaseCall(grpc::CallbackServerContext* ctx, Scheduler* s, ServiceHub* hub, const v1::LeaseRequest& req,
             v1::LeaseReply* reply)
       : ctx_(ctx),
         scheduler_(s),
+        hub_(hub),
         req_(req),
         reply_(reply),
         deadline_(Clock::now() + std::chrono::milliseconds(req.wait_ms())) {}
@@ -233,13 +237,16 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
         spdlog::info("job {} handed back: the lease call to {} was cancelled", job, req_.worker_id());
       }
     }
+    hub_->Wake();  // a parked call is finished now, not at its deadline
   }
   bool Expired(Clock::time_point now) const { return now >= deadline_; }
+  Clock::time_point Deadline() const { return deadline_; }
   void OnDone() override { delete this; }
 
  private:
   grpc::CallbackServerContext* ctx_;
   Scheduler* scheduler_;
+  ServiceHub* hub_;
   v1::LeaseRequest req_;
   v1::LeaseReply* reply_;
   Clock::time_point deadline_;
@@ -286,7 +293,11 @@ class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
     writing_ = false;
     if (!ok) last_written_ = true;
   }
+  // Under the hub's lock: when Poll next has something to do unless woken first (a write
+  // in flight wakes the hub when it is done; an ended sweep or a cancelled call wakes it).
+  Clock::time_point Due() const { return writing_ ? Clock::time_point::max() : next_; }
   void OnWriteDone(bool ok) override { hub_->WatchWriteDone(this, ok); }
+  void OnCancel() override { hub_->WakeWatches(); }  // the client left: finish the call now
   void OnDone() override { delete this; }
 
  private:
@@ -378,20 +389,29 @@ void ServiceHub::WakeWatches() {
 }
 
 void ServiceHub::Park(LeaseCall* call) {
+  bool parked = false;
   {
     std::lock_guard lock(mu_);
     if (!stop_) {
       leases_.push_back(call);
       wake_ = true;  // a job may have become pending between its first try and now
-      return;
+      parked = true;
     }
   }
-  call->TryFill(true);
+  if (!parked) {
+    call->TryFill(true);
+    return;
+  }
+  cv_.notify_all();  // and the hub's next deadline may be this call's
 }
 
 void ServiceHub::Add(WatchCall* call) {
-  std::lock_guard lock(mu_);
-  watches_.push_back(call);
+  {
+    std::lock_guard lock(mu_);
+    watches_.push_back(call);
+    wake_watches_ = true;  // its first update goes out now
+  }
+  cv_.notify_all();
 }
 
 void ServiceHub::WatchWriteDone(WatchCall* call, bool ok) {
@@ -408,9 +428,16 @@ void ServiceHub::Loop() {
   auto last_tick = Clock::now();
   std::unique_lock lock(mu_);
   while (true) {
-    cv_.wait_for(lock, std::chrono::milliseconds(50), [&] { return stop_ || wake_ || wake_watches_; });
+    // Asleep until the first deadline (a parked lease's wait, a watch's next update, the
+    // next tick) unless woken: by jobs becoming pending, a sweep changing, a write
+    // finishing, a call being cancelled, or Stop.
+    auto until = last_tick + kTickEvery;
+    for (const LeaseCall* call : leases_) until = std::min(until, call->Deadline());
+    for (const WatchCall* call : watches_) until = std::min(until, call->Due());
+    cv_.wait_until(lock, until, [&] { return stop_ || wake_ || wake_watches_; });
     const bool stopping = stop_;
     const bool woken = wake_;
+    const bool watches_woken = wake_watches_;
     wake_ = false;
     wake_watches_ = false;
     const auto now = Clock::now();
@@ -428,14 +455,16 @@ void ServiceHub::Loop() {
       if (stopping) {
         (*it)->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "coordinator shutting down"));
         it = watches_.erase(it);
-      } else if ((*it)->Poll(now)) {
+      } else if ((watches_woken || now >= (*it)->Due()) && (*it)->Poll(now)) {
+        // Polled only when something may have changed or an update is due: a sweep that
+        // ends wakes its watches (WakeWatches), the ticks do not look.
         it = watches_.erase(it);
       } else {
         ++it;
       }
     }
     if (stopping) return;
-    if (now - last_tick >= std::chrono::milliseconds(100)) {
+    if (now - last_tick >= kTickEvery) {
       last_tick = now;
       lock.unlock();
       if (auto st = scheduler_->Tick(); !st.ok())
@@ -652,6 +681,7 @@ grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx,
     auto n = scheduler_->Cancel(info->row.id);
     if (!n.ok()) return ToGrpc(n.status());
     spdlog::info("sweep {} cancelled: {} jobs stopped", info->row.id, *n);
+    hub_->WakeWatches();  // the sweep is over: its watches say so now
     reply->set_cancelled(*n);
     auto after = scheduler_->GetSweep(info->row.id, "");
     if (after.ok()) Fill(*after, reply->mutable_sweep());
@@ -753,7 +783,7 @@ grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx,
     r->Finish(st);
     return r;
   }
-  auto* call = new LeaseCall(ctx, scheduler_, *req, reply);
+  auto* call = new LeaseCall(ctx, scheduler_, hub_, *req, reply);
   if (!call->TryFill(req->wait_ms() == 0)) hub_->Park(call);
   return call;
 }
@@ -857,6 +887,7 @@ grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, 
     if (st.ok()) {
       spdlog::info("job {} {} by {}{}", req->job_id(), req->hand_back() ? "handed back" : "failed",
                    req->worker_id(), req->hand_back() ? "" : Cat(": ", req->error()));
+      if (!req->hand_back()) hub_->WakeWatches();  // its last attempt may have ended the sweep
     }
     return ToGrpc(st);
   });

@@ -24,7 +24,7 @@ class LeaseCall;
 class WatchCall;
 
 // Owns the parked calls (long-poll leases, Watch streams) and one thread that serves
-// them and ticks the scheduler (lease expiry) every 50 ms.
+// them when woken or when one is due, and ticks the scheduler (lease expiry) every 100 ms.
 class ServiceHub {
  public:
   explicit ServiceHub(Scheduler* scheduler);
@@ -33,8 +33,9 @@ class ServiceHub {
   void Stop();
   // Jobs may be available: serve parked leases now.
   void Wake();
-  // Sweeps may have changed: update Watch streams now (a finished sweep's last update
-  // goes out at once instead of at the next interval).
+  // Sweeps may have changed, or a watch's client left: update Watch streams now (a
+  // finished sweep's last update goes out at once instead of at the next interval).
+  // Called after completions are recorded, a sweep is cancelled or a job fails.
   void WakeWatches();
   void Park(LeaseCall* call);
   void Add(WatchCall* call);

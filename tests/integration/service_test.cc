@@ -881,5 +881,65 @@ TEST(Service, SigtermedWorkerHandsItsJobBack) {
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
 }
 
+// A watch asked for one update a minute still ends as soon as its sweep does, whether a
+// client cancels it or its last job fails for good: both wake the coordinator's watches,
+// which otherwise speak only at their interval.
+TEST(Service, AWatchEndsAsSoonAsItsSweepIsCancelledOrFails) {
+  Stack s("watch-end");
+  s.StartCoordinator({"--max-attempts", "1"});
+  ASSERT_EQ(s.Tells({"submit", s.Write("c.yaml", "name: c\ngame: nav5x5\nalice:\n  steps: 200\n")}).code, 0);
+  ASSERT_EQ(s.Tells({"submit", s.Write("f.yaml", "name: f\ngame: nav5x5\nalice:\n  steps: 300\n")}).code, 0);
+  auto channel = grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials());
+  auto tells = v1::Tells::NewStub(channel);
+  // Opens a watch on sweep `name` and reads its first update.
+  struct Watch {
+    std::unique_ptr<grpc::ClientContext> ctx = CallContext(std::chrono::seconds(20));
+    std::unique_ptr<grpc::ClientReader<v1::SweepSummary>> reader;
+    v1::SweepSummary first;
+  };
+  auto watch = [&](const std::string& name) {
+    auto w = std::make_unique<Watch>();
+    v1::WatchRequest req;
+    req.mutable_sweep()->set_name(name);
+    req.set_interval_ms(60000);
+    w->reader = tells->Watch(w->ctx.get(), req);
+    EXPECT_TRUE(w->reader->Read(&w->first));
+    EXPECT_EQ(w->first.state(), "running");
+    return w;
+  };
+  // Reads to the end of the stream: the last state it gave, and how long that took.
+  auto last_state = [](Watch& w) {
+    const auto t = std::chrono::steady_clock::now();
+    v1::SweepSummary m = w.first;
+    while (w.reader->Read(&m)) {
+    }
+    EXPECT_TRUE(w.reader->Finish().ok());
+    return std::make_pair(m.state(), std::chrono::steady_clock::now() - t);
+  };
+
+  auto cancelled = watch("c");
+  ASSERT_EQ(s.Tells({"cancel", "c"}).code, 0);
+  const auto [c_state, c_took] = last_state(*cancelled);
+  EXPECT_EQ(c_state, "cancelled");
+  EXPECT_LT(c_took, std::chrono::seconds(10));
+
+  // The one job of sweep f fails on its only attempt.
+  auto failing = watch("f");
+  auto workers = v1::Workers::NewStub(channel);
+  std::string me;
+  const v1::LeaseReply leased = RegisterAndLease(workers.get(), "failing", 1, &me);
+  ASSERT_EQ(leased.jobs_size(), 1);
+  v1::FailRequest fail;
+  fail.set_worker_id(me);
+  fail.set_job_id(leased.jobs(0).job_id());
+  fail.set_lease_id(leased.jobs(0).lease_id());
+  fail.set_error("test: the job broke");
+  v1::FailReply failed;
+  ASSERT_TRUE(workers->Fail(CallContext(std::chrono::seconds(20)).get(), fail, &failed).ok());
+  const auto [f_state, f_took] = last_state(*failing);
+  EXPECT_EQ(f_state, "failed");
+  EXPECT_LT(f_took, std::chrono::seconds(10));
+}
+
 }  // namespace
 }  // namespace tells::testing
