@@ -301,8 +301,8 @@ int Cancel(Connection& c, const std::string& sweep) {
 }
 
 bool CheckGroupBy(const std::vector<std::string>& group_by) {
-  static const std::vector<std::string> known = {"role", "game",           "regularizer", "beta",
-                                                 "seed", "info_in_return", "alice_job",   "state"};
+  static const std::vector<std::string> known = {
+      "role", "game", "regularizer", "beta", "seed", "info_in_return", "base_policy", "alice_job", "state"};
   for (const auto& f : group_by) {
     if (std::find(known.begin(), known.end(), f) == known.end()) {
       std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ")

@@ -42,6 +42,7 @@ struct LocalOptions {
   int slots = 0;  // concurrent jobs per worker; 0: the cores shared out among the workers
   std::string db = "tells-local.db";
   std::vector<std::string> group_by = {"role", "regularizer", "beta"};
+  bool group_by_given = false;  // else also by the config fields the sweep varies (WithVaryingConfig)
   std::string format = "table";
   std::string report_dir;  // also write the report here, if set
 };

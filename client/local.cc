@@ -211,7 +211,7 @@ int Local(const LocalOptions& o) {
           session.reset();
           kill(coord, SIGTERM);
         }
-        PrintResults(rows, o.group_by, o.format);
+        PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format);
       }
     }
     if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {

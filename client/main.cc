@@ -78,7 +78,10 @@ int main(int argc, char** argv) {
                    "concurrent jobs per worker (default: cores / workers, at least 1)")
       ->check(CLI::Range(1, 256));
   c_local->add_option("--db", local.db, "SQLite file (kept: rerunning reuses finished jobs)");
-  c_local->add_option("--group-by", local_group_by, "how to aggregate the printed results ('' for none)");
+  auto* local_group_by_option = c_local->add_option(
+      "--group-by", local_group_by,
+      "how to aggregate the printed results ('' for none; by default also by info_in_return and "
+      "base_policy when the sweep varies them)");
   c_local->add_option("--report", local.report_dir, "also write the report (figures, summary) here");
   c_local->add_option("--format", local.format, "table, csv or json")
       ->check(CLI::IsMember({"table", "csv", "json"}));
@@ -95,6 +98,7 @@ int main(int argc, char** argv) {
   };
   if (c_local->parsed()) {
     local.group_by = split(local_group_by);
+    local.group_by_given = local_group_by_option->count() > 0;
     return Local(local);
   }
   auto creds = MakeChannelCredentials(co.tls);

@@ -157,7 +157,10 @@ class Reporter {
       a.id = j.id();
       a.config = json::parse(j.config_json());
       a.key.game = a.config.value("game", "");
+      // An Alice trained against the posterior base policy is her own kind in every
+      // figure and table ("action/posterior"); the paper's claims read the others.
       a.key.regularizer = a.config.value("regularizer", "");
+      if (a.config.value("base_policy", "prior") == "posterior") a.key.regularizer += "/posterior";
       a.key.info_in_return = a.config.value("info_in_return", true);
       a.key.beta = a.config.value("beta", 0.0);
       a.seed = a.config.value("seed", int64_t{0});

@@ -102,7 +102,14 @@ std::string FormatNumber(double v, int digits) {
 }
 
 // The fields a Bob's row takes from her Alice's config.
-constexpr const char* kAliceFields[] = {"regularizer", "beta", "info_in_return"};
+constexpr const char* kAliceFields[] = {"regularizer", "beta", "info_in_return", "base_policy"};
+
+// Whether any row's Alice trained against the posterior base policy: only then do the
+// printed rows show the base policy (the paper's, "prior", is every job's before it).
+bool AnyPosterior(const std::vector<ResultRow2>& rows) {
+  return std::any_of(rows.begin(), rows.end(),
+                     [](const ResultRow2& r) { return r.fields.at("base_policy") == "posterior"; });
+}
 
 void RowBuilder::Add(const v1::JobSummary& j) {
   ResultRow2 r;
@@ -115,6 +122,10 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   for (const char* f : kAliceFields) {
     r.fields[f] = !bob && object && config.contains(f) ? JsonScalar(config[f]) : "";
   }
+  // What a job without them means (a stored config has info_in_return; one from before
+  // the option has no base_policy).
+  if (!bob && r.fields["info_in_return"].empty()) r.fields["info_in_return"] = "true";
+  if (!bob && r.fields["base_policy"].empty()) r.fields["base_policy"] = "prior";
   r.fields["seed"] = object && config.contains("seed") ? JsonScalar(config["seed"]) : "";
   r.fields["alice_job"] = bob ? std::to_string(j.alice_job()) : "";
   r.fields["state"] = StateName(j.state());
@@ -160,6 +171,20 @@ std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply) {
   RowBuilder b;
   for (const auto& j : reply.jobs()) b.Add(j);
   return b.Take();
+}
+
+std::vector<std::string> WithVaryingConfig(const std::vector<ResultRow2>& rows, std::vector<std::string> by) {
+  auto at = std::find(by.begin(), by.end(), "regularizer");
+  at = at == by.end() ? by.end() : at + 1;
+  for (const char* f : {"info_in_return", "base_policy"}) {
+    if (std::find(by.begin(), by.end(), f) != by.end()) continue;
+    std::set<std::string> seen;
+    for (const auto& r : rows) {
+      if (r.fields.at("role") == "alice") seen.insert(r.fields.at(f));
+    }
+    if (seen.size() > 1) at = by.insert(at, f) + 1;
+  }
+  return by;
 }
 
 std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by) {
@@ -222,8 +247,9 @@ void PrintTable(const std::vector<std::string>& header, const std::vector<std::v
 }
 
 void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out) {
-  static const std::vector<std::string> fields = {"job",  "role",      "regularizer", "beta",
-                                                  "seed", "alice_job", "state"};
+  std::vector<std::string> fields = {"job", "role", "regularizer", "beta", "seed", "alice_job", "state"};
+  const bool base_policy = AnyPosterior(rows);
+  if (base_policy) fields.insert(fields.begin() + 4, "base_policy");
   std::set<std::string> present;
   for (const auto& r : rows) {
     for (const auto& [m, v] : r.metrics) present.insert(m);
@@ -239,6 +265,7 @@ void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, s
       o["regularizer"] = r.fields.at("regularizer");
       const json beta = json::parse(r.fields.at("beta"), nullptr, false);
       o["beta"] = beta.is_discarded() ? json(nullptr) : beta;
+      if (base_policy) o["base_policy"] = r.fields.at("base_policy");
       const json seed = json::parse(r.fields.at("seed"), nullptr, false);
       o["seed"] = seed.is_discarded() ? json(nullptr) : seed;
       if (r.fields.at("role") == "bob") o["alice_job"] = std::stoll(r.fields.at("alice_job"));

@@ -43,6 +43,11 @@ struct GroupRow {
   std::map<std::string, std::pair<double, double>> stats;  // metric -> (mean, sample std)
 };
 
+// `by` with the Alice config fields that it leaves out and the rows' Alices differ in
+// (info_in_return, base_policy) added after "regularizer" (or at the end): a default
+// grouping never averages over jobs that the sweep configured differently.
+std::vector<std::string> WithVaryingConfig(const std::vector<ResultRow2>& rows, std::vector<std::string> by);
+
 // Groups rows by the named fields (finished jobs only) and aggregates every metric.
 std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by);
 

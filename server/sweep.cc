@@ -58,7 +58,7 @@ const std::set<std::string>& SweepFields(bool alice) {
       "regularizer", "beta",           "steps",         "max_episode_steps",
       "lr",          "adam_beta1",     "adam_beta2",    "adam_eps",
       "gamma",       "value_weight",   "entropy_start", "entropy_end",
-      "init_std",    "info_in_return", "iw_clip"};
+      "init_std",    "info_in_return", "iw_clip",       "base_policy"};
   static const std::set<std::string> b = {"steps",         "max_episode_steps", "lr",     "adam_beta1",
                                           "adam_beta2",    "adam_eps",          "gamma",  "value_weight",
                                           "entropy_start", "entropy_end",       "hidden", "eval_episodes"};

@@ -15,6 +15,7 @@ struct Case {
   int goals;
   double beta_kl;
   bool counterfactual;
+  bool posterior = false;  // pi_0's goal weights drawn afresh each trial, as p(g|s) is
 };
 
 class AliceGrad : public ::testing::TestWithParam<Case> {};
@@ -30,6 +31,11 @@ TEST_P(AliceGrad, MatchesFiniteDifferences) {
     for (double& x : logits) x = 1.5 * rng.Normal();
     const double value = rng.Normal();
     for (double& x : cf) x = rng.Normal();
+    if (c.posterior) {
+      double sum = 0.0;
+      for (double& w : rho) sum += w = 0.05 + rng.Uniform();
+      for (double& w : rho) w /= sum;
+    }
     TransitionTerms t;
     t.num_goals = c.goals;
     t.rho = rho.data();
@@ -65,8 +71,9 @@ TEST_P(AliceGrad, MatchesFiniteDifferences) {
 INSTANTIATE_TEST_SUITE_P(Losses, AliceGrad,
                          ::testing::Values(Case{"none", 2, 0.0, false}, Case{"action_share", 2, 0.025, false},
                                            Case{"action_hide", 2, -0.25, false},
-                                           Case{"action_3goals", 3, 0.7, false}, Case{"state", 2, 0.0, true},
-                                           Case{"state_4goals", 4, 0.0, true}),
+                                           Case{"action_3goals", 3, 0.7, false},
+                                           Case{"action_posterior", 3, 0.7, false, true},
+                                           Case{"state", 2, 0.0, true}, Case{"state_4goals", 4, 0.0, true}),
                          [](const auto& param_info) { return std::string(param_info.param.name); });
 
 TEST(AliceGrad, KlGradientReachesEveryGoal) {

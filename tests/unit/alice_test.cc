@@ -56,6 +56,47 @@ INSTANTIATE_TEST_SUITE_P(Regularizers, PaperNav, ::testing::Values(Regularizer::
                            return std::string(RegularizerName(param_info.param));
                          });
 
+// The posterior base policy (SPEC.md's optional p(a|s) = sum_g p(g|s) pi_g(a|s)): the
+// information against it orders with beta as the paper's does, the reward stays high, and
+// the estimate follows it. Measured here over seeds 1-3 (exact, against the posterior
+// mixture): +0.025 ~0.67, -0.025 ~0.38 bits; the estimates ~0.73 and ~0.43, above the
+// exact values because the state counts remember the early, less goal-bound episodes.
+TEST(Alice, PosteriorBasePolicyOrdersWithBetaAndTheEstimateFollowsIt) {
+  const GamePtr g = *Game::Builtin("nav5x5");
+  auto train = [&](double beta, BasePolicy base, uint64_t seed) {
+    AliceConfig c;
+    c.regularizer = Regularizer::kAction;
+    c.beta = beta;
+    c.seed = seed;
+    c.base_policy = base;
+    const AliceResult r = *TrainAlice(*g, c);
+    return std::make_pair(r, EvaluateExact(*g, r.policy, c.max_episode_steps));
+  };
+  double share = 0.0, hide = 0.0;
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    const auto [rs, es] = train(0.025, BasePolicy::kPosterior, seed);
+    const auto [rh, eh] = train(-0.025, BasePolicy::kPosterior, seed);
+    share += es.i_action_bits_posterior / 3;
+    hide += eh.i_action_bits_posterior / 3;
+    for (const auto* e : {&es, &eh}) {
+      EXPECT_GE(e->reward, 0.9);
+      // The posterior mixture is (up to the goals' episode lengths) the one closest to the
+      // goals' policies in KL, so the information against it is not above the prior's.
+      EXPECT_LE(e->i_action_bits_posterior, e->i_action_bits + 0.01);
+    }
+    for (const auto& [r, e] : {std::pair{rs, es}, std::pair{rh, eh}}) {
+      EXPECT_NEAR(r.i_action_bits_est, e.i_action_bits_posterior, 0.15);
+    }
+  }
+  EXPECT_GT(share, hide + 0.15);
+  // It changes training only through the information term: at beta 0 the policy is the
+  // paper's, bit for bit; at beta != 0 it is not.
+  EXPECT_EQ(train(0.0, BasePolicy::kPosterior, 1).first.policy,
+            train(0.0, BasePolicy::kPrior, 1).first.policy);
+  EXPECT_NE(train(0.025, BasePolicy::kPosterior, 1).first.policy,
+            train(0.025, BasePolicy::kPrior, 1).first.policy);
+}
+
 TEST(Alice, BetaZeroIsTheSameForBothRegularizers) {
   const GamePtr g = *Game::Builtin("nav5x5");
   AliceConfig a;

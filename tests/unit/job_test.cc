@@ -45,6 +45,9 @@ TEST(Job, InvalidValuesAreRejectedWithTheField) {
   EXPECT_EQ(Error(with("steps", 1.5)), "job.json: steps: expected an integer, got 1.5");
   EXPECT_EQ(Error(with("gamma", 1.2)), "job.json: gamma: must be in [0, 1], got 1.2");
   EXPECT_EQ(Error(with("lr", 0)), "job.json: lr: must be in (0, 10], got 0");
+  EXPECT_EQ(Error(with("base_policy", "bayes")),
+            "job.json: base_policy: expected prior or posterior, got \"bayes\"");
+  EXPECT_EQ(Error(with("base_policy", 1)), "job.json: base_policy: expected a string, got integer");
   EXPECT_EQ(Error(with("info_in_return", 1)),
             "job.json: info_in_return: expected true or false, got integer");
   EXPECT_NE(Error(with("betta", 0.1)).find("job.json: betta: unknown field for a alice job"),
@@ -90,6 +93,17 @@ TEST(Job, DefaultsAreFilledAndKeyDependsOnConfig) {
   json same = SmallAlice();
   same["gamma"] = 0.8;  // an explicit default is the same job
   EXPECT_EQ(ParseJob(same, "c", ".")->key, a.key);
+  // The paper's base policy is the job without the field, as before the option existed.
+  same["base_policy"] = "prior";
+  const JobSpec prior = *ParseJob(same, "d", ".");
+  EXPECT_EQ(prior.key, a.key);
+  EXPECT_FALSE(prior.normalized.contains("base_policy"));
+  json posterior = SmallAlice();
+  posterior["base_policy"] = "posterior";
+  const JobSpec p = *ParseJob(posterior, "e", ".");
+  EXPECT_NE(p.key, a.key);
+  EXPECT_EQ(p.normalized["base_policy"], "posterior");
+  EXPECT_EQ(p.alice.base_policy, BasePolicy::kPosterior);
 }
 
 TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -90,6 +91,39 @@ TEST(ResultRows, BuiltJobByJobInAnyOrderTheyAreTheRowsOfOneBuild) {
     EXPECT_EQ(rows[k].fields, whole[static_cast<size_t>(order[k])].fields) << "row " << k;
     EXPECT_EQ(rows[k].metrics, whole[static_cast<size_t>(order[k])].metrics) << "row " << k;
   }
+}
+
+// A default grouping never averages over what the sweep varied: a base policy or
+// info_in_return that differs between Alices joins the group-by, after the regulariser.
+TEST(ResultRows, ADefaultGroupingAlsoSplitsByTheConfigTheSweepVaried) {
+  const nlohmann::json prior = {{"role", "alice"}, {"regularizer", "action"}, {"beta", 0.025}, {"seed", 1}};
+  nlohmann::json posterior = prior;
+  posterior["base_policy"] = "posterior";
+  v1::ResultsReply r;
+  *r.add_jobs() = Job(1, "alice", 0, prior, {{"i_action_bits", 1.0}});
+  *r.add_jobs() = Job(2, "alice", 0, posterior, {{"i_action_bits", 0.5}});
+  *r.add_jobs() = Job(3, "bob", 2, {{"role", "bob"}, {"seed", 1}}, {{"normalized_length", 1.0}});
+  const auto rows = BuildRows(r);
+  EXPECT_EQ(rows[0].fields.at("base_policy"), "prior");      // the job's default
+  EXPECT_EQ(rows[2].fields.at("base_policy"), "posterior");  // her Alice's
+  const std::vector<std::string> by = {"role", "regularizer", "beta"};
+  EXPECT_EQ(WithVaryingConfig(rows, by),
+            (std::vector<std::string>{"role", "regularizer", "base_policy", "beta"}));
+  const auto groups = GroupRows(rows, WithVaryingConfig(rows, by));
+  ASSERT_EQ(groups.size(), 3u);  // the Bob, and one group per base policy
+  for (const auto& g : groups) EXPECT_EQ(g.n, 1);
+  // Nothing varied: the grouping is what was asked for. A field asked for stays where it is.
+  EXPECT_EQ(WithVaryingConfig(BuildRows(Sweep()), by),
+            (std::vector<std::string>{"role", "regularizer", "beta"}));
+  EXPECT_EQ(WithVaryingConfig(rows, {"base_policy", "beta"}),
+            (std::vector<std::string>{"base_policy", "beta"}));
+  // Rows show the base policy only when an Alice used the posterior one.
+  std::ostringstream with, without;
+  PrintRows(rows, "csv", with);
+  PrintRows(BuildRows(Sweep()), "csv", without);
+  EXPECT_EQ(with.str().substr(0, with.str().find('\n')).find("job,role,regularizer,beta,base_policy,seed"),
+            0u);
+  EXPECT_EQ(without.str().find("base_policy"), std::string::npos);
 }
 
 TEST(ResultRows, NumbersArePrintedAsPrintfsG) {

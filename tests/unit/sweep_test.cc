@@ -86,6 +86,19 @@ alice:
   EXPECT_EQ(nlohmann::json::parse(plan->alices[2].config_json)["seed"], 9007199254740992);
 }
 
+// The base policy is a grid axis like any other; the paper's (prior) is the job without it.
+TEST(Sweep, TheBasePolicyIsAnAxis) {
+  auto plan = Expand("name: x\ngame: nav5x5\nalice:\n  beta: 0.025\n  base_policy: [prior, posterior]\n");
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  ASSERT_EQ(plan->alices.size(), 2u);
+  ExpectEachAliceIsWhatParsingItAloneGives(*plan);
+  EXPECT_FALSE(nlohmann::json::parse(plan->alices[0].config_json).contains("base_policy"));
+  EXPECT_EQ(nlohmann::json::parse(plan->alices[1].config_json)["base_policy"], "posterior");
+  auto plain = Expand("name: x\ngame: nav5x5\nalice:\n  beta: 0.025\n");
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  EXPECT_EQ(plain->alices[0].key, plan->alices[0].key);
+}
+
 TEST(Sweep, ExplicitSeedsAndNoBobs) {
   auto plan = Expand("name: x\ngame: keydoor\nalice:\n  beta: -0.25\n  seeds: [11, 12, 13]\n");
   ASSERT_TRUE(plan.ok()) << plan.status();
@@ -105,6 +118,8 @@ TEST(Sweep, ErrorsNameFileLineColumnAndField) {
             "s.yaml:4:9: alice.beta: must be a finite number");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  regularizer: [action, entropy]\n"),
             "s.yaml:4:25: alice.regularizer: expected none, action or state, got \"entropy\"");
+  EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  base_policy: [prior, bayes]\n"),
+            "s.yaml:4:24: alice.base_policy: expected prior or posterior, got \"bayes\"");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  steps: -10\n"),
             "s.yaml:4:10: alice.steps: must be in [1, 1000000000], got -10");
   EXPECT_EQ(Error("name: x\ngame: chess\nalice:\n  beta: 0\n"),

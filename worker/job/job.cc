@@ -117,7 +117,8 @@ const std::vector<std::string>& CommonFields() {
   return f;
 }
 const std::vector<std::string>& AliceFields() {
-  static const std::vector<std::string> f = {"regularizer", "beta", "init_std", "info_in_return", "iw_clip"};
+  static const std::vector<std::string> f = {"regularizer",    "beta",    "init_std",
+                                             "info_in_return", "iw_clip", "base_policy"};
   return f;
 }
 const std::vector<std::string>& BobFields() {
@@ -312,6 +313,12 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     c.init_std = r.Number("init_std", 0.1, 0.0, 10.0);
     c.info_in_return = r.Bool("info_in_return", true);
     c.iw_clip = r.Number("iw_clip", 10.0, 1.0, 1e6);
+    const std::string base = r.String("base_policy", "prior");
+    if (base == "posterior") {
+      c.base_policy = BasePolicy::kPosterior;
+    } else if (base != "prior" && r.ok()) {
+      r.Fail("base_policy", Cat("expected prior or posterior, got \"", base, "\""));
+    }
     set_common(c);
     if (!r.ok()) return r.status();
     n["regularizer"] = reg;
@@ -362,6 +369,8 @@ absl::StatusOr<JobSpec> ParseJob(const nlohmann::json& j, std::string_view sourc
     n["init_std"] = spec.alice.init_std;
     n["info_in_return"] = spec.alice.info_in_return;
     n["iw_clip"] = spec.alice.iw_clip;
+    // Only when not the paper's: the jobs that existed before the option keep their keys.
+    if (spec.alice.base_policy == BasePolicy::kPosterior) n["base_policy"] = "posterior";
   } else {
     n["hidden"] = spec.bob.hidden;
     n["eval_episodes"] = spec.bob.eval_episodes;

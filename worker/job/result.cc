@@ -46,6 +46,9 @@ absl::StatusOr<ojson> RunAlice(const JobSpec& job, const RunControl* control) {
   m["mean_length"] = a.mean_length;
   m["i_action_bits"] = exact.i_action_bits;
   m["i_state_bits"] = exact.i_state_bits;
+  if (job.alice.base_policy == BasePolicy::kPosterior) {
+    m["i_action_bits_posterior"] = exact.i_action_bits_posterior;  // what the estimate estimates then
+  }
   m["i_action_bits_est"] = a.i_action_bits_est;
   m["i_state_bits_est"] = a.i_state_bits_est;
   m["exact_reward"] = exact.reward;

@@ -77,6 +77,9 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c, c
   std::vector<double> ret(cap);
   std::vector<double> cf_ret(static_cast<size_t>(cap) * G);
   std::vector<double> cf_reward(static_cast<size_t>(cap) * G);
+  // The base policy's goal weights at each step's state: rho, or p_emp(g|s_t) (posterior).
+  const bool posterior = c.base_policy == BasePolicy::kPosterior;
+  std::vector<double> base_w(static_cast<size_t>(cap) * G);
   std::vector<EpisodeRecord> episodes;
   episodes.reserve(static_cast<size_t>(std::min<int64_t>(c.steps / 4 + 16, 1 << 20)));
 
@@ -111,9 +114,17 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c, c
       load_local(s);
       for (int h = 0; h < G; ++h) Softmax(&local[h * A], A, p[h], logp[h]);
       const int a = rng.Categorical(p[g]);
+      const double* w = rho.data();
+      if (posterior) {
+        double* wt = &base_w[static_cast<size_t>(T) * G];
+        double sum = 0.0;
+        for (int h = 0; h < G; ++h) sum += wt[h] = rho[h] * counts.Ratio(h, s);
+        for (int h = 0; h < G; ++h) wt[h] /= sum;
+        w = wt;
+      }
       double q[A] = {0, 0, 0, 0, 0};
       for (int h = 0; h < G; ++h) {
-        for (int b = 0; b < A; ++b) q[b] += rho[h] * p[h][b];
+        for (int b = 0; b < A; ++b) q[b] += w[h] * p[h][b];
       }
       double logq[A];
       for (int b = 0; b < A; ++b) logq[b] = dmath::Log(q[b]);
@@ -191,6 +202,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c, c
       load_local(st);
       float& v_param = params[n_logits + g * S + st];
       const double v = v_param;
+      if (posterior) terms.rho = &base_w[static_cast<size_t>(t) * G];
       terms.action = actions[t];
       terms.target = ret[t];
       terms.advantage = ret[t] - v;

@@ -23,6 +23,14 @@ namespace tells {
 enum class Regularizer { kNone, kAction, kState };
 const char* RegularizerName(Regularizer r);
 
+// The base policy pi_0(.|s) that the action information KL[pi_g(.|s) || pi_0(.|s)] is
+// measured against (the action regulariser, and every Alice's training-time estimate).
+// kPrior is the paper's sum_g rho(g) pi_g(a|s). kPosterior is the goal-blind observer's
+// exact marginal p(a|s) = sum_g p(g|s) pi_g(a|s) (SPEC.md welcomes it as an option), with
+// p(g|s) proportional to rho(g) p_emp(s|g) from Algorithm 2's state counts as they stand
+// when the episode is rolled out; the same weights enter the rollout's KL and its updates.
+enum class BasePolicy { kPrior, kPosterior };
+
 struct AliceConfig {
   Regularizer regularizer = Regularizer::kAction;
   double beta = 0.0;  // information weight, per bit
@@ -40,6 +48,7 @@ struct AliceConfig {
   double init_std = 0.1;       // logits and values ~ N(0, init_std^2)
   bool info_in_return = true;  // add the information bonus to the reward (Algorithm 1/2)
   double iw_clip = 10.0;       // bound on the counterfactual importance-weight product
+  BasePolicy base_policy = BasePolicy::kPrior;
 };
 
 struct AliceResult {

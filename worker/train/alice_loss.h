@@ -10,7 +10,8 @@
 //          + sum_{h != g} cf_coef[h] * log pi_h(a_t)                 (state information)
 //          - eta * H[pi_g]                                           (entropy, nats)
 //          + value_weight * (V - target)^2                           (baseline)
-// with pi_0 = sum_h rho_h pi_h. For action information beta_kl = beta and cf_coef = 0;
+// with pi_0 = sum_h rho_h pi_h (rho the goal prior, or the posterior p(h|s_t): alice.h's
+// BasePolicy). For action information beta_kl = beta and cf_coef = 0;
 // for state information beta_kl = 0 and cf_coef[h] = beta / ln 2 * rho_h * R_cf(t, g, h).
 #pragma once
 
@@ -22,7 +23,7 @@ namespace tells {
 
 struct TransitionTerms {
   int num_goals = 2;
-  const double* rho = nullptr;      // goal prior, num_goals entries
+  const double* rho = nullptr;      // pi_0's goal weights, num_goals entries: the prior, or p(g|s_t)
   int goal = 0;                     // the episode's goal g
   int action = 0;                   // a_t
   double advantage = 0.0;           // R~_t - V_g(s_t) at the start of this update, held constant

@@ -74,6 +74,18 @@ ExactEval EvaluateExact(const Game& game, std::span<const double> pi, int horizo
       const double qg = out.state_occupancy[g * S + s];
       if (qg > 0.0) out.i_state_bits += rho * qg * dmath::Log(qg / marginal) * dmath::kInvLn2;
     }
+    // Against the posterior mixture, p(g|s) = rho_g q_g(s) / q(s) (the prior where no goal
+    // visits s: no goal acts there either, so it adds nothing).
+    double w[kMaxGoals];
+    for (int g = 0; g < G; ++g) w[g] = marginal > 0.0 ? rho * out.state_occupancy[g * S + s] / marginal : rho;
+    double mix[A] = {0, 0, 0, 0, 0};
+    for (int g = 0; g < G; ++g) {
+      for (int a = 0; a < A; ++a) mix[a] += w[g] * pi[(g * S + s) * A + a];
+    }
+    for (int g = 0; g < G; ++g) {
+      const double o = out.action_occupancy[g * S + s];
+      if (o > 0.0) out.i_action_bits_posterior += rho * o * KlBits(&pi[(g * S + s) * A], mix);
+    }
   }
   return out;
 }

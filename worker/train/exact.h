@@ -9,6 +9,9 @@
 //   i_state_bits  = sum_g rho_g sum_s q_g(s) log2(q_g(s) / q(s)),  q = sum_g rho_g q_g.
 // These are the exact values of what the training-time estimates average (alice.h):
 // the same per-goal normalisation, pi_0 = sum_g rho_g pi_g, the same visited states.
+// With the posterior base policy (BasePolicy::kPosterior) the action estimate averages
+//   i_action_bits_posterior = sum_g rho_g sum_s o_g(s) KL[pi_g(.|s) || sum_h p(h|s) pi_h(.|s)] / ln 2,
+// with p(h|s) = rho_h q_h(s) / q(s), whose empirical version the training uses.
 #pragma once
 
 #include <span>
@@ -21,6 +24,7 @@ namespace tells {
 struct ExactEval {
   double i_action_bits = 0.0;
   double i_state_bits = 0.0;
+  double i_action_bits_posterior = 0.0;  // against the posterior mixture (above)
   double reward = 0.0;                   // expected undiscounted episode reward
   double length = 0.0;                   // expected episode length
   double success = 0.0;                  // probability of entering the episode's goal
