@@ -207,6 +207,10 @@ int main(int argc, char** argv) {
         "  where: %.0f ms to the first lease, %+.1f%% from it to the last delivery, %.0f ms from that "
         "to the exit; coordinator %.0f ms of CPU, worker %.0f ms beside its jobs; results in %d calls\n",
         ph.start_ms, ph.steady_pct, ph.end_ms, ph.coordinator_cpu_ms, ph.worker_rest_ms, ph.result_calls);
+    // While both slots train, every CPU second spent beside the jobs is taken from them: the
+    // overhead cannot be below this ratio, whatever overlaps (the start and end add to it).
+    std::printf("  floor: the CPU beside the jobs is %.1f%% of the CPU in them\n",
+                100.0 * (cpu - slot_cpu) / slot_cpu);
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());
