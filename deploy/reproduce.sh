@@ -4,6 +4,7 @@
 # file in out/), and writes the report (figures and summary) to out/<variant>/.
 #   sh deploy/reproduce.sh          # the paper's sweeps (deploy/sweeps/paper.yaml)
 #   sh deploy/reproduce.sh quick    # the same shape, small: under a minute
+#   sh deploy/reproduce.sh posterior  # the action regulariser against the posterior base policy too
 # Rerunning is cheap: finished jobs are reused from out/<variant>.db.
 set -eu
 cd "$(dirname "$0")/.."

@@ -3,7 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
 #include <set>
+#include <string>
+#include <vector>
 
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
@@ -97,6 +101,34 @@ TEST(Sweep, TheBasePolicyIsAnAxis) {
   auto plain = Expand("name: x\ngame: nav5x5\nalice:\n  beta: 0.025\n");
   ASSERT_TRUE(plain.ok()) << plain.status();
   EXPECT_EQ(plain->alices[0].key, plan->alices[0].key);
+}
+
+// Every sweep file the repository ships (deploy/sweeps, one sweep per YAML document)
+// expands: a change to the sweep format cannot leave them behind.
+TEST(Sweep, TheShippedSweepFilesExpand) {
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(TELLS_SOURCE_DIR "/deploy/sweeps")) {
+    if (e.path().extension() != ".yaml") continue;
+    ++files;
+    std::ifstream in(e.path());
+    std::string doc, line;
+    std::vector<std::string> docs;
+    while (std::getline(in, line)) {
+      if (line == "---") {
+        docs.push_back(doc);
+        doc.clear();
+      } else {
+        doc += line + "\n";
+      }
+    }
+    docs.push_back(doc);
+    for (const auto& d : docs) {
+      auto plan = Expand(d);
+      ASSERT_TRUE(plan.ok()) << e.path() << ": " << plan.status();
+      EXPECT_FALSE(plan->alices.empty()) << e.path();
+    }
+  }
+  EXPECT_GE(files, 5);  // quick, paper, paper-nav, paper-keydoor, posterior
 }
 
 TEST(Sweep, ExplicitSeedsAndNoBobs) {
