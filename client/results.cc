@@ -101,6 +101,8 @@ std::string FormatNumber(double v, int digits) {
   return std::string(buf, r.ptr);
 }
 
+namespace {
+
 // The fields a Bob's row takes from her Alice's config.
 constexpr const char* kAliceFields[] = {"regularizer", "beta", "info_in_return", "base_policy"};
 
@@ -110,6 +112,8 @@ bool AnyPosterior(const std::vector<ResultRow2>& rows) {
   return std::any_of(rows.begin(), rows.end(),
                      [](const ResultRow2& r) { return r.fields.at("base_policy") == "posterior"; });
 }
+
+}  // namespace
 
 void RowBuilder::Add(const v1::JobSummary& j) {
   ResultRow2 r;
