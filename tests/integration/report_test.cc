@@ -127,6 +127,25 @@ TEST(Local, RunsOnAUnixSocketOrOnLoopbackWhenThePathIsTooLong) {
       << log;
 }
 
+// tells local's default grouping splits what the sweep varied beyond it (here the base
+// policy) instead of averaging over it; a --group-by given is taken as it is.
+TEST(Local, TheDefaultGroupingAlsoSplitsByABasePolicyTheSweepVaries) {
+  Stack s("local-base");
+  const std::string sweep = s.Write("base.yaml",
+                                    "name: base\ngame: nav5x5\nalice:\n  beta: 0.025\n"
+                                    "  base_policy: [prior, posterior]\n  seeds: 2\n  steps: 2000\n");
+  const std::string db = s.dir() + "/base.db";
+  const auto grouped = s.Tells({"local", sweep, "--db", db, "--format", "csv"});
+  ASSERT_EQ(grouped.code, 0) << grouped.out << grouped.err;
+  EXPECT_NE(grouped.out.find("\nrole,regularizer,base_policy,beta,n,"), std::string::npos) << grouped.out;
+  EXPECT_NE(grouped.out.find("\nalice,action,prior,0.025,2,"), std::string::npos) << grouped.out;
+  EXPECT_NE(grouped.out.find("\nalice,action,posterior,0.025,2,"), std::string::npos) << grouped.out;
+  const auto as_asked = s.Tells({"local", sweep, "--db", db, "--format", "csv", "--group-by", "role,beta"});
+  ASSERT_EQ(as_asked.code, 0) << as_asked.out << as_asked.err;
+  EXPECT_NE(as_asked.out.find("\nrole,beta,n,"), std::string::npos) << as_asked.out;
+  EXPECT_NE(as_asked.out.find("\nalice,0.025,4,"), std::string::npos) << as_asked.out;
+}
+
 // A mistyped --group-by is refused before anything starts (it used to be found only
 // after the whole sweep had run): no coordinator, no database, no logs.
 TEST(Local, AnUnknownGroupByFieldIsRefusedBeforeTheStackStarts) {
