@@ -296,8 +296,10 @@ class Reporter {
             }
             heat << "\n";
           }
+          const std::string title = Cat(reg, " β=", BetaLabel(beta), ", goal ", goal, " (job ", a->id, ")");
+          // A long label ("action/posterior ...") in the panel's font runs past its edges.
           panels.push_back(
-              Cat("set title '", reg, " β=", BetaLabel(beta), ", goal ", goal, " (job ", a->id, ")'\nplot '",
+              Cat("set title '", title, "'", title.size() > 34 ? " font ',8'" : "", "\nplot '",
                   Data(base + "_heat.dat"), "' u 1:2:3 w image notitle, '", Data(base + "_arrows.dat"),
                   "' u 1:2:3:4 w vectors head filled size 0.08,20 lw 1.5 lc rgb 'black' notitle\n"));
         }
