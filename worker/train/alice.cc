@@ -118,7 +118,7 @@ absl::StatusOr<AliceResult> TrainAlice(const Game& game, const AliceConfig& c, c
       if (posterior) {
         double* wt = &base_w[static_cast<size_t>(T) * G];
         double sum = 0.0;
-        for (int h = 0; h < G; ++h) sum += wt[h] = rho[h] * counts.Ratio(h, s);
+        for (int h = 0; h < G; ++h) sum += wt[h] = counts.Posterior(rho[h], h, s);
         for (int h = 0; h < G; ++h) wt[h] /= sum;
         w = wt;
       }
