@@ -4,13 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
 #include <set>
 #include <string>
-#include <vector>
 
+#include "client/commands.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
+#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -103,26 +103,17 @@ TEST(Sweep, TheBasePolicyIsAnAxis) {
   EXPECT_EQ(plain->alices[0].key, plan->alices[0].key);
 }
 
-// Every sweep file the repository ships (deploy/sweeps, one sweep per YAML document)
-// expands: a change to the sweep format cannot leave them behind.
+// Every sweep file the repository ships (deploy/sweeps) expands, each YAML document as
+// `tells submit` sends it (SplitDocuments): a change to the sweep format cannot leave
+// them behind.
 TEST(Sweep, TheShippedSweepFilesExpand) {
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(TELLS_SOURCE_DIR "/deploy/sweeps")) {
     if (e.path().extension() != ".yaml") continue;
     ++files;
-    std::ifstream in(e.path());
-    std::string doc, line;
-    std::vector<std::string> docs;
-    while (std::getline(in, line)) {
-      if (line == "---") {
-        docs.push_back(doc);
-        doc.clear();
-      } else {
-        doc += line + "\n";
-      }
-    }
-    docs.push_back(doc);
-    for (const auto& d : docs) {
+    std::string text;
+    ASSERT_TRUE(ReadWholeFile(e.path().string(), &text)) << e.path();
+    for (const auto& d : SplitDocuments(text)) {
       auto plan = Expand(d);
       ASSERT_TRUE(plan.ok()) << e.path() << ": " << plan.status();
       EXPECT_FALSE(plan->alices.empty()) << e.path();
