@@ -637,6 +637,27 @@ class FakeCoordinator : public v1::Workers::Service {
   const int heartbeat_ms_;
 };
 
+// A fake coordinator served on a free loopback port, and a real tells-worker ("w", one
+// slot, its log the stack's worker.log) started against it. The worker is started only
+// once the fake listens (port != 0); its pid is -1 if it could not be started.
+struct FakeAndWorker {
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+  pid_t worker = -1;
+};
+FakeAndWorker StartWorkerAgainst(FakeCoordinator* fake, const Stack& s, const std::string& spool) {
+  FakeAndWorker f;
+  grpc::ServerBuilder b;
+  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &f.port);
+  b.RegisterService(fake);
+  f.server = b.BuildAndStart();
+  if (f.port == 0) return f;
+  f.worker = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(f.port), "--slots", "1",
+                    "--name", "w", "--spool", spool},
+                   s.dir() + "/worker.log");
+  return f;
+}
+
 // A coordinator that leases jobs one at a time and records none of their results, as one
 // whose disk is full answers: RESOURCE_EXHAUSTED for each. It counts the results sent.
 class RefusingCoordinator final : public FakeCoordinator {
@@ -677,16 +698,11 @@ TEST(Service, AWorkerWhoseResultsAreRefusedSlowsItsRetriesAndKeepsThemAll) {
   Stack s("refused");
   constexpr int kJobs = 40;
   RefusingCoordinator fake(kJobs);
-  int port = 0;
-  grpc::ServerBuilder b;
-  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-  b.RegisterService(&fake);
-  auto server = b.BuildAndStart();
-  ASSERT_NE(port, 0);
   const std::string spool = s.dir() + "/spool";
-  const pid_t w = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(port), "--slots",
-                         "1", "--name", "w", "--spool", spool},
-                        s.dir() + "/worker.log");
+  FakeAndWorker f = StartWorkerAgainst(&fake, s, spool);
+  ASSERT_NE(f.port, 0);
+  const pid_t w = f.worker;
+  auto& server = f.server;
   auto spooled = [&] { return SpooledFiles(spool).size(); };
   const bool all = WaitFor([&] { return spooled() == size_t{kJobs}; }, std::chrono::seconds(60));
   std::this_thread::sleep_for(std::chrono::seconds(2));
@@ -779,15 +795,10 @@ class TwiceLeasingCoordinator final : public FakeCoordinator {
 TEST(Service, AJobWithTwoResultsOnTheirWayStaysListedUntilBothAreRecorded) {
   Stack s("twice");
   TwiceLeasingCoordinator fake;
-  int port = 0;
-  grpc::ServerBuilder b;
-  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
-  b.RegisterService(&fake);
-  auto server = b.BuildAndStart();
-  ASSERT_NE(port, 0);
-  const pid_t w = Spawn({TELLS_WORKER_BIN, "--coordinator", "127.0.0.1:" + std::to_string(port), "--slots",
-                         "1", "--name", "w", "--spool", s.dir() + "/spool"},
-                        s.dir() + "/worker.log");
+  FakeAndWorker f = StartWorkerAgainst(&fake, s, s.dir() + "/spool");
+  ASSERT_NE(f.port, 0);
+  const pid_t w = f.worker;
+  auto& server = f.server;
   ASSERT_GT(w, 0);
   auto stop = [&] {
     kill(w, SIGKILL);
