@@ -1,5 +1,7 @@
 #include "server/result_doc.h"
 
+#include <cmath>
+#include <cstdlib>
 #include <functional>
 #include <optional>
 #include <utility>
@@ -132,8 +134,16 @@ class Scanner {
         if (p >= end) return nullptr;
         const char e = *p++;
         if (e == 'u') {
-          for (int i = 0; i < 4; ++i, ++p) {
-            if (p >= end || !IsHex(*p)) return nullptr;
+          // A UTF-16 surrogate is only half a character: a high one must be followed by
+          // a low one, and a low one alone is refused (as the JSON parser does).
+          const int unit = Hex4(p, end);
+          if (unit < 0 || (unit >= 0xDC00 && unit <= 0xDFFF)) return nullptr;
+          p += 4;
+          if (unit >= 0xD800 && unit <= 0xDBFF) {
+            if (end - p < 2 || p[0] != '\\' || p[1] != 'u') return nullptr;
+            const int low = Hex4(p + 2, end);
+            if (low < 0xDC00 || low > 0xDFFF) return nullptr;
+            p += 6;
           }
         } else if (e != '"' && e != '\\' && e != '/' && e != 'b' && e != 'f' && e != 'n' && e != 'r' &&
                    e != 't') {
@@ -147,22 +157,42 @@ class Scanner {
     return nullptr;
   }
 
-  // The continuation bytes of a UTF-8 sequence whose lead byte `c` was just read.
+  // The continuation bytes of a UTF-8 sequence whose lead byte `c` was just read: well
+  // formed as Unicode's table 3-7 has it (no overlong forms, no surrogates, nothing past
+  // U+10FFFF), which is what the JSON parser that later reads the text insists on.
   static const char* Utf8Tail(const char* p, const char* end, unsigned char c) {
     int n = 0;
+    unsigned char lo = 0x80, hi = 0xBF;  // the second byte's range; the others' is 80..BF
     if (c >= 0xC2 && c <= 0xDF) {
       n = 1;
     } else if (c >= 0xE0 && c <= 0xEF) {
       n = 2;
+      if (c == 0xE0) lo = 0xA0;
+      if (c == 0xED) hi = 0x9F;
     } else if (c >= 0xF0 && c <= 0xF4) {
       n = 3;
+      if (c == 0xF0) lo = 0x90;
+      if (c == 0xF4) hi = 0x8F;
     } else {
       return nullptr;
     }
     for (int i = 0; i < n; ++i, ++p) {
-      if (p >= end || (static_cast<unsigned char>(*p) & 0xC0) != 0x80) return nullptr;
+      const auto b = static_cast<unsigned char>(p < end ? *p : 0);
+      if (p >= end || b < (i == 0 ? lo : 0x80) || b > (i == 0 ? hi : 0xBF)) return nullptr;
     }
     return p;
+  }
+
+  // The four hex digits of a \u escape at `p`, or -1.
+  static int Hex4(const char* p, const char* end) {
+    if (end - p < 4) return -1;
+    int v = 0;
+    for (int i = 0; i < 4; ++i) {
+      const char h = p[i];
+      if (!IsHex(h)) return -1;
+      v = v * 16 + (IsDigit(h) ? h - '0' : (h | 0x20) - 'a' + 10);
+    }
+    return v;
   }
 
   // One or more digits.
@@ -175,7 +205,9 @@ class Scanner {
   }
 
   static const char* NumberAt(const char* p, const char* end) {
+    const char* start = p;
     if (p < end && *p == '-') ++p;
+    const char* digits = p;
     if (p < end && *p == '0') {
       ++p;
       if (p < end && IsDigit(*p)) return nullptr;  // no leading zeros
@@ -183,16 +215,34 @@ class Scanner {
       p = DigitsAt(p, end);
       if (p == nullptr) return nullptr;
     }
+    const bool zero = *digits == '0';
+    const auto whole_digits = p - digits;
     if (p < end && *p == '.') {
       p = DigitsAt(p + 1, end);
       if (p == nullptr) return nullptr;
     }
     if (p < end && (*p == 'e' || *p == 'E')) {
       ++p;
+      const bool negative = p < end && *p == '-';
       if (p < end && (*p == '+' || *p == '-')) ++p;
+      const char* exp = p;
       p = DigitsAt(p, end);
+      if (p == nullptr) return nullptr;
+      // A number past the largest double is refused, as the JSON parser refuses it. It
+      // takes an exponent of ~300 or more: only those few are converted to be sure.
+      if (!negative && (p - exp > 3 || std::atoi(std::string(exp, p).c_str()) + whole_digits > 300)) {
+        return Finite(start, p) ? p : nullptr;
+      }
+    } else if (!zero && whole_digits > 300) {
+      return Finite(start, p) ? p : nullptr;
     }
     return p;
+  }
+
+  // Whether the number text [p, end) is within the range of a double.
+  static bool Finite(const char* p, const char* end) {
+    const std::string text(p, end);
+    return std::isfinite(std::strtod(text.c_str(), nullptr));
   }
 
   static const char* WordAt(const char* p, const char* end, std::string_view w) {

@@ -394,7 +394,7 @@ absl::StatusOr<JobSpec> ParseJobText(std::string_view text, std::string_view sou
     // Re-parse with exceptions only to get the position of the error.
     try {
       const json again = json::parse(text);
-    } catch (const json::parse_error& e) {
+    } catch (const json::exception& e) {  // a syntax error, or a number past a double's range
       return absl::InvalidArgumentError(Cat(source, ": not valid JSON: ", e.what()));
     }
     return absl::InvalidArgumentError(Cat(source, ": not valid JSON"));

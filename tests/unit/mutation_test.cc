@@ -1,0 +1,328 @@
+// Mutation tests of everything that reads untrusted text: result documents (and the
+// grammar pass the coordinator trusts instead of a parser), sweep files, job documents
+// and map files. Each starts from valid inputs, damages them in many seeded ways, and
+// checks what must hold for every input, valid or not: no crash and no escaping
+// exception, an error that names its source, and for what is accepted, that every later
+// reader accepts it too (the coordinator must not store what a worker or a client then
+// refuses).
+//
+// The seeds and the number of rounds are fixed, so a failure names the round that shows
+// it and repeats. TELLS_MUTATION_ROUNDS raises the rounds for a longer search (for
+// example under a sanitizer build: see the README's "Testing").
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "nlohmann/json.hpp"
+#include "server/result_doc.h"
+#include "server/sweep.h"
+#include "worker/job/job.h"
+#include "worker/train/game.h"
+#include "worker/train/sha256.h"
+
+namespace tells {
+namespace {
+
+using json = nlohmann::json;
+
+int Rounds(int fallback) {
+  const char* env = std::getenv("TELLS_MUTATION_ROUNDS");
+  return env != nullptr && std::atoi(env) > 0 ? std::atoi(env) : fallback;
+}
+
+// Damages text the ways that reach a reader's corners: bytes swapped for JSON's and
+// YAML's punctuation, digits, UTF-8 lead and continuation bytes or any byte; tokens put
+// in (escapes, surrogates, overlong and out-of-range UTF-8, numbers at their limits);
+// ranges deleted or repeated; the end cut off.
+class Mutator {
+ public:
+  explicit Mutator(uint64_t seed) : rng_(seed) {}
+
+  std::string Mutate(std::string s) {
+    const int n = 1 + Below(3);
+    for (int i = 0; i < n; ++i) MutateOnce(s);
+    return s;
+  }
+
+ private:
+  size_t Below(size_t n) { return n == 0 ? 0 : std::uniform_int_distribution<size_t>(0, n - 1)(rng_); }
+
+  void MutateOnce(std::string& s) {
+    static constexpr std::string_view kBytes =
+        "{}[]\",:\\ -+.0123456789eEtrufalsn\n\t#&*!|>'?%@"
+        "\xc2\x80\xbf\xc3\xdf\xe0\xed\xef\xf0\xf4\xf5\xff";
+    static const std::vector<std::string> kTokens = {"\\u",
+                                                     "\\ud800",
+                                                     "\\udc00",
+                                                     "\\ud800\\udc00",
+                                                     "\\u00e9",
+                                                     "\xed\xa0\x80",
+                                                     "\xc3\xa9",
+                                                     "\xe0\x80\x80",
+                                                     "\xf4\x90\x80\x80",
+                                                     "\xc0\xaf",
+                                                     "\xf0\x9f\x98\x80",
+                                                     "1e999",
+                                                     "-0",
+                                                     "01",
+                                                     "1.",
+                                                     ".5",
+                                                     "1e",
+                                                     "[",
+                                                     "]",
+                                                     "{",
+                                                     "}",
+                                                     ",",
+                                                     ":",
+                                                     "null",
+                                                     "\"\"",
+                                                     "1.5e+3",
+                                                     "NaN",
+                                                     "-",
+                                                     "\x01",
+                                                     "\n  - ",
+                                                     "\n- [a, b]\n",
+                                                     ": [",
+                                                     " &a ",
+                                                     " *a",
+                                                     " !!str ",
+                                                     "99999999999999999999",
+                                                     "\t"};
+    const size_t at = Below(s.size() + 1);
+    switch (Below(6)) {
+      case 0:
+        if (!s.empty()) s[Below(s.size())] = kBytes[Below(kBytes.size())];
+        break;
+      case 1:
+        if (!s.empty()) s[Below(s.size())] = static_cast<char>(Below(256));
+        break;
+      case 2:
+        s.insert(at, kTokens[Below(kTokens.size())]);
+        break;
+      case 3:
+        s.erase(at, 1 + Below(16));
+        break;
+      case 4: {
+        const size_t from = Below(s.size() + 1);
+        s.insert(at, s.substr(from, 1 + Below(32)));
+        break;
+      }
+      default:
+        s.resize(at);
+        break;
+    }
+  }
+
+  std::mt19937_64 rng_;
+};
+
+// A real Alice result, small enough to damage many times.
+const std::string& AliceResult() {
+  static const std::string doc = [] {
+    const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
+                    {"beta", 0.025},   {"seed", 3},        {"steps", 300}};
+    auto spec = ParseJob(j, "test", ".");
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    auto r = spec.ok() ? RunJob(*spec) : absl::StatusOr<std::string>(spec.status());
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : std::string();
+  }();
+  return doc;
+}
+
+// The canonical form around `body` (a document without its digest member and closing
+// brace), with the digest the worker would give it: damage then reaches the grammar.
+std::string Sign(const std::string& body) {
+  return body + std::string(kDigestMember) + Sha256Hex(body + "}") + "\"}";
+}
+
+TEST(Mutation, TheCoordinatorsGrammarAcceptsExactlyWhatTheJsonParserAccepts) {
+  // Below 64 levels (the grammar's limit, which the mutations cannot reach), the
+  // coordinator's grammar pass and nlohmann's parser (what workers and clients read the
+  // stored text with) must agree on every input.
+  std::vector<std::string> seeds = {
+      AliceResult(), R"({"a":[1,-2.5e-3,0,"x\u00e9\n"],"b":{"c":null,"d":true}})",
+      "[\"\xc3\xa9\xe2\x82\xac\xf0\x9f\x98\x80\",\"\\ud83d\\ude00\"]", "  -0.0e+0  "};
+  Mutator m(1);
+  int accepted = 0;
+  const int rounds = Rounds(4000);
+  for (int i = 0; i < rounds; ++i) {
+    const std::string text = m.Mutate(seeds[i % seeds.size()]);
+    // The parser takes a NUL byte for the end of its input (and so accepts "1\0x");
+    // JSON has no place for one outside a string nor, unescaped, inside one.
+    const bool parser = text.find('\0') == std::string::npos && json::accept(text);
+    ASSERT_EQ(IsJson(text), parser) << "round " << i << ": " << json(text).dump();
+    accepted += parser;
+  }
+  // Both outcomes are reached often enough for the agreement to mean something.
+  EXPECT_GT(accepted, rounds / 20);
+  EXPECT_LT(accepted, rounds * 19 / 20);
+}
+
+TEST(Mutation, AResultDocumentIsEitherRefusedOrReadAsTheParserReadsIt) {
+  const std::string doc = AliceResult();
+  const size_t cut = doc.rfind(kDigestMember);
+  ASSERT_NE(cut, std::string::npos);
+  const std::string body = doc.substr(0, cut);
+  Mutator m(2);
+  int read = 0;
+  const int rounds = Rounds(3000);
+  for (int i = 0; i < rounds; ++i) {
+    // Half the rounds damage the signed document (the digest catches it), half damage
+    // the body and sign it again (the grammar and the member checks must catch it).
+    const std::string text = i % 2 == 0 ? m.Mutate(doc) : Sign(m.Mutate(body));
+    auto parts = ReadResultDocument(text);
+    if (!parts.ok()) {
+      const auto code = parts.status().code();
+      ASSERT_TRUE(code == absl::StatusCode::kInvalidArgument || code == absl::StatusCode::kDataLoss)
+          << "round " << i << ": " << parts.status();
+      continue;
+    }
+    ++read;
+    // What the coordinator stores, the parser reads, and as the document says.
+    const json j = json::parse(text, nullptr, false);
+    ASSERT_FALSE(j.is_discarded()) << "round " << i
+                                   << ": stored a document that is not JSON: " << json(text).dump();
+    ASSERT_TRUE(j.contains("metrics")) << "round " << i;
+    const json curves = json::parse(parts->curves_json, nullptr, false);
+    ASSERT_FALSE(curves.is_discarded()) << "round " << i;
+    EXPECT_EQ(curves, j.value("curves", json::object())) << "round " << i;
+    if (j.contains("policy")) {
+      const json policy = json::parse(parts->policy_json, nullptr, false);
+      ASSERT_FALSE(policy.is_discarded()) << "round " << i;
+      EXPECT_EQ(policy, j["policy"]) << "round " << i;
+    }
+    for (const auto& [name, value] : parts->metrics) {
+      ASSERT_TRUE(j["metrics"].contains(name)) << "round " << i << ": " << name;
+      EXPECT_EQ(value, j["metrics"][name].get<double>()) << "round " << i << ": " << name;
+    }
+  }
+  EXPECT_GT(read, 0);  // some damage leaves a valid result (a digit changed and signed)
+}
+
+TEST(Mutation, ASweepIsRefusedByNameOrExpandsIntoJobsAWorkerRuns) {
+  const std::vector<std::string> seeds = {
+      "name: s\ngame: nav5x5\nalice:\n  regularizer: [action, state]\n  beta: [0.025, 0.0, -0.025]\n"
+      "  seeds: 2\n  steps: 1000\nbob:\n  per_alice: 2\n  steps: 500\n",
+      "name: k\ngame: keydoor\npriority: 3\nalice:\n  regularizer: state\n  beta: -0.01\n"
+      "  seeds: [11, 12]\n  steps: 2000\n  base_policy: [prior, posterior]\n",
+      "name: m\ngame: room.txt\nalice:\n  regularizer: action\n  beta: 0.1\n  seeds: 1\n  steps: 100\n"
+      "bob:\n  per_alice: 1\n  steps: [100, 200]\n",
+  };
+  const std::map<std::string, std::string> files = {{"room.txt", std::string(Game::BuiltinMap("nav5x5"))}};
+  SweepLimits limits;
+  limits.max_jobs = 500;
+  Mutator m(3);
+  int expanded = 0;
+  const int rounds = Rounds(1500);
+  for (int i = 0; i < rounds; ++i) {
+    const std::string yaml = m.Mutate(seeds[i % seeds.size()]);
+    absl::StatusOr<SweepPlan> plan;
+    try {
+      plan = ExpandSweep(yaml, "fuzz.yaml", files, limits);
+    } catch (const std::exception& e) {
+      FAIL() << "round " << i << ": threw " << e.what() << " on\n" << yaml;
+    }
+    if (!plan.ok()) {
+      ASSERT_EQ(plan.status().code(), absl::StatusCode::kInvalidArgument) << "round " << i;
+      ASSERT_EQ(plan.status().message().rfind("fuzz.yaml", 0), 0u)
+          << "round " << i << ": the error does not name the file: " << plan.status();
+      continue;
+    }
+    ++expanded;
+    ASSERT_LE(plan->size(), limits.max_jobs) << "round " << i;
+    // Every Alice the sweep gives is a job a worker parses, with the key the coordinator
+    // stored for it.
+    for (const auto& a : plan->alices) {
+      auto spec = ParseJobText(a.config_json, "job", ".");
+      ASSERT_TRUE(spec.ok()) << "round " << i << ": " << spec.status() << "\n" << yaml;
+      EXPECT_EQ(spec->key, a.key) << "round " << i;
+    }
+    for (const auto& b : plan->bobs) {
+      ASSERT_LT(b.alice, plan->alices.size()) << "round " << i;
+      ASSERT_TRUE(json::accept(b.config_json)) << "round " << i;
+    }
+  }
+  EXPECT_GT(expanded, 0);
+}
+
+TEST(Mutation, AJobIsRefusedByNameOrParsesToItsOwnNormalForm) {
+  const json policy = json::parse(AliceResult())["policy"];
+  const std::vector<std::string> seeds = {
+      R"({"role":"alice","game":"nav5x5","regularizer":"action","beta":0.025,"seed":1,"steps":100})",
+      R"({"role":"alice","game":"keydoor","regularizer":"state","beta":-0.5,"seed":7,"steps":50,"base_policy":"posterior"})",
+      json({{"role", "bob"}, {"game", "nav5x5"}, {"seed", 2}, {"steps", 100}, {"alice_policy", policy}})
+          .dump(),
+  };
+  Mutator m(4);
+  int parsed = 0;
+  const int rounds = Rounds(3000);
+  for (int i = 0; i < rounds; ++i) {
+    const std::string text = m.Mutate(seeds[i % seeds.size()]);
+    absl::StatusOr<JobSpec> spec;
+    try {
+      spec = ParseJobText(text, "job.json", ".");
+    } catch (const std::exception& e) {
+      FAIL() << "round " << i << ": threw " << e.what() << " on " << json(text).dump();
+    }
+    if (!spec.ok()) {
+      ASSERT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument) << "round " << i;
+      ASSERT_EQ(spec.status().message().rfind("job.json", 0), 0u) << "round " << i << ": " << spec.status();
+      continue;
+    }
+    ++parsed;
+    if (spec->role == JobRole::kBob) {
+      // A Bob's normal form names his Alice's policy by digest: the policy must be whole.
+      const Game& g = *spec->game;
+      EXPECT_EQ(spec->alice_pi.size(), static_cast<size_t>(g.num_goals()) * g.num_states() * kNumActions)
+          << "round " << i;
+      EXPECT_EQ(spec->normalized.value("alice_policy_digest", ""), spec->alice_policy_digest)
+          << "round " << i;
+      continue;
+    }
+    // An Alice's normal form is a fixed point: parsed again it gives the same job and key.
+    auto again = ParseJobText(spec->normalized.dump(), "normalized", ".");
+    ASSERT_TRUE(again.ok()) << "round " << i << ": " << again.status();
+    EXPECT_EQ(again->key, spec->key) << "round " << i;
+    EXPECT_EQ(again->normalized, spec->normalized) << "round " << i;
+  }
+  EXPECT_GT(parsed, 0);
+}
+
+TEST(Mutation, AMapIsRefusedByLineOrGivesAPlayableGame) {
+  const std::vector<std::string> seeds = {std::string(Game::BuiltinMap("nav5x5")),
+                                          std::string(Game::BuiltinMap("keydoor"))};
+  Mutator m(5);
+  int parsed = 0;
+  const int rounds = Rounds(3000);
+  for (int i = 0; i < rounds; ++i) {
+    const std::string text = m.Mutate(seeds[i % seeds.size()]);
+    absl::StatusOr<GamePtr> game;
+    try {
+      game = Game::FromMap(text, "map.txt");
+    } catch (const std::exception& e) {
+      FAIL() << "round " << i << ": threw " << e.what() << " on " << json(text).dump();
+    }
+    if (!game.ok()) {
+      ASSERT_EQ(game.status().message().rfind("map.txt", 0), 0u) << "round " << i << ": " << game.status();
+      continue;
+    }
+    ++parsed;
+    const Game& g = **game;
+    ASSERT_GT(g.num_goals(), 0) << "round " << i;
+    ASSERT_GT(g.num_states(), 0) << "round " << i;
+    // Its own map text reads back as the same game.
+    auto again = Game::FromMap(g.map_text(), "again");
+    ASSERT_TRUE(again.ok()) << "round " << i << ": " << again.status();
+    EXPECT_EQ((*again)->map_text(), g.map_text()) << "round " << i;
+  }
+  EXPECT_GT(parsed, 0);
+}
+
+}  // namespace
+}  // namespace tells
