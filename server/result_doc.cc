@@ -356,6 +356,9 @@ std::optional<absl::StatusOr<ResultParts>> ReadCanonical(std::string_view doc) {
 // Any other form: parsed, the digest member taken out, re-serialised compactly (the
 // canonical bytes) and hashed.
 absl::StatusOr<ResultParts> ReadAnyForm(std::string_view text) {
+  // The grammar first: the parser would take any depth, and writing the document out
+  // again recurses a level per bracket (a deep enough one overflows the stack).
+  if (!IsJson(text)) return NotAResult("not JSON, or nested deeper than 64 levels");
   ojson doc = ojson::parse(text, nullptr, false);
   if (doc.is_discarded() || !doc.is_object()) return NotAResult("not a JSON object");
   if (!doc.contains("metrics")) return NotAResult("no metrics");

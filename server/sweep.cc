@@ -122,9 +122,11 @@ class Expander {
     YAML::Node alice, bob;
     bool has_alice = false;
     bool has_bob = false;
-    for (auto it = root.begin(); it != root.end(); ++it) {
-      const std::string key = it->first.as<std::string>();
-      const YAML::Node& v = it->second;
+    // A node iterator's -> gives a temporary: the member names and values are read from
+    // the pair the loop holds, which outlives the body.
+    for (const auto& member : root) {
+      const std::string key = member.first.as<std::string>();
+      const YAML::Node& v = member.second;
       if (key == "name") {
         if (!v.IsScalar() || v.Scalar().empty())
           return Fail(source_, v, "name", "expected a non-empty string");
@@ -145,7 +147,7 @@ class Expander {
         bob = v;
         has_bob = true;
       } else {
-        return Fail(source_, it->first, key, "unknown field (known: name, game, priority, alice, bob)");
+        return Fail(source_, member.first, key, "unknown field (known: name, game, priority, alice, bob)");
       }
     }
     if (plan.name.empty()) return Fail(source_, root, "name", "required");
@@ -274,9 +276,9 @@ class Expander {
                            std::vector<std::pair<json, YAML::Node>>* seeds) {
     if (!section.IsMap()) return Fail(source_, section, name, "expected a mapping of hyper-parameters");
     const char* seed_key = alice ? "seeds" : "per_alice";
-    for (auto it = section.begin(); it != section.end(); ++it) {
-      const std::string key = it->first.as<std::string>();
-      const YAML::Node& v = it->second;
+    for (const auto& member : section) {
+      const std::string key = member.first.as<std::string>();
+      const YAML::Node& v = member.second;
       const std::string field = Cat(name, ".", key);
       if (key == seed_key) {
         if (auto st = ReadSeeds(v, field, alice, seeds); !st.ok()) return st;
@@ -285,7 +287,7 @@ class Expander {
       if (!SweepFields(alice).contains(key)) {
         std::vector<std::string> known(SweepFields(alice).begin(), SweepFields(alice).end());
         known.emplace_back(seed_key);
-        return Fail(source_, it->first, field, Cat("unknown field (known: ", Join(known, ", "), ")"));
+        return Fail(source_, member.first, field, Cat("unknown field (known: ", Join(known, ", "), ")"));
       }
       Axis axis{key, {}};
       if (v.IsSequence()) {

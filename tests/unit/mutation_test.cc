@@ -326,3 +326,24 @@ TEST(Mutation, AMapIsRefusedByLineOrGivesAPlayableGame) {
 
 }  // namespace
 }  // namespace tells
+
+namespace tells {
+namespace {
+
+// Nesting far deeper than any real input: each reader refuses it without recursing a
+// level per bracket (which would overflow the stack of the thread that reads it).
+TEST(Mutation, DeepNestingIsRefusedWithoutExhaustingTheStack) {
+  constexpr size_t kDepth = 1000000;
+  const std::string deep = std::string(kDepth, '[') + std::string(kDepth, ']');
+  EXPECT_FALSE(IsJson(deep));
+  const std::string body = R"({"key":"k","metrics":{},"curves":{"a":)" + deep + "}";
+  EXPECT_FALSE(ReadResultDocument(Sign(body)).ok());                   // canonical form
+  EXPECT_FALSE(ReadResultDocument(body + R"(,"digest": "0"})").ok());  // any other form
+  EXPECT_FALSE(ParseJobText(R"({"role":"alice","x":)" + deep + "}", "job.json", ".").ok());
+  EXPECT_FALSE(ExpandSweep("name: " + deep, "s.yaml", {}, SweepLimits{}).ok());
+  EXPECT_FALSE(
+      ExpandSweep("name: s\nalice: {steps: " + std::string(100000, '{'), "s.yaml", {}, SweepLimits{}).ok());
+}
+
+}  // namespace
+}  // namespace tells
