@@ -14,6 +14,7 @@ endif()
 option(TELLS_BUILD_TESTS "Build the test suites" ON)
 option(TELLS_BUILD_BENCH "Build the benchmarks" ON)
 option(TELLS_STATIC_DEPS "Link gRPC, protobuf, abseil, OpenSSL, SQLite and yaml-cpp from their static archives" ON)
+set(TELLS_SANITIZE "" CACHE STRING "Build everything with these sanitizers, e.g. address,undefined (empty: none)")
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED CONFIG)
@@ -35,6 +36,14 @@ if(TELLS_STATIC_DEPS)
   if(TELLS_HAVE_RELR)
     add_link_options("LINKER:-z,pack-relative-relocs")
   endif()
+endif()
+
+# A checking build, never the default: the sanitizers must reach every object and the
+# link, so this one opt-in is the exception to "no global flags". Any error aborts the
+# program (and so fails its test) instead of printing and going on.
+if(TELLS_SANITIZE)
+  add_compile_options(-fsanitize=${TELLS_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${TELLS_SANITIZE})
 endif()
 
 add_library(tells_warnings INTERFACE)

@@ -867,7 +867,9 @@ TEST(Service, AnUnreadableSpooledResultIsDroppedAndItsJobRunsAgainSoon) {
 
 TEST(Service, SigtermedWorkerHandsItsJobBack) {
   Stack s("sigterm");
-  s.StartCoordinator({"--lease-ms", "60000", "--heartbeat-ms", "300"});  // expiry cannot explain a requeue
+  // Expiry cannot explain a requeue: the lease is longer than the bounds below (which
+  // leave room for a sanitizer build's slower training).
+  s.StartCoordinator({"--lease-ms", "120000", "--heartbeat-ms", "300"});
   const pid_t w = s.StartWorker("leaving");
   ASSERT_EQ(s.Tells({"submit", s.Write("long.yaml", kLong)}).code, 0);
   ASSERT_TRUE(
@@ -883,12 +885,12 @@ TEST(Service, SigtermedWorkerHandsItsJobBack) {
       std::chrono::seconds(2)));
   EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});
   // It told the coordinator first, so no job was leased to it while it left (such a job
-  // would wait for its 60 s lease to expire).
+  // would wait for its 120 s lease to expire).
   EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("worker leaving-1 is stopping"), std::string::npos);
   const auto t = std::chrono::steady_clock::now();
   s.StartWorker("next", 2);
   EXPECT_EQ(s.Tells({"watch", "long"}).code, 0);
-  EXPECT_LT(std::chrono::steady_clock::now() - t, std::chrono::seconds(30));
+  EXPECT_LT(std::chrono::steady_clock::now() - t, std::chrono::seconds(90));
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
 }
 
