@@ -1,6 +1,7 @@
 #include "server/result_doc.h"
 
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <functional>
 #include <optional>
@@ -207,7 +208,7 @@ class Scanner {
   static const char* NumberAt(const char* p, const char* end) {
     const char* start = p;
     if (p < end && *p == '-') ++p;
-    const char* digits = p;
+    const char* whole = p;
     if (p < end && *p == '0') {
       ++p;
       if (p < end && IsDigit(*p)) return nullptr;  // no leading zeros
@@ -215,8 +216,8 @@ class Scanner {
       p = DigitsAt(p, end);
       if (p == nullptr) return nullptr;
     }
-    const bool zero = *digits == '0';
-    const auto whole_digits = p - digits;
+    // A number is below 10^magnitude: its whole digits plus its exponent.
+    int64_t magnitude = p - whole;
     if (p < end && *p == '.') {
       p = DigitsAt(p + 1, end);
       if (p == nullptr) return nullptr;
@@ -228,14 +229,13 @@ class Scanner {
       const char* exp = p;
       p = DigitsAt(p, end);
       if (p == nullptr) return nullptr;
-      // A number past the largest double is refused, as the JSON parser refuses it. It
-      // takes an exponent of ~300 or more: only those few are converted to be sure.
-      if (!negative && (p - exp > 3 || std::atoi(std::string(exp, p).c_str()) + whole_digits > 300)) {
-        return Finite(start, p) ? p : nullptr;
-      }
-    } else if (!zero && whole_digits > 300) {
-      return Finite(start, p) ? p : nullptr;
+      int64_t e = 0;
+      for (const char* d = exp; d < p && e < 1000000; ++d) e = e * 10 + (*d - '0');  // saturates
+      magnitude += negative ? -e : e;
     }
+    // A number past the largest double (~1.8e308) is refused, as the JSON parser refuses
+    // it. Only the rare one that could be is converted to be sure.
+    if (magnitude > 300 && !Finite(start, p)) return nullptr;
     return p;
   }
 

@@ -162,17 +162,18 @@ TEST(IsJson, AcceptsValuesAndRefusesTheRest) {
   // (tests/unit/mutation_test.cc searches for more): halves of UTF-16 surrogate pairs,
   // UTF-8 that is overlong, encodes a surrogate or goes past U+10FFFF, numbers past the
   // largest double.
-  for (const std::string& ok :
-       std::vector<std::string>{"\"\\ud83d\\ude00\"", "\"\xf0\x9f\x98\x80\"", "\"\xed\x9f\xbf\"", "1e-400",
-                                "1.7976931348623157e308", "-1e308", "0.00001e310", "1e0000000000000000000300",
-                                std::string(300, '9')}) {
+  for (const std::string& ok : std::vector<std::string>{
+           "\"\\ud83d\\ude00\"", "\"\xf0\x9f\x98\x80\"", "\"\xed\x9f\xbf\"", "1e-400",
+           "1.7976931348623157e308", "-1e308", "0.00001e310", "1e0000000000000000000300",
+           std::string(300, '9'), "1" + std::string(400, '0') + "e-300", "1e-99999999999"}) {
     EXPECT_TRUE(IsJson(ok)) << ok;
     EXPECT_TRUE(nlohmann::json::accept(ok)) << ok;
   }
   for (const std::string& bad : std::vector<std::string>{
            "\"\\ud800\"", "\"\\udc00\"", "\"\\ud800\\u0041\"", "\"\\ud800\\n\"", "\"\xe0\x80\x80\"",
            "\"\xed\xa0\x80\"", "\"\xf4\x90\x80\x80\"", "\"\xc0\xaf\"", "1e400", "-1.8e308", "0.1e9992786187",
-           "1e00000000000000000000400", "[1," + std::string(400, '9') + "]"}) {
+           "1e00000000000000000000400", "[1," + std::string(400, '9') + "]",
+           "1" + std::string(400, '0') + "e-50", "1" + std::string(400, '0') + ".5"}) {
     EXPECT_FALSE(IsJson(bad)) << bad;
     EXPECT_FALSE(nlohmann::json::accept(bad)) << bad;  // the parser agrees
   }
