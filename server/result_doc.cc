@@ -178,8 +178,9 @@ class Scanner {
       return nullptr;
     }
     for (int i = 0; i < n; ++i, ++p) {
-      const auto b = static_cast<unsigned char>(p < end ? *p : 0);
-      if (p >= end || b < (i == 0 ? lo : 0x80) || b > (i == 0 ? hi : 0xBF)) return nullptr;
+      if (p >= end) return nullptr;
+      const auto b = static_cast<unsigned char>(*p);
+      if (b < (i == 0 ? lo : 0x80) || b > (i == 0 ? hi : 0xBF)) return nullptr;
     }
     return p;
   }
@@ -239,7 +240,8 @@ class Scanner {
     return p;
   }
 
-  // Whether the number text [p, end) is within the range of a double.
+  // Whether the number text [p, end) is within the range of a double (strtod reads it as
+  // JSON writes it: the programs never leave the C locale).
   static bool Finite(const char* p, const char* end) {
     const std::string text(p, end);
     return std::isfinite(std::strtod(text.c_str(), nullptr));
