@@ -35,6 +35,26 @@ grpc::Status Invalid(std::string_view field, std::string_view why) {
   return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, Cat(field, ": ", why));
 }
 
+// A worker's id as Register gives it (its name, at most 200 characters, and a number):
+// anything else is refused before it is looked up or written to the log.
+grpc::Status CheckWorkerId(const std::string& id) {
+  if (id.empty()) return Invalid("worker_id", "required");
+  if (id.size() > 256) return Invalid("worker_id", "longer than 256 characters");
+  return grpc::Status::OK;
+}
+
+// A status whose message fits in the trailers any client accepts (gRPC refuses received
+// metadata past 8 KB by default, and the client then sees a transport error, not the
+// message): messages quote what the caller sent, which can be far longer.
+grpc::Status Bounded(const grpc::Status& st) {
+  constexpr size_t kMax = 1024;
+  const std::string& m = st.error_message();
+  if (m.size() <= kMax) return st;
+  size_t cut = kMax;
+  while (cut > 0 && (static_cast<unsigned char>(m[cut]) & 0xC0) == 0x80) --cut;  // whole UTF-8 characters
+  return grpc::Status(st.error_code(), Cat(m.substr(0, cut), "... (", m.size(), " bytes in all)"));
+}
+
 v1::JobState ToProto(JobState s) { return static_cast<v1::JobState>(static_cast<int>(s)); }
 
 void Fill(const SweepInfo& in, v1::SweepSummary* out) {
@@ -155,7 +175,7 @@ grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* ctx, const Auth* au
       st = grpc::Status(grpc::StatusCode::INTERNAL, Cat("internal error: ", e.what()));
     }
   }
-  reactor->Finish(st);
+  reactor->Finish(Bounded(st));
   return reactor;
 }
 
@@ -163,7 +183,8 @@ grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* ctx, const Auth* au
 
 grpc::Status ToGrpc(const absl::Status& s) {
   if (s.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(s.code())), std::string(s.message()));
+  return Bounded(
+      grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(s.code())), std::string(s.message())));
 }
 
 namespace {
@@ -233,7 +254,9 @@ class LeaseCall final : public grpc::ServerUnaryReactor {
       granted.swap(granted_);
     }
     for (const auto& [job, lease] : granted) {
-      if (scheduler_->Fail(req_.worker_id(), job, lease, "lease call cancelled", /*hand_back=*/true).ok()) {
+      const auto back =
+          scheduler_->Fail(req_.worker_id(), job, lease, "lease call cancelled", /*hand_back=*/true);
+      if (back.ok() && *back) {
         spdlog::info("job {} handed back: the lease call to {} was cancelled", job, req_.worker_id());
       }
     }
@@ -777,7 +800,7 @@ grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx,
     st = Invalid("max_jobs", "must be in [1, 64]");
   if (st.ok() && (req->wait_ms() < 0 || req->wait_ms() > 60000))
     st = Invalid("wait_ms", "must be in [0, 60000]");
-  if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
+  if (st.ok()) st = CheckWorkerId(req->worker_id());
   if (!st.ok()) {
     auto* r = ctx->DefaultReactor();
     r->Finish(st);
@@ -792,7 +815,7 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
                                                    const v1::HeartbeatRequest* req,
                                                    v1::HeartbeatReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
-    if (req->worker_id().empty()) return Invalid("worker_id", "required");
+    if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
     std::vector<RunningJob> running;
     for (const auto& p : req->running())
       running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
@@ -816,6 +839,7 @@ grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* c
                                                   const v1::CompleteRequest* req, v1::CompleteReply* reply) {
   auto* reactor = ctx->DefaultReactor();
   grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
+  if (st.ok()) st = CheckWorkerId(req->worker_id());
   if (st.ok() && req->job_id() <= 0) st = Invalid("job_id", "must be positive");
   if (st.ok()) {
     auto c = Scheduler::ReadCompletion(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
@@ -837,7 +861,7 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
                                                        v1::CompleteBatchReply* reply) {
   auto* reactor = ctx->DefaultReactor();
   grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
-  if (st.ok() && req->worker_id().empty()) st = Invalid("worker_id", "required");
+  if (st.ok()) st = CheckWorkerId(req->worker_id());
   if (st.ok() && (req->results_size() < 1 || req->results_size() > kMaxBatch))
     st = Invalid("results", Cat("must hold 1 to ", kMaxBatch, " results"));
   if (st.ok() && (req->lease_max_jobs() < 0 || req->lease_max_jobs() > 64))
@@ -879,17 +903,19 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,
                                               v1::FailReply* /*reply*/) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
+    if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
     // A worker hands jobs back only when it stops: it gets no new ones meanwhile.
     if (req->hand_back()) scheduler_->Leaving(req->worker_id());
-    auto st =
+    auto changed =
         scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
-    if (st.ok()) {
+    if (!changed.ok()) return ToGrpc(changed.status());
+    if (*changed) {  // a stale report changes nothing and is not logged as a state change
       spdlog::info("job {} {} by {}{}", req->job_id(), req->hand_back() ? "handed back" : "failed",
-                   req->worker_id(), req->hand_back() ? "" : Cat(": ", req->error()));
+                   req->worker_id(), req->hand_back() ? "" : Cat(": ", req->error().substr(0, 500)));
       if (!req->hand_back()) hub_->WakeWatches();  // its last attempt may have ended the sweep
     }
-    return ToGrpc(st);
+    return grpc::Status::OK;
   });
 }
 

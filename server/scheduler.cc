@@ -823,8 +823,8 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
   return out;
 }
 
-absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
-                             const std::string& error, bool hand_back) {
+absl::StatusOr<bool> Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
+                                     const std::string& error, bool hand_back) {
   bool requeued = false;
   {
     std::lock_guard lock(mu_);
@@ -832,7 +832,7 @@ absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64
     if (it == jobs_.end()) return NotFound("job", job_id);
     Job& job = it->second;
     if (job.row.state != JobState::kLeased || job.row.lease_id != lease_id || job.row.worker != worker_id) {
-      return absl::OkStatus();  // stale: the job moved on without this lease
+      return false;  // stale: the job moved on without this lease
     }
     const int64_t now = Now();
     Batch batch;
@@ -865,7 +865,7 @@ absl::Status Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64
     requeued = r.state == JobState::kPending;
   }
   if (requeued) Notify();
-  return absl::OkStatus();
+  return true;
 }
 
 absl::Status Scheduler::Tick() {

@@ -138,8 +138,10 @@ class Scheduler {
                                                    int64_t lease_id, const std::string& key,
                                                    std::string_view result_json);
   std::vector<absl::StatusOr<bool>> CompleteGroup(std::vector<Completion> group);
-  absl::Status Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id, const std::string& error,
-                    bool hand_back);
+  // A failed (or, with hand_back, returned) lease: true if the job was changed, false
+  // for a stale one (the job moved on without this lease), which is ignored.
+  absl::StatusOr<bool> Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
+                            const std::string& error, bool hand_back);
 
   // Requeues expired leases. Call periodically.
   absl::Status Tick();

@@ -19,3 +19,13 @@ target_compile_definitions(report_test PRIVATE
   TELLS_CLI_BIN="$<TARGET_FILE:tells>")
 add_dependencies(report_test tells-coordinator tells-worker tells)
 gtest_discover_tests(report_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS integration)
+
+add_executable(rpc_mutation_test rpc_mutation_test.cc harness.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
+target_include_directories(rpc_mutation_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(rpc_mutation_test PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json SQLite::SQLite3 tells_proto tells_job tells_train tells_warnings)
+target_compile_definitions(rpc_mutation_test PRIVATE
+  TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>"
+  TELLS_WORKER_BIN="$<TARGET_FILE:tells-worker>"
+  TELLS_CLI_BIN="$<TARGET_FILE:tells>")
+add_dependencies(rpc_mutation_test tells-coordinator tells-worker tells)
+gtest_discover_tests(rpc_mutation_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300 LABELS integration)

@@ -234,11 +234,16 @@ TEST_F(SchedulerTest, FailuresAreRetriedThenFailTheAliceAndHerBobs) {
   const SweepInfo s = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   const std::string w = Worker();
   auto l = (*scheduler_->TryLease(w, 1))[0];
-  ASSERT_TRUE(scheduler_->Fail(w, l.job_id, l.lease_id, "boom", false).ok());
+  EXPECT_TRUE(*scheduler_->Fail(w, l.job_id, l.lease_id, "boom", false));
+  // A report on a lease that is over (a retry of the call, another worker's, a made-up
+  // one) changes nothing and says so.
+  EXPECT_FALSE(*scheduler_->Fail(w, l.job_id, l.lease_id, "boom", false));
+  EXPECT_FALSE(*scheduler_->Fail("", l.job_id, 0, "", false));
   auto again = (*scheduler_->TryLease(w, 1))[0];
   EXPECT_EQ(again.job_id, l.job_id);
+  EXPECT_FALSE(*scheduler_->Fail(Worker(), again.job_id, again.lease_id, "not mine", false));
   // Handing back is not a failure.
-  ASSERT_TRUE(scheduler_->Fail(w, again.job_id, again.lease_id, "stopping", true).ok());
+  EXPECT_TRUE(*scheduler_->Fail(w, again.job_id, again.lease_id, "stopping", true));
   auto third = (*scheduler_->TryLease(w, 1))[0];
   EXPECT_EQ((*scheduler_->Jobs(s.row.id, false))[0].row.attempts, 1);
   ASSERT_TRUE(scheduler_->Fail(w, third.job_id, third.lease_id, "boom again", false).ok());
