@@ -5,7 +5,16 @@
 namespace tells {
 namespace {
 
-__attribute__((target_clones("avx512f", "avx2", "default"))) void AdamKernel(
+// The clones' resolver runs while the program is being relocated, before a thread
+// sanitizer is set up, and would crash instrumented: a -fsanitize=thread build (tests
+// only, see the README) has the portable kernel alone.
+#if defined(__SANITIZE_THREAD__)
+#define TELLS_KERNEL_CLONES
+#else
+#define TELLS_KERNEL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+
+TELLS_KERNEL_CLONES void AdamKernel(
     float* __restrict p, float* __restrict m, float* __restrict v, float* __restrict g, int n, float b1,
     float b2, float lr_t, float eps) {
   const float c1 = 1.0f - b1;
