@@ -206,43 +206,62 @@ class Scanner {
     return p;
   }
 
+  // A number. One past a double's range (~1.8e308) is refused, as the JSON parser refuses
+  // it; only a number with more than 300 whole digits (read again, as kLong) or with an
+  // exponent (ExponentAt) can be, so the common ones pay nothing for the check.
+  template <bool kLong = false>
   static const char* NumberAt(const char* p, const char* end) {
     const char* start = p;
     if (p < end && *p == '-') ++p;
-    const char* whole = p;
     if (p < end && *p == '0') {
       ++p;
       if (p < end && IsDigit(*p)) return nullptr;  // no leading zeros
     } else {
+      const char* digits = p;
       p = DigitsAt(p, end);
       if (p == nullptr) return nullptr;
+      if constexpr (!kLong) {
+        if (p - digits > 300) return LongNumberAt(start, end);
+      }
     }
-    // A number is below 10^magnitude: its whole digits plus its exponent.
-    int64_t magnitude = p - whole;
     if (p < end && *p == '.') {
       p = DigitsAt(p + 1, end);
       if (p == nullptr) return nullptr;
     }
-    if (p < end && (*p == 'e' || *p == 'E')) {
-      ++p;
-      const bool negative = p < end && *p == '-';
-      if (p < end && (*p == '+' || *p == '-')) ++p;
-      const char* exp = p;
-      p = DigitsAt(p, end);
-      if (p == nullptr) return nullptr;
-      int64_t e = 0;
-      for (const char* d = exp; d < p && e < 1000000; ++d) e = e * 10 + (*d - '0');  // saturates
-      magnitude += negative ? -e : e;
+    if (p < end && (*p == 'e' || *p == 'E')) return ExponentAt(start, p + 1, end);
+    if constexpr (kLong) {
+      if (!Finite(start, p)) return nullptr;
     }
-    // A number past the largest double (~1.8e308) is refused, as the JSON parser refuses
-    // it. Only the rare one that could be is converted to be sure.
-    if (magnitude > 300 && !Finite(start, p)) return nullptr;
+    return p;
+  }
+
+  // Out of line, as ExponentAt and Finite are: inlined, they made the common path ~30%
+  // slower (doc_bench, alternating runs).
+  [[gnu::noinline]] static const char* LongNumberAt(const char* p, const char* end) {
+    return NumberAt<true>(p, end);
+  }
+
+  // The exponent of the number at `start`, from just after its 'e', and the same check:
+  // the number is below 10^(its whole digits + its exponent), and only one that might be
+  // past a double's range is converted to be sure.
+  [[gnu::noinline]] static const char* ExponentAt(const char* start, const char* p, const char* end) {
+    const bool negative = p < end && *p == '-';
+    if (p < end && (*p == '+' || *p == '-')) ++p;
+    const char* digits = p;
+    p = DigitsAt(p, end);
+    if (p == nullptr) return nullptr;
+    int64_t e = 0;
+    for (const char* d = digits; d < p && e < 1000000; ++d) e = e * 10 + (*d - '0');  // saturates
+    const char* w = start + (*start == '-');
+    int64_t whole = 0;
+    while (IsDigit(*w)) ++w, ++whole;  // the digits before the point (the exponent's 'e' ends them)
+    if (whole + (negative ? -e : e) > 300 && !Finite(start, p)) return nullptr;
     return p;
   }
 
   // Whether the number text [p, end) is within the range of a double (strtod reads it as
   // JSON writes it: the programs never leave the C locale).
-  static bool Finite(const char* p, const char* end) {
+  [[gnu::cold, gnu::noinline]] static bool Finite(const char* p, const char* end) {
     const std::string text(p, end);
     return std::isfinite(std::strtod(text.c_str(), nullptr));
   }
