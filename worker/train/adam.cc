@@ -14,9 +14,8 @@ namespace {
 #define TELLS_KERNEL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #endif
 
-TELLS_KERNEL_CLONES void AdamKernel(
-    float* __restrict p, float* __restrict m, float* __restrict v, float* __restrict g, int n, float b1,
-    float b2, float lr_t, float eps) {
+TELLS_KERNEL_CLONES void AdamKernel(float* __restrict p, float* __restrict m, float* __restrict v,
+                                    float* __restrict g, int n, float b1, float b2, float lr_t, float eps) {
   const float c1 = 1.0f - b1;
   const float c2 = 1.0f - b2;
   const float tiny = 1e-30f;
