@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <cstdlib>
+#include <map>
 #include <random>
 #include <string>
 #include <string_view>
@@ -323,12 +324,6 @@ TEST(Mutation, AMapIsRefusedByLineOrGivesAPlayableGame) {
   }
   EXPECT_GT(parsed, 0);
 }
-
-}  // namespace
-}  // namespace tells
-
-namespace tells {
-namespace {
 
 // Nesting far deeper than any real input: each reader refuses it without recursing a
 // level per bracket (which would overflow the stack of the thread that reads it).
