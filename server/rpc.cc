@@ -819,8 +819,8 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
     std::vector<RunningJob> running;
     for (const auto& p : req->running())
       running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
-    if (req->stopping()) {
-      scheduler_->Leaving(req->worker_id());
+    // Logged once: a retried heartbeat, or one from an unknown worker, changes nothing.
+    if (req->stopping() && scheduler_->Leaving(req->worker_id())) {
       spdlog::info("worker {} is stopping", req->worker_id());
     }
     const std::vector<int64_t> delivering(req->delivering().begin(), req->delivering().end());
@@ -906,7 +906,7 @@ grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, 
     if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
     // A worker hands jobs back only when it stops: it gets no new ones meanwhile.
-    if (req->hand_back()) scheduler_->Leaving(req->worker_id());
+    if (req->hand_back()) (void)scheduler_->Leaving(req->worker_id());
     auto changed =
         scheduler_->Fail(req->worker_id(), req->job_id(), req->lease_id(), req->error(), req->hand_back());
     if (!changed.ok()) return ToGrpc(changed.status());

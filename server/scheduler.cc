@@ -603,14 +603,15 @@ size_t Scheduler::LeasedJobs() {
   return leased_.size();
 }
 
-void Scheduler::Leaving(const std::string& worker_id) {
+bool Scheduler::Leaving(const std::string& worker_id) {
   {
     std::lock_guard lock(mu_);
     auto it = workers_.find(worker_id);
-    if (it == workers_.end() || it->second.leaving) return;
+    if (it == workers_.end() || it->second.leaving) return false;
     it->second.leaving = true;
   }
   Notify();  // parked lease calls try again, and this worker's end
+  return true;
 }
 
 HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::vector<RunningJob>& running,

@@ -127,7 +127,8 @@ class Scheduler {
                             const std::vector<int64_t>* delivering = nullptr);
   // The worker is stopping (it said so, or handed a job back): from now on TryLease gives
   // it nothing, with FAILED_PRECONDITION, and its parked lease calls end.
-  void Leaving(const std::string& worker_id);
+  // Returns true if this call is what marked it (false: unknown, or marked already).
+  bool Leaving(const std::string& worker_id);
   // Returns true if this completion was recorded, false for a duplicate or late one.
   absl::StatusOr<bool> Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                 const std::string& key, const std::string& result_json);

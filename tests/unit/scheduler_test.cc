@@ -325,12 +325,13 @@ TEST_F(SchedulerTest, AStoppingWorkerIsLeasedNothingAndHasNoShare) {
   scheduler_->Submit("name: a\ngame: nav5x5\nalice:\n  seeds: 4\n  steps: 100\n", "a", 0, {}).IgnoreError();
   const std::string leaving = Worker("leaving");
   const std::string staying = Worker("staying");
-  scheduler_->Leaving(leaving);
+  EXPECT_TRUE(scheduler_->Leaving(leaving));
+  EXPECT_FALSE(scheduler_->Leaving(leaving));  // once: saying it again changes nothing
   const auto refused = scheduler_->TryLease(leaving, 4);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(refused.status().message().find("stopping"), std::string::npos) << refused.status();
   EXPECT_EQ(scheduler_->TryLease(staying, 64)->size(), 4u);  // the only live worker: all of it
-  scheduler_->Leaving("nobody");                             // unknown workers are ignored
+  EXPECT_FALSE(scheduler_->Leaving("nobody"));               // unknown workers are ignored
 }
 
 // The store is asked to fold its journal into the database when the last waiting job is
@@ -441,7 +442,7 @@ TEST_F(SchedulerTest, AHeartbeatAfterAHandBackOrAFailureDoesNotTakeTheJobAgain) 
   const std::string w = scheduler_->Register("leaving", 2)->worker_id;
   auto leases = *scheduler_->TryLease(w, 2);
   ASSERT_EQ(leases.size(), 2u);
-  scheduler_->Leaving(w);  // as the Fail call of a hand-back does
+  EXPECT_TRUE(scheduler_->Leaving(w));  // as the Fail call of a hand-back does
   ASSERT_TRUE(scheduler_->Fail(w, leases[0].job_id, leases[0].lease_id, "worker stopping", true).ok());
   ASSERT_TRUE(scheduler_->Fail(w, leases[1].job_id, leases[1].lease_id, "boom", false).ok());
   const auto hb = scheduler_->Heartbeat(
