@@ -1,11 +1,11 @@
-// Every RPC of both services, called thousands of times with seeded random requests (every
-// field filled from values at the edges: 0, -1, the integer limits, NaN, infinities, empty
-// and 200 KB strings, unknown enum values, long repeated fields) and with the tokens of both
-// roles, none or a wrong one; among them a worker driven by the test completes its real
-// leases with damaged result documents. The real coordinator must answer every call with a
-// status that names a client's mistake (never INTERNAL or UNKNOWN: those mean an exception
-// or a bug), stay up, keep its database consistent, and run a sweep afterwards to the
-// right results.
+// Every RPC of both services, called thousands of times by four callers at once with
+// seeded random requests (every field filled from values at the edges: 0, -1, the integer
+// limits, NaN, infinities, empty and 200 KB strings, unknown enum values, long repeated
+// fields) and with the tokens of both roles, none or a wrong one; among them a worker
+// driven by the test completes its real leases with damaged result documents. The real
+// coordinator must answer every call with a status that names a client's mistake (never
+// INTERNAL or UNKNOWN: those mean an exception or a bug), stay up, keep its database
+// consistent, and run a sweep submitted afterwards to the end.
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>
 #include <grpcpp/generic/generic_stub.h>
@@ -20,6 +20,7 @@
 #include <map>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "harness.h"
@@ -316,50 +317,66 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
   }
   ASSERT_EQ(methods.size(), 16u);
 
-  // TELLS_MUTATION_ROUNDS and TELLS_MUTATION_SEED search longer or elsewhere.
-  const char* seed = std::getenv("TELLS_MUTATION_SEED");
-  const char* more = std::getenv("TELLS_MUTATION_ROUNDS");
-  Filler fill(seed != nullptr ? std::strtoull(seed, nullptr, 10) : 14, &pools);
-  const int rounds = more != nullptr && std::atoi(more) > 0 ? std::atoi(more) : 2000;
-  std::map<std::string, std::map<int, int>> seen;  // method -> status code -> count
-  for (int i = 0; i < rounds; ++i) {
-    const auto* md = methods[i % methods.size()];
-    // Cancelling the sweep is a client's right and would leave the end below nothing to
-    // check: the sweep is named only by the fuzzer's pools, so it is spared.
-    if (md->name() == "Cancel") continue;
-    std::unique_ptr<Message> request(
-        google::protobuf::MessageFactory::generated_factory()->GetPrototype(md->input_type())->New());
-    fill.Fill(request.get());
-    const size_t t = fill.Below(20);
-    const std::string token = t < 9 ? kWorkerToken : t < 18 ? kClientToken : t < 19 ? "" : "wrong-token";
-    grpc::Status st;
-    if (md->server_streaming()) {
-      // A stream still open after a read or two is cancelled by the test; one the
-      // coordinator ended has its own status.
-      auto ctx = Context(token, 300);
-      bool open = true;
-      if (md->name() == "Watch") {
-        auto reader = tells->Watch(ctx.get(), static_cast<const v1::WatchRequest&>(*request));
-        v1::SweepSummary update;
-        for (int k = 0; k < 2 && open; ++k) open = reader->Read(&update);
-        if (open) ctx->TryCancel();
-        st = reader->Finish();
+  // Four callers at once, as a coordinator serves them, each with its own seed and
+  // share of the rounds. TELLS_MUTATION_ROUNDS and TELLS_MUTATION_SEED search longer or
+  // elsewhere.
+  const char* seed_env = std::getenv("TELLS_MUTATION_SEED");
+  const char* rounds_env = std::getenv("TELLS_MUTATION_ROUNDS");
+  const uint64_t seed = seed_env != nullptr ? std::strtoull(seed_env, nullptr, 10) : 14;
+  const int rounds = rounds_env != nullptr && std::atoi(rounds_env) > 0 ? std::atoi(rounds_env) : 2000;
+  constexpr int kCallers = 4;
+  std::vector<std::map<std::string, std::map<int, int>>> seen_by(kCallers);  // method -> code -> count
+  auto caller = [&](int c) {
+    Filler fill(seed * kCallers + c, &pools);
+    auto& seen = seen_by[c];
+    for (int i = c; i < rounds; i += kCallers) {
+      // Cancel is among them: the sweep checked at the end is submitted afterwards.
+      const auto* md = methods[fill.Below(methods.size())];
+      std::unique_ptr<Message> request(
+          google::protobuf::MessageFactory::generated_factory()->GetPrototype(md->input_type())->New());
+      fill.Fill(request.get());
+      const size_t t = fill.Below(20);
+      const std::string token = t < 9 ? kWorkerToken : t < 18 ? kClientToken : t < 19 ? "" : "wrong-token";
+      grpc::Status st;
+      if (md->server_streaming()) {
+        // A stream still open after a read or two is cancelled by the test; one the
+        // coordinator ended has its own status.
+        auto ctx = Context(token, 300);
+        bool open = true;
+        if (md->name() == "Watch") {
+          auto reader = tells->Watch(ctx.get(), static_cast<const v1::WatchRequest&>(*request));
+          v1::SweepSummary update;
+          for (int k = 0; k < 2 && open; ++k) open = reader->Read(&update);
+          if (open) ctx->TryCancel();
+          st = reader->Finish();
+        } else {
+          auto reader = tells->Export(ctx.get(), static_cast<const v1::ExportRequest&>(*request));
+          v1::ExportChunk chunk;
+          open = reader->Read(&chunk);
+          if (open) ctx->TryCancel();
+          st = reader->Finish();
+        }
+        if (open && st.error_code() == grpc::StatusCode::CANCELLED) st = grpc::Status::OK;
       } else {
-        auto reader = tells->Export(ctx.get(), static_cast<const v1::ExportRequest&>(*request));
-        v1::ExportChunk chunk;
-        open = reader->Read(&chunk);
-        if (open) ctx->TryCancel();
-        st = reader->Finish();
+        st = CallUnary(generic, "/" + md->service()->full_name() + "/" + md->name(), *request, token);
       }
-      if (open && st.error_code() == grpc::StatusCode::CANCELLED) st = grpc::Status::OK;
-    } else {
-      st = CallUnary(generic, "/" + md->service()->full_name() + "/" + md->name(), *request, token);
+      ++seen[md->name()][st.error_code()];
+      ASSERT_TRUE(Acceptable(st.error_code()))
+          << "caller " << c << ", round " << i << ": " << md->full_name() << " -> " << st.error_code() << " "
+          << st.error_message() << "\n"
+          << request->ShortDebugString().substr(0, 2000);
     }
-    ++seen[md->name()][st.error_code()];
-    ASSERT_TRUE(Acceptable(st.error_code())) << "round " << i << ": " << md->full_name() << " -> "
-                                             << st.error_code() << " " << st.error_message() << "\n"
-                                             << request->ShortDebugString().substr(0, 2000);
+  };
+  std::vector<std::thread> callers;
+  for (int c = 0; c < kCallers; ++c) callers.emplace_back(caller, c);
+  for (auto& t : callers) t.join();
+  std::map<std::string, std::map<int, int>> seen;
+  for (const auto& one : seen_by) {
+    for (const auto& [method, codes] : one) {
+      for (const auto& [code, n] : codes) seen[method][code] += n;
+    }
   }
+  ASSERT_EQ(seen.size(), methods.size());  // every call was made
   // The calls reached the coordinator's own checks, not only the transport's and the
   // token's: some were refused as bad arguments, and some passed.
   int ok = 0, invalid = 0;
