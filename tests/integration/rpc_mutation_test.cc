@@ -27,7 +27,6 @@
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "worker/job/job.h"
-#include "worker/train/sha256.h"
 
 namespace tells::testing {
 namespace {
@@ -100,7 +99,7 @@ class Filler {
           break;
       }
     }
-    if (&target == &body) return body + std::string(kDigestMember) + Sha256Hex(body + "}") + "\"}";
+    if (&target == &body) return SignedResult(body);
     return doc;
   }
 

@@ -24,7 +24,6 @@
 #include "server/sweep.h"
 #include "worker/job/job.h"
 #include "worker/train/game.h"
-#include "worker/train/sha256.h"
 
 namespace tells {
 namespace {
@@ -136,12 +135,6 @@ const std::string& AliceResult() {
   return doc;
 }
 
-// The canonical form around `body` (a document without its digest member and closing
-// brace), with the digest the worker would give it: damage then reaches the grammar.
-std::string Sign(const std::string& body) {
-  return body + std::string(kDigestMember) + Sha256Hex(body + "}") + "\"}";
-}
-
 TEST(Mutation, TheCoordinatorsGrammarAcceptsExactlyWhatTheJsonParserAccepts) {
   // Below 64 levels (the grammar's limit, which the mutations cannot reach), the
   // coordinator's grammar pass and nlohmann's parser (what workers and clients read the
@@ -175,8 +168,9 @@ TEST(Mutation, AResultDocumentIsEitherRefusedOrReadAsTheParserReadsIt) {
   const int rounds = Rounds(3000);
   for (int i = 0; i < rounds; ++i) {
     // Half the rounds damage the signed document (the digest catches it), half damage
-    // the body and sign it again (the grammar and the member checks must catch it).
-    const std::string text = i % 2 == 0 ? m.Mutate(doc) : Sign(m.Mutate(body));
+    // the body and sign it again as a worker would (the grammar and the member checks
+    // must catch it).
+    const std::string text = i % 2 == 0 ? m.Mutate(doc) : SignedResult(m.Mutate(body));
     auto parts = ReadResultDocument(text);
     if (!parts.ok()) {
       const auto code = parts.status().code();
@@ -332,7 +326,7 @@ TEST(Mutation, DeepNestingIsRefusedWithoutExhaustingTheStack) {
   const std::string deep = std::string(kDepth, '[') + std::string(kDepth, ']');
   EXPECT_FALSE(IsJson(deep));
   const std::string body = R"({"key":"k","metrics":{},"curves":{"a":)" + deep + "}";
-  EXPECT_FALSE(ReadResultDocument(Sign(body)).ok());                   // canonical form
+  EXPECT_FALSE(ReadResultDocument(SignedResult(body)).ok());           // canonical form
   EXPECT_FALSE(ReadResultDocument(body + R"(,"digest": "0"})").ok());  // any other form
   EXPECT_FALSE(ParseJobText(R"({"role":"alice","x":)" + deep + "}", "job.json", ".").ok());
   EXPECT_FALSE(ExpandSweep("name: " + deep, "s.yaml", {}, SweepLimits{}).ok());

@@ -130,7 +130,7 @@ TEST(ResultDocument, BrokenJsonWithAMatchingDigestIsRefused) {
   for (const std::string body : {"{\"key\":\"k\",\"metrics\":{},\"curves\":{\"a\":[1,2,]}",
                                  "{\"key\":\"k\",\"metrics\":{},\"curves\":{\"a\":[01]}",
                                  "{\"key\":\"k\",\"metrics\":{},\"policy\":{\"digest\":5}"}) {
-    const std::string doc = body + ",\"digest\":\"" + Sha256Hex(body + "}") + "\"}";
+    const std::string doc = SignedResult(body);
     auto r = ReadResultDocument(doc);
     EXPECT_FALSE(r.ok()) << doc;
   }
@@ -138,7 +138,7 @@ TEST(ResultDocument, BrokenJsonWithAMatchingDigestIsRefused) {
 
 TEST(ResultDocument, DuplicateMembersAreRefused) {
   const std::string body = "{\"key\":\"k\",\"metrics\":{\"a\":1},\"metrics\":{\"a\":2}";
-  const std::string doc = body + ",\"digest\":\"" + Sha256Hex(body + "}") + "\"}";
+  const std::string doc = SignedResult(body);
   auto r = ReadResultDocument(doc);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(std::string(r.status().message()).find("duplicate member metrics"), std::string::npos)

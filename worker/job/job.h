@@ -70,6 +70,9 @@ std::string PolicyDigest(std::string_view pi_array_dump);
 // newline): the canonical form, whose digest is that of the same bytes with the digest
 // member cut out, and which the coordinator reads without a DOM (server/result_doc.cc).
 inline constexpr std::string_view kDigestMember = ",\"digest\":\"";
+// The canonical form of a result whose compact JSON object, up to but without its closing
+// brace, is `body`: body, kDigestMember, the SHA-256 of body and "}", and `"}` (no newline).
+std::string SignedResult(std::string_view body);
 absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control = nullptr);
 
 }  // namespace tells

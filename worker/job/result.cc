@@ -110,10 +110,12 @@ absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control
   // The digest is of the document without it, and is its last member: the document is
   // written once, and the digest goes in before its closing brace.
   std::string text = result.dump();
-  const std::string digest = Sha256Hex(text);
   text.pop_back();
-  text += Cat(kDigestMember, digest, "\"}\n");
-  return text;
+  return SignedResult(text) + "\n";
+}
+
+std::string SignedResult(std::string_view body) {
+  return Cat(body, kDigestMember, Sha256Hex(body, "}"), "\"}");
 }
 
 }  // namespace tells
