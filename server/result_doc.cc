@@ -11,6 +11,7 @@
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
 #include "worker/train/sha256.h"
+#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -150,39 +151,12 @@ class Scanner {
                    e != 't') {
           return nullptr;
         }
-      } else if (c >= 0x80) {
-        p = Utf8Tail(p, end, c);
+      } else if (c >= 0x80) {  // well-formed UTF-8 only, as the JSON parser that reads it later insists
+        p = Utf8SequenceEnd(p - 1, end);
         if (p == nullptr) return nullptr;
       }
     }
     return nullptr;
-  }
-
-  // The continuation bytes of a UTF-8 sequence whose lead byte `c` was just read: well
-  // formed as Unicode's table 3-7 has it (no overlong forms, no surrogates, nothing past
-  // U+10FFFF), which is what the JSON parser that later reads the text insists on.
-  static const char* Utf8Tail(const char* p, const char* end, unsigned char c) {
-    int n = 0;
-    unsigned char lo = 0x80, hi = 0xBF;  // the second byte's range; the others' is 80..BF
-    if (c >= 0xC2 && c <= 0xDF) {
-      n = 1;
-    } else if (c >= 0xE0 && c <= 0xEF) {
-      n = 2;
-      if (c == 0xE0) lo = 0xA0;
-      if (c == 0xED) hi = 0x9F;
-    } else if (c >= 0xF0 && c <= 0xF4) {
-      n = 3;
-      if (c == 0xF0) lo = 0x90;
-      if (c == 0xF4) hi = 0x8F;
-    } else {
-      return nullptr;
-    }
-    for (int i = 0; i < n; ++i, ++p) {
-      if (p >= end) return nullptr;
-      const auto b = static_cast<unsigned char>(*p);
-      if (b < (i == 0 ? lo : 0x80) || b > (i == 0 ? hi : 0xBF)) return nullptr;
-    }
-    return p;
   }
 
   // The four hex digits of a \u escape at `p`, or -1.

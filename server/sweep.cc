@@ -380,6 +380,15 @@ absl::StatusOr<SweepPlan> ExpandSweep(std::string_view yaml, std::string_view so
     return absl::InvalidArgumentError(Cat(source, ": sweep file is ", yaml.size(),
                                           " bytes, more than the limit of ", limits.max_yaml_bytes));
   }
+  // Names and values from it are stored and sent back as text: it must be UTF-8.
+  if (const size_t ok = Utf8ValidPrefix(yaml); ok < yaml.size()) {
+    return absl::InvalidArgumentError(Cat(source, ":", LineColumn(yaml, ok), ": not UTF-8 text"));
+  }
+  for (const auto& [path, text] : files) {
+    if (const size_t ok = Utf8ValidPrefix(text); ok < text.size()) {
+      return absl::InvalidArgumentError(Cat(path, ":", LineColumn(text, ok), ": not UTF-8 text"));
+    }
+  }
   YAML::Node root;
   try {
     root = YAML::Load(std::string(yaml));

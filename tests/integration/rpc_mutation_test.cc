@@ -26,6 +26,7 @@
 #include "harness.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
+#include "tests/mutator.h"
 #include "worker/job/job.h"
 
 namespace tells::testing {
@@ -58,7 +59,7 @@ struct Pools {
 
 class Filler {
  public:
-  Filler(uint64_t seed, const Pools* pools) : rng_(seed), pools_(pools) {}
+  Filler(uint64_t seed, const Pools* pools) : rng_(seed), mutator_(seed), pools_(pools) {}
 
   size_t Below(size_t n) { return std::uniform_int_distribution<size_t>(0, n - 1)(rng_); }
   bool Chance(double p) { return std::uniform_real_distribution<double>(0, 1)(rng_) < p; }
@@ -78,29 +79,13 @@ class Filler {
     }
   }
 
-  // A damaged copy of a real result document: a few bytes changed, or the body changed
-  // and signed again as a worker would (so that the checks after the digest are reached).
+  // A damaged copy of a real result document: the signed document damaged (the digest
+  // catches it), or its body damaged and signed again as a worker would (so that the
+  // checks after the digest are reached).
   std::string DamagedResult() {
-    std::string doc = pools_->results[Below(pools_->results.size())];
-    const size_t cut = doc.rfind(kDigestMember);
-    std::string body = doc.substr(0, cut);
-    std::string& target = Chance(0.5) ? doc : body;
-    for (int i = 0, n = 1 + static_cast<int>(Below(3)); i < n && !target.empty(); ++i) {
-      const size_t at = Below(target.size());
-      switch (Below(3)) {
-        case 0:
-          target[at] = "{}[]\",:0123456789-e.\\\xed\xc3"[Below(16)];
-          break;
-        case 1:
-          target.erase(at, 1 + Below(8));
-          break;
-        default:
-          target.insert(at, Chance(0.5) ? "1e999" : "\\ud800");
-          break;
-      }
-    }
-    if (&target == &body) return SignedResult(body);
-    return doc;
+    const std::string& doc = pools_->results[Below(pools_->results.size())];
+    if (Chance(0.5)) return mutator_.Mutate(doc);
+    return SignedResult(mutator_.Mutate(doc.substr(0, doc.rfind(kDigestMember))));
   }
 
  private:
@@ -221,6 +206,7 @@ class Filler {
   }
 
   std::mt19937_64 rng_;
+  Mutator mutator_;
   const Pools* pools_;
 };
 

@@ -225,6 +225,9 @@ TEST(Service, BadTokensAndBadInputAreRefusedAndTheCoordinatorStaysUp) {
   r = s.Tells({"submit", s.Write("bad.yaml", "name: bad\ngame: nav5x5\nalice:\n  beta: .nan\n")}, env);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("bad.yaml:4:9: alice.beta: must be a finite number"), std::string::npos) << r.err;
+  r = s.Tells({"submit", s.Write("latin1.yaml", "name: caf\xe9\ngame: nav5x5\n")}, env);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("latin1.yaml:1:10: not UTF-8 text"), std::string::npos) << r.err;
   r = s.Tells({"submit", s.Write("typo.yaml", "name: t\ngame: nav5x5\nalice:\n  regulariser: action\n")},
               env);
   EXPECT_EQ(r.code, 2);
@@ -490,7 +493,8 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   damaged->set_job_id(b.job_id());
   damaged->set_lease_id(b.lease_id());
   damaged->set_key(b.key());
-  damaged->set_result_json(result->substr(0, result->size() / 2));
+  // Cut short, and ending in a byte that is not UTF-8: still refused alone.
+  damaged->set_result_json(result->substr(0, result->size() / 2) + "\xff");
   v1::CompleteBatchReply reply;
   ASSERT_TRUE(stub->CompleteBatch(ctx().get(), req, &reply).ok());
   ASSERT_EQ(reply.outcomes_size(), 2);

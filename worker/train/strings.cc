@@ -1,5 +1,6 @@
 #include "worker/train/strings.h"
 
+#include <algorithm>
 #include <fstream>
 
 namespace tells {
@@ -33,6 +34,25 @@ std::string Join(const std::vector<std::string>& parts, std::string_view sep) {
     out += parts[i];
   }
   return out;
+}
+
+size_t Utf8ValidPrefix(std::string_view text) {
+  const char* p = text.data();
+  const char* end = p + text.size();
+  while (p < end) {
+    const char* next = static_cast<unsigned char>(*p) < 0x80 ? p + 1 : Utf8SequenceEnd(p, end);
+    if (next == nullptr) break;
+    p = next;
+  }
+  return static_cast<size_t>(p - text.data());
+}
+
+std::string LineColumn(std::string_view text, size_t offset) {
+  const std::string_view before = text.substr(0, offset);
+  const size_t line_start = before.rfind('\n');
+  const size_t line = static_cast<size_t>(std::count(before.begin(), before.end(), '\n')) + 1;
+  const size_t col = line_start == std::string_view::npos ? offset + 1 : offset - line_start;
+  return Cat(line, ":", col);
 }
 
 bool ReadWholeFile(const std::string& path, std::string* out) {

@@ -21,6 +21,38 @@ std::string Cat(const Args&... args) {
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty);
 std::string_view StripWhitespace(std::string_view s);
 std::string Join(const std::vector<std::string>& parts, std::string_view sep);
+// The end of the well-formed UTF-8 sequence (Unicode's table 3-7: no overlong forms, no
+// surrogates, nothing past U+10FFFF) whose lead byte, 0x80 or more, is at `p`; nullptr if
+// there is none there.
+inline const char* Utf8SequenceEnd(const char* p, const char* end) {
+  const auto c = static_cast<unsigned char>(*p++);
+  int n = 0;
+  unsigned char lo = 0x80, hi = 0xBF;  // the second byte's range; the others' is 80..BF
+  if (c >= 0xC2 && c <= 0xDF) {
+    n = 1;
+  } else if (c >= 0xE0 && c <= 0xEF) {
+    n = 2;
+    if (c == 0xE0) lo = 0xA0;
+    if (c == 0xED) hi = 0x9F;
+  } else if (c >= 0xF0 && c <= 0xF4) {
+    n = 3;
+    if (c == 0xF0) lo = 0x90;
+    if (c == 0xF4) hi = 0x8F;
+  } else {
+    return nullptr;
+  }
+  for (int i = 0; i < n; ++i, ++p) {
+    if (p >= end) return nullptr;
+    const auto b = static_cast<unsigned char>(*p);
+    if (b < (i == 0 ? lo : 0x80) || b > (i == 0 ? hi : 0xBF)) return nullptr;
+  }
+  return p;
+}
+// The length of the longest prefix of `text` that is well-formed UTF-8: text.size() if
+// all of it is.
+size_t Utf8ValidPrefix(std::string_view text);
+// "LINE:COL" (from 1) of byte `offset` of `text`.
+std::string LineColumn(std::string_view text, size_t offset);
 // Reads a whole file (binary); false if it cannot be opened.
 bool ReadWholeFile(const std::string& path, std::string* out);
 
