@@ -152,7 +152,7 @@ class Scanner {
           return nullptr;
         }
       } else if (c >= 0x80) {  // well-formed UTF-8 only, as the JSON parser that reads it later insists
-        p = Utf8SequenceEnd(p - 1, end);
+        p = Utf8Tail(c, p, end);
         if (p == nullptr) return nullptr;
       }
     }

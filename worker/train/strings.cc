@@ -40,7 +40,8 @@ size_t Utf8ValidPrefix(std::string_view text) {
   const char* p = text.data();
   const char* end = p + text.size();
   while (p < end) {
-    const char* next = static_cast<unsigned char>(*p) < 0x80 ? p + 1 : Utf8SequenceEnd(p, end);
+    const auto c = static_cast<unsigned char>(*p);
+    const char* next = c < 0x80 ? p + 1 : Utf8Tail(c, p + 1, end);
     if (next == nullptr) break;
     p = next;
   }

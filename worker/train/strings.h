@@ -21,23 +21,22 @@ std::string Cat(const Args&... args) {
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty);
 std::string_view StripWhitespace(std::string_view s);
 std::string Join(const std::vector<std::string>& parts, std::string_view sep);
-// The end of the well-formed UTF-8 sequence (Unicode's table 3-7: no overlong forms, no
-// surrogates, nothing past U+10FFFF) whose lead byte, 0x80 or more, is at `p`; nullptr if
-// there is none there.
-inline const char* Utf8SequenceEnd(const char* p, const char* end) {
-  const auto c = static_cast<unsigned char>(*p++);
+// The end of the continuation bytes of a well-formed UTF-8 sequence (Unicode's table 3-7:
+// no overlong forms, no surrogates, nothing past U+10FFFF) whose lead byte, 0x80 or more,
+// was `lead` and is just before `p`; nullptr if it is not one.
+inline const char* Utf8Tail(unsigned char lead, const char* p, const char* end) {
   int n = 0;
   unsigned char lo = 0x80, hi = 0xBF;  // the second byte's range; the others' is 80..BF
-  if (c >= 0xC2 && c <= 0xDF) {
+  if (lead >= 0xC2 && lead <= 0xDF) {
     n = 1;
-  } else if (c >= 0xE0 && c <= 0xEF) {
+  } else if (lead >= 0xE0 && lead <= 0xEF) {
     n = 2;
-    if (c == 0xE0) lo = 0xA0;
-    if (c == 0xED) hi = 0x9F;
-  } else if (c >= 0xF0 && c <= 0xF4) {
+    if (lead == 0xE0) lo = 0xA0;
+    if (lead == 0xED) hi = 0x9F;
+  } else if (lead >= 0xF0 && lead <= 0xF4) {
     n = 3;
-    if (c == 0xF0) lo = 0x90;
-    if (c == 0xF4) hi = 0x8F;
+    if (lead == 0xF0) lo = 0x90;
+    if (lead == 0xF4) hi = 0x8F;
   } else {
     return nullptr;
   }
