@@ -3,12 +3,19 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdlib>
 #include <random>
 #include <string>
 #include <string_view>
 #include <vector>
 
 namespace tells::testing {
+
+// TELLS_MUTATION_ROUNDS if set to a positive number (a longer search), else `fallback`.
+inline int MutationRounds(int fallback) {
+  const char* env = std::getenv("TELLS_MUTATION_ROUNDS");
+  return env != nullptr && std::atoi(env) > 0 ? std::atoi(env) : fallback;
+}
 
 // Damages text the ways that reach a reader's corners: bytes swapped for JSON's and
 // YAML's punctuation, digits, UTF-8 lead and continuation bytes or any byte; tokens put

@@ -306,9 +306,8 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
   // share of the rounds. TELLS_MUTATION_ROUNDS and TELLS_MUTATION_SEED search longer or
   // elsewhere.
   const char* seed_env = std::getenv("TELLS_MUTATION_SEED");
-  const char* rounds_env = std::getenv("TELLS_MUTATION_ROUNDS");
   const uint64_t seed = seed_env != nullptr ? std::strtoull(seed_env, nullptr, 10) : 14;
-  const int rounds = rounds_env != nullptr && std::atoi(rounds_env) > 0 ? std::atoi(rounds_env) : 2000;
+  const int rounds = MutationRounds(2000);
   constexpr int kCallers = 4;
   std::vector<std::map<std::string, std::map<int, int>>> seen_by(kCallers);  // method -> code -> count
   auto caller = [&](int c) {

@@ -30,12 +30,8 @@ namespace tells {
 namespace {
 
 using json = nlohmann::json;
+using testing::MutationRounds;
 using testing::Mutator;
-
-int Rounds(int fallback) {
-  const char* env = std::getenv("TELLS_MUTATION_ROUNDS");
-  return env != nullptr && std::atoi(env) > 0 ? std::atoi(env) : fallback;
-}
 
 // A real Alice result, small enough to damage many times.
 const std::string& AliceResult() {
@@ -60,7 +56,7 @@ TEST(Mutation, TheCoordinatorsGrammarAcceptsExactlyWhatTheJsonParserAccepts) {
       "[\"\xc3\xa9\xe2\x82\xac\xf0\x9f\x98\x80\",\"\\ud83d\\ude00\"]", "  -0.0e+0  "};
   Mutator m(1);
   int accepted = 0;
-  const int rounds = Rounds(4000);
+  const int rounds = MutationRounds(4000);
   for (int i = 0; i < rounds; ++i) {
     const std::string text = m.Mutate(seeds[i % seeds.size()]);
     // The parser takes a NUL byte for the end of its input (and so accepts "1\0x");
@@ -81,7 +77,7 @@ TEST(Mutation, AResultDocumentIsEitherRefusedOrReadAsTheParserReadsIt) {
   const std::string body = doc.substr(0, cut);
   Mutator m(2);
   int read = 0;
-  const int rounds = Rounds(3000);
+  const int rounds = MutationRounds(3000);
   for (int i = 0; i < rounds; ++i) {
     // Half the rounds damage the signed document (the digest catches it), half damage
     // the body and sign it again as a worker would (the grammar and the member checks
@@ -130,7 +126,7 @@ TEST(Mutation, ASweepIsRefusedByNameOrExpandsIntoJobsAWorkerRuns) {
   limits.max_jobs = 500;
   Mutator m(3);
   int expanded = 0;
-  const int rounds = Rounds(1500);
+  const int rounds = MutationRounds(1500);
   for (int i = 0; i < rounds; ++i) {
     const std::string yaml = m.Mutate(seeds[i % seeds.size()]);
     absl::StatusOr<SweepPlan> plan;
@@ -172,7 +168,7 @@ TEST(Mutation, AJobIsRefusedByNameOrParsesToItsOwnNormalForm) {
   };
   Mutator m(4);
   int parsed = 0;
-  const int rounds = Rounds(3000);
+  const int rounds = MutationRounds(3000);
   for (int i = 0; i < rounds; ++i) {
     const std::string text = m.Mutate(seeds[i % seeds.size()]);
     absl::StatusOr<JobSpec> spec;
@@ -210,7 +206,7 @@ TEST(Mutation, AMapIsRefusedByLineOrGivesAPlayableGame) {
                                           std::string(Game::BuiltinMap("keydoor"))};
   Mutator m(5);
   int parsed = 0;
-  const int rounds = Rounds(3000);
+  const int rounds = MutationRounds(3000);
   for (int i = 0; i < rounds; ++i) {
     const std::string text = m.Mutate(seeds[i % seeds.size()]);
     absl::StatusOr<GamePtr> game;
