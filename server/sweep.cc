@@ -380,14 +380,16 @@ absl::StatusOr<SweepPlan> ExpandSweep(std::string_view yaml, std::string_view so
     return absl::InvalidArgumentError(Cat(source, ": sweep file is ", yaml.size(),
                                           " bytes, more than the limit of ", limits.max_yaml_bytes));
   }
-  // Names and values from it are stored and sent back as text: it must be UTF-8.
-  if (const size_t ok = Utf8ValidPrefix(yaml); ok < yaml.size()) {
-    return absl::InvalidArgumentError(Cat(source, ":", LineColumn(yaml, ok), ": not UTF-8 text"));
-  }
+  // Names and values from the sweep and its map files are stored and sent back as text:
+  // they must be UTF-8.
+  auto utf8 = [](std::string_view name, std::string_view text) {
+    const size_t ok = Utf8ValidPrefix(text);
+    if (ok == text.size()) return absl::OkStatus();
+    return absl::InvalidArgumentError(Cat(name, ":", LineColumn(text, ok), ": not UTF-8 text"));
+  };
+  if (auto st = utf8(source, yaml); !st.ok()) return st;
   for (const auto& [path, text] : files) {
-    if (const size_t ok = Utf8ValidPrefix(text); ok < text.size()) {
-      return absl::InvalidArgumentError(Cat(path, ":", LineColumn(text, ok), ": not UTF-8 text"));
-    }
+    if (auto st = utf8(path, text); !st.ok()) return st;
   }
   YAML::Node root;
   try {
