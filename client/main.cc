@@ -12,7 +12,7 @@
 
 int main(int argc, char** argv) {
   using namespace tells;
-  SetUpProcess();
+  SetUpProcess(size_t{4} << 20);
   CLI::App app{"tells: submit, watch and query information-regularisation sweeps"};
   app.require_subcommand(1);
   ConnectionOptions co;

@@ -2,12 +2,46 @@
 
 #include <malloc.h>
 #include <pthread.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
 
 #include "absl/synchronization/mutex.h"
 
+#ifndef MADV_POPULATE_WRITE
+#define MADV_POPULATE_WRITE 23  // Linux 5.14; older kernels refuse it and nothing changes
+#endif
+
 namespace tells {
 
-void SetUpProcess() {
+namespace {
+
+constexpr size_t kTopPad = size_t{16} << 20;
+size_t top_pad = kTopPad;
+
+// Grows the heap by its top pad now and has the kernel map those pages in one call.
+// Touching a fresh page costs a fault each (10-15 us on the virtual machines the figures
+// were taken on, README "Speed"); MADV_POPULATE_WRITE maps them for ~1 us a page.
+// The blocks go back to the top of the heap, which keeps its pad.
+void MapInHeapTop() {
+  auto* const before = static_cast<char*>(sbrk(0));
+  std::array<void*, 8> blocks{};  // each below the mmap threshold: from the heap's top
+  size_t used = 0;
+  while (used < blocks.size() && static_cast<char*>(sbrk(0)) == before) blocks[used++] = malloc(64 << 10);
+  auto* const after = static_cast<char*>(sbrk(0));
+  const auto page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
+  const uintptr_t from = (reinterpret_cast<uintptr_t>(before) + page - 1) & ~(page - 1);
+  if (reinterpret_cast<uintptr_t>(after) > from)
+    madvise(reinterpret_cast<void*>(from), reinterpret_cast<uintptr_t>(after) - from, MADV_POPULATE_WRITE);
+  for (size_t i = 0; i < used; ++i) free(blocks[i]);
+}
+
+}  // namespace
+
+void SetUpProcess(size_t mapped_heap) {
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   // A coordinator or worker allocates and frees a result document (~30 KB) and its gRPC
   // buffers per job. With glibc's default the heap grows by what each allocation needs
@@ -17,7 +51,20 @@ void SetUpProcess() {
   // when it shrinks, cut the stack's CPU beyond the jobs by ~10% (docs/speed-history.md). The
   // coordinator's RSS with 100,000 jobs is unchanged (service_bench); the larger trim and
   // mmap thresholds tried with it added ~20 MB there and nothing here.
-  mallopt(M_TOP_PAD, 16 << 20);
+  top_pad = std::max(kTopPad, mapped_heap);
+  if (mapped_heap > 0) {
+    // One heap for every thread (gRPC's threads would each grow an arena of their own and
+    // fault its pages in one by one), its first pages mapped in now.
+    mallopt(M_ARENA_MAX, 1);
+    mallopt(M_TOP_PAD, static_cast<int>(mapped_heap));
+    MapInHeapTop();
+  }
+  mallopt(M_TOP_PAD, static_cast<int>(top_pad));
+}
+
+void ReleaseFreeHeap() {
+  // Below 4 pads of free memory this would only unmap pages the next jobs fault in again.
+  if (mallinfo2().fordblks > 4 * top_pad) malloc_trim(top_pad);
 }
 
 void NameThisThread(const char* name) { pthread_setname_np(pthread_self(), name); }

@@ -31,7 +31,7 @@
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
-  tells::SetUpProcess();
+  tells::SetUpProcess(size_t{16} << 20);  // ~13 MB in use during a 1,000-job run
   // SIGTERM and SIGINT are held from the start, in every thread (threads inherit the
   // mask), and taken by sigwait below: a stop asked for while starting up is not lost,
   // and the main thread sleeps until then instead of polling a flag.

@@ -1,11 +1,10 @@
 #include "server/scheduler.h"
 
-#include <malloc.h>
-
 #include <algorithm>
 #include <chrono>
 #include <random>
 
+#include "common/runtime.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
 #include "worker/train/sha256.h"
@@ -94,7 +93,7 @@ absl::Status Scheduler::Load() {
   }
   if (auto st = ApplyLocked(unblock); !st.ok()) return st;
   for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
-  malloc_trim(0);  // give the snapshot's memory back
+  ReleaseFreeHeap();  // the snapshot's memory
   return absl::OkStatus();
 }
 
@@ -279,7 +278,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
     sweep_id = sweep.id;
   }
-  malloc_trim(0);  // the plan and its batch were transient
+  ReleaseFreeHeap();  // the plan and its batch were transient
   Notify();
   std::lock_guard lock(mu_);
   return InfoLocked(sweeps_.at(sweep_id));

@@ -95,7 +95,7 @@ bool ReadToken(const std::string& auth_file, std::string* token) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  tells::SetUpProcess();
+  tells::SetUpProcess(0);
   CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
   tells::DaemonOptions d;
   std::string auth_file;

@@ -6,7 +6,9 @@
 // number of training steps is chosen so that one job takes 10 ms on this machine.
 // The 2 slots are one worker process's (tells local's default on 2 cores); --workers 2
 // runs two workers of one slot each instead.
-//   build/tests/bench/sched_bench [--jobs 1000] [--steps N] [--repeat 3] [--workers 1|2]
+// --tells runs another build's tells (with its tells-coordinator and tells-worker beside it),
+// to compare two builds in alternating runs.
+//   build/tests/bench/sched_bench [--jobs 1000] [--steps N] [--repeat 3] [--workers 1|2] [--tells PATH]
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -63,11 +65,13 @@ int main(int argc, char** argv) {
   int steps = 0;  // 0: calibrated to ~10 ms a job
   int repeat = 3;
   int workers = 1;  // sharing the 2 slots
+  std::string tells = TELLS_CLI_BIN;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (std::string(argv[i]) == "--jobs") jobs = std::atoi(argv[i + 1]);
     if (std::string(argv[i]) == "--steps") steps = std::atoi(argv[i + 1]);
     if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
     if (std::string(argv[i]) == "--workers") workers = std::clamp(std::atoi(argv[i + 1]), 1, 2);
+    if (std::string(argv[i]) == "--tells") tells = argv[i + 1];
   }
   using Clock = std::chrono::steady_clock;
   // CPU seconds (user + system) of this process, or of its finished children.
@@ -113,7 +117,7 @@ int main(int argc, char** argv) {
     std::ofstream(sweep)
         << "name: overhead\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: " << jobs
         << "\n  steps: " << steps << "\n";
-    const std::string cmd = std::string(TELLS_CLI_BIN) + " local " + sweep + " --workers " +
+    const std::string cmd = tells + " local " + sweep + " --workers " +
                             std::to_string(workers) + " --slots " + std::to_string(2 / workers) + " --db " +
                             dir + "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
     const auto t = Clock::now();
