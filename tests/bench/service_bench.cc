@@ -4,6 +4,7 @@
 // lease latency percentiles, then the coordinator's peak memory with the jobs stored.
 //
 //   build/tests/bench/service_bench [--workers 64] [--jobs 10000] [--big 100000] [--page 5000]
+//                              [--coordinator PATH]  (another build's, to compare the two)
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
 #include <unistd.h>
@@ -35,15 +36,17 @@ struct Coordinator {
   std::string address;
 };
 
+std::string coordinator_bin = TELLS_COORDINATOR_BIN;  // --coordinator: another build's
+
 Coordinator Start(const std::string& dir, const std::string& db) {
   const std::string port_file = dir + "/port";
   std::filesystem::remove(port_file);
   Coordinator c;
-  c.pid = tells::Spawn({TELLS_COORDINATOR_BIN, "--listen", "127.0.0.1:0", "--db", db, "--port-file",
+  c.pid = tells::Spawn({coordinator_bin, "--listen", "127.0.0.1:0", "--db", db, "--port-file",
                         port_file, "--log-level", "warn", "--max-sweep-jobs", "1000000"},
                        dir + "/coordinator.log");
   if (c.pid < 0) {
-    std::perror(TELLS_COORDINATOR_BIN);
+    std::perror(coordinator_bin.c_str());
     std::exit(1);
   }
   for (int i = 0; i < 300; ++i) {
@@ -121,6 +124,7 @@ int main(int argc, char** argv) {
     if (a == "--jobs") jobs = std::stoi(argv[i + 1]);
     if (a == "--big") big = std::stoi(argv[i + 1]);
     if (a == "--page") page_jobs = std::stoi(argv[i + 1]);
+    if (a == "--coordinator") coordinator_bin = argv[i + 1];
   }
   const std::string dir =
       std::filesystem::temp_directory_path() / ("tells-bench-" + std::to_string(getpid()));
