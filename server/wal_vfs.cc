@@ -1,10 +1,15 @@
 #include "server/wal_vfs.h"
 
+#include <dirent.h>
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <mutex>
 #include <new>
@@ -24,7 +29,8 @@ constexpr int kSkip = 4;                    // frames a read in order may skip
 constexpr size_t kKeepCapacity = 64 << 10;  // read-ahead buffers larger than this are freed once empty
 
 std::atomic<uint64_t> g_wal_writes{0}, g_wal_write_calls{0}, g_commit_flushes{0}, g_late_flushes{0},
-    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0}, g_db_writes{0}, g_db_write_calls{0};
+    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0}, g_db_writes{0}, g_db_write_calls{0},
+    g_allocated{0}, g_zero_filled{0};
 
 // Set when a checkpoint's gathered database writes failed where SQLite could not be told
 // (see FlushCheckpoint): from then on every file of this VFS refuses to be read or written,
@@ -60,6 +66,10 @@ struct State {
   uint64_t size_generation = ~uint64_t{0};
   sqlite3_int64 last_end = -1;  // where the previous read ended
   int run = 0;                  // reads in order so far
+  // db: the file's identity, to find a descriptor of the platform's on it (Reserve).
+  dev_t dev = 0;
+  ino_t ino = 0;
+  int fd = -1;  // the last one found
 };
 
 struct File {
@@ -327,20 +337,57 @@ int CheckReservedLock(sqlite3_file* file, int* out) {
   return Real(f)->xCheckReservedLock(f->real, out);
 }
 
-// Grows a database file to `size` bytes with zeros, in large writes, so that its
-// filesystem has given it the space (Debian's SQLite, built without posix_fallocate,
-// would write a byte per 4 KB block for a size hint). True if the file now has it. The
-// pages written later replace the zeros; a file left longer by a failure is one SQLite
-// handles (it does not read past the database's size).
+// A descriptor open for writing on the database file, which the platform's VFS opened
+// (its file is opaque): found once among the process's, and checked again on every use.
+// -1 if there is none. It is never closed here: closing any descriptor of a file drops
+// every POSIX lock the process holds on it.
+int WritableDescriptor(State& s) {
+  auto matches = [&](int fd) {
+    struct stat st {};
+    return fd >= 0 && fstat(fd, &st) == 0 && st.st_dev == s.dev && st.st_ino == s.ino &&
+           (fcntl(fd, F_GETFL) & O_ACCMODE) != O_RDONLY;
+  };
+  if (s.ino == 0) return -1;
+  if (matches(s.fd)) return s.fd;
+  s.fd = -1;
+  DIR* dir = opendir("/proc/self/fd");
+  if (dir == nullptr) return -1;
+  while (const dirent* e = readdir(dir)) {
+    char* end = nullptr;
+    const long fd = std::strtol(e->d_name, &end, 10);
+    if (end != e->d_name && *end == '\0' && fd != dirfd(dir) && matches(static_cast<int>(fd))) {
+      s.fd = static_cast<int>(fd);
+      break;
+    }
+  }
+  closedir(dir);
+  return s.fd;
+}
+
+// Grows a database file to `size` bytes so that its filesystem has given it the space
+// (Debian's SQLite, built without posix_fallocate, would write a byte per 4 KB block for
+// a size hint): with fallocate where the filesystem has it, else with zeros in large
+// writes (which the checkpoint's pages then write over: twice the bytes). True if the
+// file now has it. A file left longer by a failure is one SQLite handles (it does not
+// read past the database's size).
 bool Reserve(File* f, sqlite3_int64 size) {
   if (g_refuse_space.load()) return false;
   sqlite3_int64 have = 0;
   if (Real(f)->xFileSize(f->real, &have) != SQLITE_OK) return false;
+  if (have >= size) return true;
+  if (const int fd = WritableDescriptor(*f->state); fd >= 0) {
+    if (fallocate(fd, 0, have, size - have) == 0) {
+      g_allocated.fetch_add(static_cast<uint64_t>(size - have), std::memory_order_relaxed);
+      return true;
+    }
+    if (errno == ENOSPC || errno == EDQUOT || errno == EFBIG) return false;
+  }
   static const std::vector<char> zeros(kMaxCall, 0);
   while (have < size) {
     const auto n = static_cast<int>(std::min(static_cast<sqlite3_int64>(kMaxCall), size - have));
     if (Real(f)->xWrite(f->real, zeros.data(), n, have) != SQLITE_OK) return false;
     g_db_write_calls.fetch_add(1, std::memory_order_relaxed);
+    g_zero_filled.fetch_add(static_cast<uint64_t>(n), std::memory_order_relaxed);
     have += n;
   }
   return true;
@@ -482,6 +529,10 @@ int Open(sqlite3_vfs* /*vfs*/, sqlite3_filename name, sqlite3_file* file, int fl
   }
   f->state->wal = (flags & SQLITE_OPEN_WAL) != 0;
   f->state->db = (flags & SQLITE_OPEN_MAIN_DB) != 0;
+  if (struct stat st {}; f->state->db && name != nullptr && stat(name, &st) == 0) {
+    f->state->dev = st.st_dev;
+    f->state->ino = st.st_ino;
+  }
   if (f->state->wal) {
     std::lock_guard lock(g_files_mu);
     g_wal_files.push_back(f);
@@ -553,6 +604,8 @@ WalVfsStats GetWalVfsStats() {
   s.buffered_bytes = g_buffered.load();
   s.db_writes = g_db_writes.load();
   s.db_write_calls = g_db_write_calls.load();
+  s.space_allocated = g_allocated.load();
+  s.space_zero_filled = g_zero_filled.load();
   s.poisoned = g_poison.load() != SQLITE_OK;
   return s;
 }

@@ -11,7 +11,8 @@
 //    can see a frame the file does not have yet, and a failed write is SQLite's to report
 //    (it rolls the transaction back) exactly as if its own write had failed;
 //  - gathers the runs of adjacent pages a checkpoint writes into the database file, once
-//    the space the checkpoint needs is reserved; should the last such write fail anyway
+//    the space the checkpoint needs is reserved (with fallocate, so that the pages that
+//    grow the file are written once, not after zeros); should the last such write fail anyway
 //    (SQLite has no call left that could report it), every file of the VFS refuses to be
 //    read or written until the program restarts, so nothing trusts a page the database
 //    file lacks, and the restart recovers the pages from the WAL;
@@ -41,6 +42,8 @@ struct WalVfsStats {
   uint64_t buffered_bytes = 0;   // bytes gathered and not yet written, over all WALs
   uint64_t db_writes = 0;        // database-file writes SQLite asked for
   uint64_t db_write_calls = 0;   // writes made to the file for them
+  uint64_t space_allocated = 0;  // bytes a checkpoint reserved with fallocate
+  uint64_t space_zero_filled = 0;  // bytes it reserved by writing zeros (no fallocate there)
   bool poisoned = false;         // a checkpoint's last gathered write failed: see wal_vfs.cc
 };
 WalVfsStats GetWalVfsStats();

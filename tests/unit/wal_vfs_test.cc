@@ -4,6 +4,7 @@
 #include "server/wal_vfs.h"
 
 #include <gtest/gtest.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <sqlite3.h>
 #include <sys/wait.h>
@@ -177,6 +178,32 @@ TEST(WalVfs, ACheckpointWritesRunsOfAdjacentPagesTogether) {
       << c.db_write_calls() << " writes to the file for " << c.db_writes() << " pages";
   EXPECT_FALSE(c.after.poisoned);
   // Every page is in the file before SQLite counts the checkpoint done.
+  EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
+  sqlite3_close(checkpointer);
+  sqlite3_close(db);
+}
+
+// The pages that grow the file are written once: their space is allocated, not filled
+// with zeros first (which doubled what the checkpoints of a sweep wrote).
+TEST(WalVfs, TheSpaceACheckpointNeedsIsAllocatedNotWritten) {
+  const std::string path = FreshPath("allocated");
+  {
+    const std::string probe = path + ".probe";
+    const int fd = ::open(probe.c_str(), O_CREAT | O_RDWR, 0600);
+    ASSERT_GE(fd, 0);
+    const bool can = fallocate(fd, 0, 0, 1 << 16) == 0;
+    ::close(fd);
+    std::filesystem::remove(probe);
+    if (!can) GTEST_SKIP() << "no fallocate on " << ::testing::TempDir();
+  }
+  sqlite3* db = nullptr;
+  sqlite3* checkpointer = FillAndOpenCheckpointer(path, &db, 100);
+  const std::string digest = QueryText(db, kDigest);
+  const Checkpointed c = Checkpoint(checkpointer);
+  ASSERT_EQ(c.rc, SQLITE_OK);
+  EXPECT_EQ(c.copied, c.frames);
+  EXPECT_GT(c.after.space_allocated - c.before.space_allocated, 100u * 27000u);
+  EXPECT_EQ(c.after.space_zero_filled, c.before.space_zero_filled);
   EXPECT_EQ(FileAlone(path, kDigest), "ok " + digest);
   sqlite3_close(checkpointer);
   sqlite3_close(db);
