@@ -63,8 +63,8 @@ void SetUpProcess(size_t mapped_heap) {
 }
 
 void ReleaseFreeHeap() {
-  // Below 4 pads of free memory this would only unmap pages the next jobs fault in again.
-  if (mallinfo2().fordblks > 4 * top_pad) malloc_trim(top_pad);
+  // Below 2 pads of free memory this would only unmap pages the next jobs fault in again.
+  if (mallinfo2().fordblks > 2 * top_pad) malloc_trim(top_pad);
 }
 
 void NameThisThread(const char* name) { pthread_setname_np(pthread_self(), name); }
