@@ -52,6 +52,17 @@ int main(int argc, char** argv) {
         munmap(m, kRegion);
       },
       kPages);
+  // The same pages mapped in by one call (what common/runtime.cc does for a heap's top);
+  // -1 where the kernel lacks MADV_POPULATE_WRITE (Linux 5.14).
+  bool populated = true;
+  const double populate = MedianUs(
+      [&] {
+        void* m = mmap(nullptr, kRegion, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (m == MAP_FAILED) return;
+        if (madvise(m, kRegion, 23 /* MADV_POPULATE_WRITE */) != 0) populated = false;
+        munmap(m, kRegion);
+      },
+      kPages);
   // The cheapest system call there is.
   constexpr int kCalls = 200000;
   const double call = MedianUs(
@@ -115,6 +126,13 @@ int main(int argc, char** argv) {
         }
       },
       kSmall);
+  // Space for new pages of a file reserved by one call, as the WAL VFS does before a
+  // checkpoint grows the database (instead of writing zeros there first).
+  const double allocate = MedianUs(
+      [&] {
+        if (ftruncate(fd, 0) != 0 || fallocate(fd, 0, 0, static_cast<off_t>(kFile)) != 0) return;
+      },
+      kFilePages);
   const double copy = MedianUs(
       [&] {
         std::vector<char> to(buf.size());
@@ -125,12 +143,14 @@ int main(int argc, char** argv) {
   unlink(path.c_str());
 
   std::printf("page fault (first touch of anonymous memory)  %7.2f us a page\n", fault);
+  std::printf("the same pages mapped in by one madvise        %7.2f us a page\n", populated ? populate : -1.0);
   std::printf("system call (getppid)                         %7.2f us\n", call);
   std::printf("pwrite of one cached page                     %7.2f us a call\n", small);
   std::printf("pwrite growing a file (1 MiB calls)           %7.2f us a page\n", grow);
   std::printf("pwrite filling a new file (1 MiB calls)       %7.2f us a page\n", grow_new);
   std::printf("pwrite over cached pages (1 MiB calls)        %7.2f us a page\n", rewrite);
   std::printf("pread of cached pages (1 MiB calls)           %7.2f us a page\n", read);
+  std::printf("fallocate of a file's new pages (one call)     %7.2f us a page\n", allocate);
   std::printf("memcpy                                        %7.2f us a page\n", copy);
   return 0;
 }
