@@ -398,10 +398,12 @@ int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
   return 0;
 }
 
-int Workers(Connection& c) {
+int Workers(Connection& c, bool all) {
   v1::WorkersReply reply;
+  v1::WorkersRequest req;
+  req.set_all(all);
   auto ctx = c.Context();
-  const grpc::Status st = c.stub().Workers(ctx.get(), v1::WorkersRequest(), &reply);
+  const grpc::Status st = c.stub().Workers(ctx.get(), req, &reply);
   if (!st.ok()) return ReportError("workers", st);
   std::vector<std::vector<std::string>> rows;
   for (const auto& w : reply.workers()) {

@@ -58,6 +58,8 @@ int main(int argc, char** argv) {
   c_policy->add_option("--format", doc_format, "json or text")->check(CLI::IsMember({"json", "text"}));
 
   auto* c_workers = app.add_subcommand("workers", "workers known to the coordinator");
+  bool all_workers = false;
+  c_workers->add_flag("--all", all_workers, "also the workers it has forgotten (gone or lost for long)");
   std::string report_dir;
   auto* c_report = app.add_subcommand("report", "figures and summary of a finished sweep");
   std::vector<std::string> report_sweeps;
@@ -115,7 +117,7 @@ int main(int argc, char** argv) {
   if (c_results->parsed()) return Results(c, sweep, split(group_by), format);
   if (c_curves->parsed()) return PrintCurves(c, job, doc_format);
   if (c_policy->parsed()) return PrintPolicy(c, job, doc_format);
-  if (c_workers->parsed()) return Workers(c);
+  if (c_workers->parsed()) return Workers(c, all_workers);
   if (c_report->parsed()) return Report(c, report_sweeps, report_dir);
   if (c_export->parsed()) return Export(c, out);
   return 2;

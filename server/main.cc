@@ -49,6 +49,7 @@ int main(int argc, char** argv) {
   int64_t lease_ms = 30000;
   int64_t heartbeat_ms = 5000;
   int max_attempts = 3;
+  int64_t forget_workers_s = 3600;
   size_t max_sweep_jobs = 100000;
   int max_message_mb = 16;
   app.add_option("--listen", listen, "address to listen on (binds loopback unless told otherwise)");
@@ -61,6 +62,10 @@ int main(int argc, char** argv) {
   app.add_option("--lease-ms", lease_ms, "lease length told to workers")->check(CLI::Range(500, 3600000));
   app.add_option("--heartbeat-ms", heartbeat_ms, "heartbeat interval told to workers")
       ->check(CLI::Range(100, 600000));
+  app.add_option("--forget-workers-after-s", forget_workers_s,
+                 "stop tracking a worker not heard from for this long that holds no job (0: never); "
+                 "`tells workers --all` still lists it")
+      ->check(CLI::Range(int64_t{0}, int64_t{365} * 24 * 3600));
   app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")
       ->check(CLI::Range(1, 100));
   app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")
@@ -107,6 +112,7 @@ int main(int argc, char** argv) {
   options.lease_ms = lease_ms;
   options.heartbeat_ms = heartbeat_ms;
   options.max_attempts = max_attempts;
+  options.forget_workers_ms = 1000 * forget_workers_s;
   options.limits.max_jobs = max_sweep_jobs;
   auto scheduler = tells::Scheduler::Create(store->get(), options);
   if (!scheduler.ok()) {

@@ -61,10 +61,13 @@ class MemoryStore final : public Store {
       s.jobs.push_back(r);
       s.jobs.back().config_json.clear();  // as SqliteStore: read with GetJobConfig
     }
-    for (const auto& [id, r] : workers_) s.workers.push_back(r);
-    std::sort(s.workers.begin(), s.workers.end(),
-              [](const WorkerRow& a, const WorkerRow& b) { return a.registered_ms < b.registered_ms; });
+    s.workers = WorkersLocked();
     return s;
+  }
+
+  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override {
+    std::lock_guard lock(mu_);
+    return WorkersLocked();
   }
 
   absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {
@@ -132,6 +135,14 @@ class MemoryStore final : public Store {
   std::map<std::string, ResultRow> results_;
   std::map<std::string, std::string> policies_;
   std::map<std::string, WorkerRow> workers_;
+
+  std::vector<WorkerRow> WorkersLocked() const {
+    std::vector<WorkerRow> out;
+    for (const auto& [id, r] : workers_) out.push_back(r);
+    std::stable_sort(out.begin(), out.end(),
+                     [](const WorkerRow& a, const WorkerRow& b) { return a.registered_ms < b.registered_ms; });
+    return out;
+  }
 };
 
 }  // namespace

@@ -492,6 +492,12 @@ void ServiceHub::Loop() {
       lock.unlock();
       if (auto st = scheduler_->Tick(); !st.ok())
         spdlog::error("lease expiry failed: {}", std::string(st.message()));
+      if (auto gone = scheduler_->ForgetWorkers(); !gone.ok()) {
+        spdlog::error("forgetting workers failed: {}", std::string(gone.status().message()));
+      } else {
+        for (const auto& w : *gone)
+          spdlog::info("worker {} forgotten: not heard from for {} s", w.id, (w.forgotten_ms - w.last_seen_ms) / 1000);
+      }
       lock.lock();
     }
   }
@@ -740,9 +746,11 @@ grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx,
 }
 
 grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx,
-                                                const v1::WorkersRequest* /*req*/, v1::WorkersReply* reply) {
+                                                const v1::WorkersRequest* req, v1::WorkersReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    for (const auto& w : scheduler_->Workers()) {
+    auto workers = scheduler_->Workers(req->all());
+    if (!workers.ok()) return ToGrpc(workers.status());
+    for (const auto& w : *workers) {
       auto* out = reply->add_workers();
       out->set_id(w.row.id);
       out->set_name(w.row.name);

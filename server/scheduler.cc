@@ -73,7 +73,7 @@ absl::Status Scheduler::Load() {
       } catch (...) {
       }
     }
-    workers_[r.id].row = std::move(r);
+    if (r.forgotten_ms == 0) workers_[r.id].row = std::move(r);
   }
   for (auto& [id, job] : jobs_) {
     if (job.row.state == JobState::kLeased) {
@@ -425,15 +425,47 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   return out.dump();
 }
 
-std::vector<WorkerInfo> Scheduler::Workers() {
+absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
+  std::vector<WorkerInfo> out;
   std::lock_guard lock(mu_);
   const int64_t now = Now();
-  std::vector<WorkerInfo> out;
-  for (const auto& [id, w] : workers_) {
-    const bool alive = now - w.row.last_seen_ms <= 3 * options_.heartbeat_ms;
-    out.push_back(WorkerInfo{w.row, static_cast<int>(w.running.size()), alive ? "alive" : "lost"});
+  auto tracked = [&](const Worker& w) {
+    const char* state = w.leaving                                                ? "gone"
+                        : now - w.row.last_seen_ms <= 3 * options_.heartbeat_ms ? "alive"
+                                                                                 : "lost";
+    return WorkerInfo{w.row, static_cast<int>(w.running.size()), state};
+  };
+  if (!all) {
+    for (const auto& [id, w] : workers_) out.push_back(tracked(w));
+    return out;
+  }
+  // Every row, in registration order; the tracked ones as the scheduler knows them now
+  // (their rows in the store lag behind: last seen is written with other changes).
+  auto rows = store_->GetWorkers();
+  if (!rows.ok()) return rows.status();
+  for (auto& r : *rows) {
+    auto it = workers_.find(r.id);
+    out.push_back(it != workers_.end() ? tracked(it->second) : WorkerInfo{std::move(r), 0, "forgotten"});
   }
   return out;
+}
+
+absl::StatusOr<std::vector<WorkerRow>> Scheduler::ForgetWorkers() {
+  if (options_.forget_workers_ms <= 0) return std::vector<WorkerRow>{};
+  std::lock_guard lock(mu_);
+  const int64_t now = Now();
+  // Never one that does not count as lost yet (see Workers).
+  const int64_t after = std::max(options_.forget_workers_ms, 3 * options_.heartbeat_ms + 1);
+  Batch batch;
+  for (const auto& [id, w] : workers_) {
+    if (!w.running.empty() || now - w.row.last_seen_ms < after) continue;
+    batch.workers.push_back(w.row);
+    batch.workers.back().forgotten_ms = now;
+  }
+  if (batch.workers.empty()) return batch.workers;
+  if (auto st = ApplyLocked(batch); !st.ok()) return st;
+  for (const auto& r : batch.workers) workers_.erase(r.id);
+  return batch.workers;
 }
 
 absl::Status Scheduler::Backup(const std::string& path) { return store_->Backup(path); }

@@ -36,6 +36,9 @@ struct SchedulerOptions {
   int64_t lease_ms = 30000;
   int64_t heartbeat_ms = 5000;
   int max_attempts = 3;  // runs of a job that may fail before it is failed for good
+  // A worker that has not been heard from for this long (stopped, or lost) and holds no
+  // job is forgotten: no longer listed, walked or loaded (its row stays, marked). 0: never.
+  int64_t forget_workers_ms = 3600 * 1000;
   SweepLimits limits;
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
@@ -59,7 +62,7 @@ struct JobInfo {
 struct WorkerInfo {
   WorkerRow row;
   int running = 0;
-  std::string state;  // alive | lost
+  std::string state;  // alive | lost (no heartbeat for 3 intervals) | gone (said it stops) | forgotten
 };
 
 struct Lease {
@@ -111,7 +114,8 @@ class Scheduler {
   absl::StatusOr<int64_t> Cancel(int64_t sweep_id);
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);
-  std::vector<WorkerInfo> Workers();
+  // The workers tracked; with `all`, the forgotten ones too (read from the store).
+  absl::StatusOr<std::vector<WorkerInfo>> Workers(bool all = false);
   // How many jobs are leased (running, or finished with their results on the way).
   size_t LeasedJobs();
   absl::Status Backup(const std::string& path);
@@ -146,6 +150,8 @@ class Scheduler {
 
   // Requeues expired leases. Call periodically.
   absl::Status Tick();
+  // Forgets the workers SchedulerOptions::forget_workers_ms says to; returns them.
+  absl::StatusOr<std::vector<WorkerRow>> ForgetWorkers();
   // Called (outside the lock) whenever jobs may have become available to lease.
   void SetOnPending(std::function<void()> f);
 

@@ -98,6 +98,11 @@ DROP TABLE results;
 ALTER TABLE results_v2 RENAME TO results;
 ALTER TABLE metrics_v2 RENAME TO metrics;
 )sql",
+    // 3: workers the coordinator no longer tracks (gone or lost for long) are kept, for
+    // `tells workers --all`, with the time it forgot them.
+    R"sql(
+ALTER TABLE workers ADD COLUMN forgotten_ms INTEGER NOT NULL DEFAULT 0;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
 
@@ -144,7 +149,8 @@ CREATE TABLE workers(
   slots INTEGER NOT NULL,
   registered_ms INTEGER NOT NULL,
   last_seen_ms INTEGER NOT NULL,
-  completed INTEGER NOT NULL);
+  completed INTEGER NOT NULL,
+  forgotten_ms INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE results(
   id INTEGER PRIMARY KEY,
   key TEXT NOT NULL UNIQUE,
@@ -327,21 +333,9 @@ class SqliteStore final : public Store {
         snap.jobs.push_back(std::move(r));
       }
     }
-    {
-      Stmt q(db_,
-             "SELECT id, name, slots, registered_ms, last_seen_ms, completed FROM workers ORDER BY "
-             "registered_ms");
-      while (sqlite3_step(q.get()) == SQLITE_ROW) {
-        WorkerRow r;
-        r.id = Text(q.get(), 0);
-        r.name = Text(q.get(), 1);
-        r.slots = sqlite3_column_int(q.get(), 2);
-        r.registered_ms = sqlite3_column_int64(q.get(), 3);
-        r.last_seen_ms = sqlite3_column_int64(q.get(), 4);
-        r.completed = sqlite3_column_int64(q.get(), 5);
-        snap.workers.push_back(std::move(r));
-      }
-    }
+    auto workers = WorkersLocked();
+    if (!workers.ok()) return workers.status();
+    snap.workers = *std::move(workers);
     return snap;
   }
 
@@ -440,6 +434,11 @@ class SqliteStore final : public Store {
     if (rc == SQLITE_DONE) return std::optional<std::string>();
     if (rc != SQLITE_ROW) return Error("reading a policy");
     return std::optional<std::string>(Text(q.get(), 0));
+  }
+
+  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override {
+    std::lock_guard lock(mu_);
+    return WorkersLocked();
   }
 
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override {
@@ -567,10 +566,11 @@ class SqliteStore final : public Store {
         "ON CONFLICT(key) DO NOTHING",
         "INSERT INTO metrics(result, name, value) VALUES (?, ?, ?) ON CONFLICT(result, name) DO NOTHING",
         "INSERT INTO policies(digest, json) VALUES (?, ?) ON CONFLICT(digest) DO NOTHING",
-        "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed) VALUES (?, ?, ?, ?, ?, "
-        "?) "
+        "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms) VALUES "
+        "(?, ?, ?, ?, ?, ?, ?) "
         "ON CONFLICT(id) DO UPDATE SET name = excluded.name, slots = excluded.slots, "
-        "last_seen_ms = excluded.last_seen_ms, completed = excluded.completed",
+        "last_seen_ms = excluded.last_seen_ms, completed = excluded.completed, "
+        "forgotten_ms = excluded.forgotten_ms",
     };
     for (const char* s : sql) {
       stmts_.push_back(std::make_unique<Stmt>(db_, s));
@@ -638,12 +638,34 @@ class SqliteStore final : public Store {
       if (auto st = Run(kUpdateJobKey, r.id, r.key); !st.ok()) return st;
     }
     for (const auto& r : b.workers) {
-      if (auto st = Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed);
+      if (auto st = Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed,
+                        r.forgotten_ms);
           !st.ok()) {
         return st;
       }
     }
     return absl::OkStatus();
+  }
+
+  absl::StatusOr<std::vector<WorkerRow>> WorkersLocked() {
+    std::vector<WorkerRow> out;
+    auto q = Cached(
+        "SELECT id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms FROM workers "
+        "ORDER BY registered_ms, id");
+    int rc = SQLITE_ROW;
+    while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      WorkerRow r;
+      r.id = Text(q.get(), 0);
+      r.name = Text(q.get(), 1);
+      r.slots = sqlite3_column_int(q.get(), 2);
+      r.registered_ms = sqlite3_column_int64(q.get(), 3);
+      r.last_seen_ms = sqlite3_column_int64(q.get(), 4);
+      r.completed = sqlite3_column_int64(q.get(), 5);
+      r.forgotten_ms = sqlite3_column_int64(q.get(), 6);
+      out.push_back(std::move(r));
+    }
+    if (rc != SQLITE_DONE) return Error("reading workers");
+    return out;
   }
 
   // Passive checkpoints on a connection of their own: they copy what readers no longer

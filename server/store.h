@@ -73,6 +73,7 @@ struct WorkerRow {
   int64_t registered_ms = 0;
   int64_t last_seen_ms = 0;
   int64_t completed = 0;
+  int64_t forgotten_ms = 0;  // when the coordinator stopped tracking it (0: it tracks it)
 };
 
 // One atomic change.
@@ -90,7 +91,7 @@ struct Batch {
 struct Snapshot {
   std::vector<SweepRow> sweeps;
   std::vector<JobRow> jobs;  // config_json left empty: GetJobConfig reads it
-  std::vector<WorkerRow> workers;
+  std::vector<WorkerRow> workers;  // forgotten ones too: their numbers are not given again
 };
 
 class Store {
@@ -122,6 +123,9 @@ class Store {
   virtual absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
       int64_t sweep_id, int64_t first_id, int64_t last_id) = 0;
   virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
+  // Every worker ever registered, forgotten ones included, in registration order (those
+  // of the same millisecond by id).
+  virtual absl::StatusOr<std::vector<WorkerRow>> GetWorkers() = 0;
   // Largest ids in use (0 when empty), so that new ids never collide after a restart.
   virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs
   // A consistent copy of the whole database into `path` (SQLite's online backup).

@@ -898,6 +898,36 @@ TEST(Service, SigtermedWorkerHandsItsJobBack) {
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
 }
 
+// Workers that stopped or were lost are forgotten once not heard from for
+// --forget-workers-after-s: `tells workers` no longer lists them, `--all` does, and a
+// restarted coordinator does not bring them back.
+TEST(Service, StoppedWorkersAreForgottenAndListedWithAll) {
+  Stack s("forget");
+  s.StartCoordinator({"--heartbeat-ms", "300", "--forget-workers-after-s", "1"});
+  const pid_t stays = s.StartWorker("stays");
+  const pid_t leaves = s.StartWorker("leaves");
+  ASSERT_TRUE(WaitFor([&] { return s.Tells({"workers"}).out.find("leaves-") != std::string::npos; },
+                      std::chrono::seconds(10)));
+  const int status = s.KillWorker(leaves, SIGTERM);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  EXPECT_NE(s.Tells({"workers"}).out.find("gone"), std::string::npos);
+  ASSERT_TRUE(WaitFor([&] { return s.Tells({"workers"}).out.find("leaves-") == std::string::npos; },
+                      std::chrono::seconds(10)));
+  const auto listed = s.Tells({"workers"});
+  EXPECT_NE(listed.out.find("stays-"), std::string::npos) << listed.out;  // heard from all along
+  const auto all = s.Tells({"workers", "--all"});
+  ASSERT_EQ(all.code, 0) << all.err;
+  EXPECT_NE(all.out.find("forgotten"), std::string::npos) << all.out;
+  EXPECT_NE(all.out.find("leaves-"), std::string::npos) << all.out;
+  EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("forgotten: not heard from for"), std::string::npos);
+  s.KillWorker(stays, SIGTERM);
+  s.KillCoordinator(SIGKILL);
+  s.StartCoordinator({"--heartbeat-ms", "300"});
+  EXPECT_EQ(s.Tells({"workers"}).out.find("leaves-"), std::string::npos);
+  EXPECT_NE(s.Tells({"workers", "--all"}).out.find("leaves-"), std::string::npos);
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM workers WHERE forgotten_ms > 0"), std::vector<std::string>{"1"});
+}
+
 // A watch asked for one update a minute still ends as soon as its sweep does, whether a
 // client cancels it or its last job fails for good: both wake the coordinator's watches,
 // which otherwise speak only at their interval.

@@ -39,6 +39,7 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override {
     return inner_->GetPolicy(d);
   }
+  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override { return inner_->GetWorkers(); }
   absl::StatusOr<bool> HasResult(const std::string& k) override { return inner_->HasResult(k); }
   absl::StatusOr<std::string> GetJobConfig(int64_t id) override { return inner_->GetJobConfig(id); }
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s, int64_t first,
@@ -67,6 +68,7 @@ class SchedulerTest : public ::testing::Test {
     o.lease_ms = 1000;
     o.heartbeat_ms = 200;
     o.max_attempts = 2;
+    o.forget_workers_ms = forget_ms_;
     o.now_ms = [this] { return now_; };
     scheduler_ = *Scheduler::Create(&flaky_, o);
   }
@@ -95,6 +97,7 @@ class SchedulerTest : public ::testing::Test {
   }
 
   int64_t now_ = 1000000;
+  int64_t forget_ms_ = 60000;
   std::unique_ptr<Store> memory_ = NewMemoryStore();
   FlakyStore flaky_{memory_.get()};
   std::unique_ptr<Scheduler> scheduler_;
@@ -188,7 +191,9 @@ TEST_F(SchedulerTest, ALeaseTheWorkerNeverGotIsRequeuedAfterTwoHeartbeatsWithout
   const auto again = *scheduler_->TryLease(Worker("other"), 1);
   ASSERT_EQ(again.size(), 1u);
   EXPECT_EQ(again[0].job_id, lost.job_id);
-  for (const WorkerInfo& info : scheduler_->Workers()) EXPECT_EQ(info.running, 1) << info.row.id;
+  const auto workers = scheduler_->Workers();
+  ASSERT_TRUE(workers.ok());
+  for (const WorkerInfo& info : *workers) EXPECT_EQ(info.running, 1) << info.row.id;
 }
 
 TEST_F(SchedulerTest, ResultsOnTheirWayAndWorkersThatDoNotListEverythingAreNotSecondGuessed) {
@@ -537,10 +542,73 @@ TEST_F(SchedulerTest, AGroupOfCompletionsIsOneWriteWithAnOutcomeEach) {
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 3);
   EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
   // Every result is stored once, and the worker is credited once per job.
-  const auto workers = scheduler_->Workers();
+  const auto workers = *scheduler_->Workers();
   ASSERT_EQ(workers.size(), 1u);
   EXPECT_EQ(workers[0].row.completed, 3);
   for (const auto& l : leases) EXPECT_TRUE(*memory_->HasResult(l.key));
+}
+
+// A fleet whose workers come and go (a Kubernetes Deployment rolling, Slurm array tasks)
+// registers a new worker each time: those gone or lost for long that hold nothing are
+// forgotten, so that they are neither listed nor walked nor loaded again; their rows stay.
+TEST_F(SchedulerTest, WorkersGoneOrLostForLongAndHoldingNothingAreForgottenButKept) {
+  *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const std::string busy = Worker("busy");
+  const std::string idle = Worker("idle");
+  const std::string gone = Worker("gone");
+  ASSERT_EQ(scheduler_->TryLease(busy, 1)->size(), 1u);
+  EXPECT_TRUE(scheduler_->Leaving(gone));
+  auto states = [&](bool all) {
+    std::vector<std::string> out;
+    const auto workers = scheduler_->Workers(all);
+    EXPECT_TRUE(workers.ok()) << workers.status();
+    if (workers.ok()) {
+      for (const auto& w : *workers) out.push_back(w.row.id + " " + w.state);
+    }
+    return out;
+  };
+  EXPECT_EQ(states(false), (std::vector<std::string>{"busy-1 alive", "gone-3 gone", "idle-2 alive"}));
+  now_ += forget_ms_ - 1;
+  EXPECT_TRUE(scheduler_->ForgetWorkers()->empty());
+  now_ += 1;
+  // busy's lease has expired, but until a tick requeues its job it still holds it.
+  const auto forgotten = *scheduler_->ForgetWorkers();
+  ASSERT_EQ(forgotten.size(), 2u);
+  EXPECT_EQ(forgotten[0].id, "gone-3");
+  EXPECT_EQ(forgotten[0].forgotten_ms, now_);
+  EXPECT_EQ(states(false), (std::vector<std::string>{"busy-1 lost"}));
+  EXPECT_EQ(states(true),  // in registration order; the same millisecond's by id
+            (std::vector<std::string>{"busy-1 lost", "gone-3 forgotten", "idle-2 forgotten"}));
+  ASSERT_TRUE(scheduler_->Tick().ok());
+  EXPECT_EQ(scheduler_->ForgetWorkers()->size(), 1u);
+  EXPECT_TRUE(states(false).empty());
+  // A forgotten worker that comes back is told to register again, and gets a new number,
+  // also after a restart, which loads none of them.
+  EXPECT_EQ(scheduler_->TryLease(idle, 1).status().code(), absl::StatusCode::kNotFound);
+  Restart();
+  EXPECT_TRUE(states(false).empty());
+  EXPECT_EQ(states(true).size(), 3u);
+  EXPECT_EQ(Worker("idle"), "idle-4");
+}
+
+TEST_F(SchedulerTest, AWorkerIsNeverForgottenBeforeItCountsAsLost) {
+  forget_ms_ = 1;
+  Restart();
+  Worker("w");
+  now_ += 3 * 200;  // three heartbeat intervals: still alive
+  EXPECT_TRUE(scheduler_->ForgetWorkers()->empty());
+  EXPECT_EQ((*scheduler_->Workers())[0].state, "alive");
+  now_ += 1;
+  EXPECT_EQ(scheduler_->ForgetWorkers()->size(), 1u);
+}
+
+TEST_F(SchedulerTest, WithForgettingOffWorkersAreKeptForever) {
+  forget_ms_ = 0;
+  Restart();
+  Worker("w");
+  now_ += int64_t{365} * 24 * 3600 * 1000;
+  EXPECT_TRUE(scheduler_->ForgetWorkers()->empty());
+  EXPECT_EQ(scheduler_->Workers()->size(), 1u);
 }
 
 }  // namespace

@@ -78,6 +78,27 @@ TEST_P(StoreContract, AppliesAndLoadsEverything) {
   EXPECT_EQ(store_->MaxIds()->second, 3);
 }
 
+TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
+  Batch b;
+  b.workers.push_back(WorkerRow{"w-2", "w", 1, 30, 40, 5});
+  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0});
+  ASSERT_TRUE(store_->Apply(b).ok());
+  Batch forget;
+  forget.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 25, 3, 9000});
+  ASSERT_TRUE(store_->Apply(forget).ok());
+  Reopen();
+  const auto workers = store_->GetWorkers();
+  ASSERT_TRUE(workers.ok());
+  ASSERT_EQ(workers->size(), 2u);
+  EXPECT_EQ((*workers)[0].id, "w-1");  // registration order
+  EXPECT_EQ((*workers)[0].last_seen_ms, 25);
+  EXPECT_EQ((*workers)[0].completed, 3);
+  EXPECT_EQ((*workers)[0].forgotten_ms, 9000);
+  EXPECT_EQ((*workers)[1].forgotten_ms, 0);
+  // The snapshot has them all (a restarted coordinator must not hand out their numbers).
+  EXPECT_EQ(store_->Load()->workers.size(), 2u);
+}
+
 TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 1)).ok());
   Batch b;
@@ -233,7 +254,7 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"2"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"3"});
   EXPECT_EQ(Column(db, "PRAGMA journal_mode"), std::vector<std::string>{"wal"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   // A file from a newer coordinator is refused rather than damaged.
@@ -330,6 +351,7 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
       "INSERT INTO policies VALUES ('p1', '{\"pi\": []}');"
       "INSERT INTO results VALUES ('k2', 'd2', '{}', NULL, 6), ('k1', 'd1', '{\"c\": [1]}', 'p1', 5);"
       "INSERT INTO metrics VALUES ('k1', 'm', 1.5), ('k1', 'n', 0.1), ('k2', 'm', 2.5);"
+      "INSERT INTO workers VALUES ('w-1', 'w', 2, 10, 20, 1);"
       "PRAGMA user_version=1;");
   sqlite3_close(db);
 
@@ -353,10 +375,16 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   auto again = *OpenSqliteStore(path);
   EXPECT_EQ((*again->GetResult("k3"))->metrics, (std::map<std::string, double>{{"m", 3.5}}));
   EXPECT_EQ((*again->GetResult("k2"))->created_ms, 6);
+  // Schema 3: its workers are still tracked (not forgotten).
+  const auto workers = again->GetWorkers();
+  ASSERT_TRUE(workers.ok());
+  ASSERT_EQ(workers->size(), 1u);
+  EXPECT_EQ((*workers)[0].completed, 1);
+  EXPECT_EQ((*workers)[0].forgotten_ms, 0);
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"2"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"3"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   EXPECT_TRUE(Column(db, "PRAGMA foreign_key_check").empty());
   EXPECT_EQ(Column(db, "SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),
