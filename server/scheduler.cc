@@ -54,7 +54,10 @@ absl::Status Scheduler::Load() {
     s.jobs.push_back(r.id);
     s.counts[r.state]++;
     if (r.reused) s.reused++;
-    if (r.state == JobState::kPending) s.pending.insert(r.id);
+    if (r.state == JobState::kPending) {
+      s.pending.insert(r.id);
+      with_pending_.insert(s.row.id);
+    }
     if (r.state == JobState::kLeased) {
       s.leased++;
       leased_.insert(r.id);
@@ -134,8 +137,9 @@ void Scheduler::SetJobLocked(Job& job, JobRow row) {
     if (job.row.id != 0) s.counts[old]--;
     s.counts[row.state]++;
   }
-  if (old == JobState::kPending) s.pending.erase(row.id);
-  if (row.state == JobState::kPending) s.pending.insert(row.id);
+  if (old == JobState::kPending && s.pending.erase(row.id) == 1 && s.pending.empty())
+    with_pending_.erase(row.sweep_id);
+  if (row.state == JobState::kPending && s.pending.insert(row.id).second) with_pending_.insert(row.sweep_id);
   if (old == JobState::kLeased && job.row.id != 0) {
     s.leased--;
     leased_.erase(row.id);
@@ -528,7 +532,8 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   // workers seen within a lease period) of what is left, pending or leased to them, so
   // that none sits idle while another still has a queue of the last jobs.
   int64_t left = 0;
-  for (const auto& [id, s] : sweeps_) {
+  for (int64_t id : with_pending_) {
+    const Sweep& s = sweeps_.at(id);
     if (!s.row.cancelled) left += static_cast<int64_t>(s.pending.size());
   }
   auto live = [&](const Worker& w) { return !w.leaving && now - w.row.last_seen_ms <= options_.lease_ms; };
@@ -555,8 +560,9 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   while (static_cast<int>(out.size()) < max_jobs) {
     // Highest priority first; among equals, the sweep with the fewest running jobs, then the oldest.
     Sweep* best = nullptr;
-    for (auto& [id, s] : sweeps_) {
-      if (s.pending.empty() || s.row.cancelled) continue;
+    for (int64_t id : with_pending_) {
+      Sweep& s = sweeps_.at(id);
+      if (s.row.cancelled) continue;
       bool any = false;
       for (int64_t j : s.pending) {
         if (std::find(taken.begin(), taken.end(), j) == taken.end()) {
@@ -626,7 +632,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
 }
 
 bool Scheduler::NothingPendingLocked() const {
-  return std::all_of(sweeps_.begin(), sweeps_.end(), [](const auto& s) { return s.second.pending.empty(); });
+  return with_pending_.empty();
 }
 
 size_t Scheduler::LeasedJobs() {

@@ -217,6 +217,9 @@ class Scheduler {
   // pending again, and its worker re-attaches by heartbeat or completes it anyway.
   std::set<int64_t> dirty_;
   std::set<int64_t> leased_;  // every job in state leased, so that Tick need not scan them all
+  // The sweeps with a pending job, in id order, so that a lease need not walk every sweep
+  // ever submitted.
+  std::set<int64_t> with_pending_;
 };
 
 }  // namespace tells
