@@ -139,8 +139,9 @@ class MemoryStore final : public Store {
   std::vector<WorkerRow> WorkersLocked() const {
     std::vector<WorkerRow> out;
     for (const auto& [id, r] : workers_) out.push_back(r);
-    std::stable_sort(out.begin(), out.end(),
-                     [](const WorkerRow& a, const WorkerRow& b) { return a.registered_ms < b.registered_ms; });
+    std::stable_sort(out.begin(), out.end(), [](const WorkerRow& a, const WorkerRow& b) {
+      return a.registered_ms < b.registered_ms;
+    });
     return out;
   }
 };

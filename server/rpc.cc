@@ -496,7 +496,8 @@ void ServiceHub::Loop() {
         spdlog::error("forgetting workers failed: {}", std::string(gone.status().message()));
       } else {
         for (const auto& w : *gone)
-          spdlog::info("worker {} forgotten: not heard from for {} s", w.id, (w.forgotten_ms - w.last_seen_ms) / 1000);
+          spdlog::info("worker {} forgotten: not heard from for {} s", w.id,
+                       (w.forgotten_ms - w.last_seen_ms) / 1000);
       }
       lock.lock();
     }

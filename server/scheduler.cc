@@ -434,9 +434,9 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
-    const char* state = w.leaving                                                ? "gone"
+    const char* state = w.leaving                                               ? "gone"
                         : now - w.row.last_seen_ms <= 3 * options_.heartbeat_ms ? "alive"
-                                                                                 : "lost";
+                                                                                : "lost";
     return WorkerInfo{w.row, static_cast<int>(w.running.size()), state};
   };
   if (!all) {
@@ -631,9 +631,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   return out;
 }
 
-bool Scheduler::NothingPendingLocked() const {
-  return with_pending_.empty();
-}
+bool Scheduler::NothingPendingLocked() const { return with_pending_.empty(); }
 
 size_t Scheduler::LeasedJobs() {
   std::lock_guard lock(mu_);

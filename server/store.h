@@ -90,7 +90,7 @@ struct Batch {
 
 struct Snapshot {
   std::vector<SweepRow> sweeps;
-  std::vector<JobRow> jobs;  // config_json left empty: GetJobConfig reads it
+  std::vector<JobRow> jobs;        // config_json left empty: GetJobConfig reads it
   std::vector<WorkerRow> workers;  // forgotten ones too: their numbers are not given again
 };
 

@@ -29,8 +29,8 @@ constexpr int kSkip = 4;                    // frames a read in order may skip
 constexpr size_t kKeepCapacity = 64 << 10;  // read-ahead buffers larger than this are freed once empty
 
 std::atomic<uint64_t> g_wal_writes{0}, g_wal_write_calls{0}, g_commit_flushes{0}, g_late_flushes{0},
-    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0}, g_db_writes{0}, g_db_write_calls{0},
-    g_allocated{0}, g_zero_filled{0};
+    g_wal_reads{0}, g_wal_read_calls{0}, g_buffered{0}, g_db_writes{0}, g_db_write_calls{0}, g_allocated{0},
+    g_zero_filled{0};
 
 // Set when a checkpoint's gathered database writes failed where SQLite could not be told
 // (see FlushCheckpoint): from then on every file of this VFS refuses to be read or written,
@@ -529,7 +529,7 @@ int Open(sqlite3_vfs* /*vfs*/, sqlite3_filename name, sqlite3_file* file, int fl
   }
   f->state->wal = (flags & SQLITE_OPEN_WAL) != 0;
   f->state->db = (flags & SQLITE_OPEN_MAIN_DB) != 0;
-  if (struct stat st {}; f->state->db && name != nullptr && stat(name, &st) == 0) {
+  if (struct stat st{}; f->state->db && name != nullptr && stat(name, &st) == 0) {
     f->state->dev = st.st_dev;
     f->state->ino = st.st_ino;
   }

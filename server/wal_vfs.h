@@ -33,18 +33,18 @@ const char* WalVfsName();
 
 // What the VFS has done since the process started, for tests and benchmarks.
 struct WalVfsStats {
-  uint64_t wal_writes = 0;       // WAL writes SQLite asked for
-  uint64_t wal_write_calls = 0;  // writes made to the file for them
-  uint64_t commit_flushes = 0;   // flushes made when a commit frame was complete
-  uint64_t late_flushes = 0;     // flushes left for the WAL index barrier (should be 0)
-  uint64_t wal_reads = 0;        // WAL reads SQLite asked for
-  uint64_t wal_read_calls = 0;   // reads made from the file for them
-  uint64_t buffered_bytes = 0;   // bytes gathered and not yet written, over all WALs
-  uint64_t db_writes = 0;        // database-file writes SQLite asked for
-  uint64_t db_write_calls = 0;   // writes made to the file for them
-  uint64_t space_allocated = 0;  // bytes a checkpoint reserved with fallocate
+  uint64_t wal_writes = 0;         // WAL writes SQLite asked for
+  uint64_t wal_write_calls = 0;    // writes made to the file for them
+  uint64_t commit_flushes = 0;     // flushes made when a commit frame was complete
+  uint64_t late_flushes = 0;       // flushes left for the WAL index barrier (should be 0)
+  uint64_t wal_reads = 0;          // WAL reads SQLite asked for
+  uint64_t wal_read_calls = 0;     // reads made from the file for them
+  uint64_t buffered_bytes = 0;     // bytes gathered and not yet written, over all WALs
+  uint64_t db_writes = 0;          // database-file writes SQLite asked for
+  uint64_t db_write_calls = 0;     // writes made to the file for them
+  uint64_t space_allocated = 0;    // bytes a checkpoint reserved with fallocate
   uint64_t space_zero_filled = 0;  // bytes it reserved by writing zeros (no fallocate there)
-  bool poisoned = false;         // a checkpoint's last gathered write failed: see wal_vfs.cc
+  bool poisoned = false;           // a checkpoint's last gathered write failed: see wal_vfs.cc
 };
 WalVfsStats GetWalVfsStats();
 

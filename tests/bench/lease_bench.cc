@@ -31,7 +31,8 @@ void BM_LeaseBesideFinishedSweeps(benchmark::State& st) {
     if (!scheduler->Submit("name: done" + std::to_string(i) + "\n" + one, "done.yaml", 0, {}).ok())
       st.SkipWithError("submit");
   }
-  if (!scheduler->Submit("name: open\ngame: nav5x5\nalice:\n  steps: 200\n  seeds: 1000\n", "open.yaml", 0, {})
+  if (!scheduler
+           ->Submit("name: open\ngame: nav5x5\nalice:\n  steps: 200\n  seeds: 1000\n", "open.yaml", 0, {})
            .ok()) {
     st.SkipWithError("submit");
   }
@@ -42,7 +43,8 @@ void BM_LeaseBesideFinishedSweeps(benchmark::State& st) {
       break;
     }
     const auto& l = (*leases)[0];
-    if (!scheduler->Fail(worker, l.job_id, l.lease_id, "bench", /*hand_back=*/true).ok()) st.SkipWithError("hand back");
+    if (!scheduler->Fail(worker, l.job_id, l.lease_id, "bench", /*hand_back=*/true).ok())
+      st.SkipWithError("hand back");
   }
 }
 BENCHMARK(BM_LeaseBesideFinishedSweeps)->Arg(1)->Arg(1000)->Arg(10000)->Unit(benchmark::kMicrosecond);

@@ -143,7 +143,8 @@ int main(int argc, char** argv) {
   unlink(path.c_str());
 
   std::printf("page fault (first touch of anonymous memory)  %7.2f us a page\n", fault);
-  std::printf("the same pages mapped in by one madvise        %7.2f us a page\n", populated ? populate : -1.0);
+  std::printf("the same pages mapped in by one madvise        %7.2f us a page\n",
+              populated ? populate : -1.0);
   std::printf("system call (getppid)                         %7.2f us\n", call);
   std::printf("pwrite of one cached page                     %7.2f us a call\n", small);
   std::printf("pwrite growing a file (1 MiB calls)           %7.2f us a page\n", grow);

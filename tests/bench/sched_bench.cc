@@ -117,9 +117,9 @@ int main(int argc, char** argv) {
     std::ofstream(sweep)
         << "name: overhead\ngame: nav5x5\nalice:\n  regularizer: action\n  beta: 0.025\n  seeds: " << jobs
         << "\n  steps: " << steps << "\n";
-    const std::string cmd = tells + " local " + sweep + " --workers " +
-                            std::to_string(workers) + " --slots " + std::to_string(2 / workers) + " --db " +
-                            dir + "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
+    const std::string cmd = tells + " local " + sweep + " --workers " + std::to_string(workers) +
+                            " --slots " + std::to_string(2 / workers) + " --db " + dir +
+                            "/overhead.db --group-by '' --format csv > " + dir + "/out.txt 2>&1";
     const auto t = Clock::now();
     const double began_ms = NowMs();
     const double cpu0 = cpu_seconds(RUSAGE_CHILDREN);

@@ -42,8 +42,8 @@ Coordinator Start(const std::string& dir, const std::string& db) {
   const std::string port_file = dir + "/port";
   std::filesystem::remove(port_file);
   Coordinator c;
-  c.pid = tells::Spawn({coordinator_bin, "--listen", "127.0.0.1:0", "--db", db, "--port-file",
-                        port_file, "--log-level", "warn", "--max-sweep-jobs", "1000000"},
+  c.pid = tells::Spawn({coordinator_bin, "--listen", "127.0.0.1:0", "--db", db, "--port-file", port_file,
+                        "--log-level", "warn", "--max-sweep-jobs", "1000000"},
                        dir + "/coordinator.log");
   if (c.pid < 0) {
     std::perror(coordinator_bin.c_str());

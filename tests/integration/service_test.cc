@@ -925,7 +925,8 @@ TEST(Service, StoppedWorkersAreForgottenAndListedWithAll) {
   s.StartCoordinator({"--heartbeat-ms", "300"});
   EXPECT_EQ(s.Tells({"workers"}).out.find("leaves-"), std::string::npos);
   EXPECT_NE(s.Tells({"workers", "--all"}).out.find("leaves-"), std::string::npos);
-  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM workers WHERE forgotten_ms > 0"), std::vector<std::string>{"1"});
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM workers WHERE forgotten_ms > 0"),
+            std::vector<std::string>{"1"});
 }
 
 // A watch asked for one update a minute still ends as soon as its sweep does, whether a

@@ -3,8 +3,8 @@
 // for SQLite's own VFS; and a process killed while committing loses no commit it made.
 #include "server/wal_vfs.h"
 
-#include <gtest/gtest.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sqlite3.h>
 #include <sys/wait.h>
