@@ -33,9 +33,8 @@ void MapInHeapTop() {
   while (used < blocks.size() && static_cast<char*>(sbrk(0)) == before) blocks[used++] = malloc(64 << 10);
   auto* const after = static_cast<char*>(sbrk(0));
   const auto page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
-  const uintptr_t from = (reinterpret_cast<uintptr_t>(before) + page - 1) & ~(page - 1);
-  if (reinterpret_cast<uintptr_t>(after) > from)
-    madvise(reinterpret_cast<void*>(from), reinterpret_cast<uintptr_t>(after) - from, MADV_POPULATE_WRITE);
+  char* const from = before + (page - reinterpret_cast<uintptr_t>(before) % page) % page;
+  if (after > from) madvise(from, static_cast<size_t>(after - from), MADV_POPULATE_WRITE);
   for (size_t i = 0; i < used; ++i) free(blocks[i]);
 }
 

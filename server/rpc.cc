@@ -495,9 +495,10 @@ void ServiceHub::Loop() {
       if (auto gone = scheduler_->ForgetWorkers(); !gone.ok()) {
         spdlog::error("forgetting workers failed: {}", std::string(gone.status().message()));
       } else {
-        for (const auto& w : *gone)
+        for (const auto& w : *gone) {
           spdlog::info("worker {} forgotten: not heard from for {} s", w.id,
                        (w.forgotten_ms - w.last_seen_ms) / 1000);
+        }
       }
       lock.lock();
     }
