@@ -20,7 +20,6 @@ namespace tells {
 namespace {
 
 constexpr size_t kTopPad = size_t{16} << 20;
-size_t top_pad = kTopPad;
 
 // Grows the heap by its top pad now and has the kernel map those pages in one call.
 // Touching a fresh page costs a fault each (10-15 us on the virtual machines the figures
@@ -50,20 +49,19 @@ void SetUpProcess(size_t mapped_heap) {
   // when it shrinks, cut the stack's CPU beyond the jobs by ~10% (docs/speed-history.md). The
   // coordinator's RSS with 100,000 jobs is unchanged (service_bench); the larger trim and
   // mmap thresholds tried with it added ~20 MB there and nothing here.
-  top_pad = std::max(kTopPad, mapped_heap);
   if (mapped_heap > 0) {
     // One heap for every thread (gRPC's threads would each grow an arena of their own and
     // fault its pages in one by one), its first pages mapped in now.
     mallopt(M_ARENA_MAX, 1);
-    mallopt(M_TOP_PAD, static_cast<int>(mapped_heap));
+    mallopt(M_TOP_PAD, static_cast<int>(std::min(mapped_heap, kTopPad)));
     MapInHeapTop();
   }
-  mallopt(M_TOP_PAD, static_cast<int>(top_pad));
+  mallopt(M_TOP_PAD, static_cast<int>(kTopPad));
 }
 
 void ReleaseFreeHeap() {
   // Below 2 pads of free memory this would only unmap pages the next jobs fault in again.
-  if (mallinfo2().fordblks > 2 * top_pad) malloc_trim(top_pad);
+  if (mallinfo2().fordblks > 2 * kTopPad) malloc_trim(kTopPad);
 }
 
 void NameThisThread(const char* name) { pthread_setname_np(pthread_self(), name); }

@@ -9,9 +9,9 @@ namespace tells {
 // every absl::Mutex that gRPC locks would update a lock graph) and keeps freed heap memory
 // for reuse instead of handing it back to the kernel and faulting it in again (see
 // runtime.cc). With mapped_heap > 0 all threads share one heap, whose first mapped_heap
-// bytes are mapped in at once (the coordinator, the client); 0 keeps glibc's heap per
-// thread (the worker, whose training slots would contend for one). Call before any thread
-// starts.
+// bytes (at most 16 MB, the pad it keeps) are mapped in at once (the coordinator, the
+// client); 0 keeps glibc's heap per thread (the worker, whose training slots would contend
+// for one). Call before any thread starts.
 void SetUpProcess(size_t mapped_heap);
 
 // Hands the heap's free memory back to the kernel when there is a lot of it (after a big

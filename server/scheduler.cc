@@ -434,9 +434,7 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
-    const char* state = w.leaving                                               ? "gone"
-                        : now - w.row.last_seen_ms <= 3 * options_.heartbeat_ms ? "alive"
-                                                                                : "lost";
+    const char* state = w.leaving ? "gone" : LostLocked(w, now) ? "lost" : "alive";
     return WorkerInfo{w.row, static_cast<int>(w.running.size()), state};
   };
   if (!all) {
@@ -458,11 +456,11 @@ absl::StatusOr<std::vector<WorkerRow>> Scheduler::ForgetWorkers() {
   if (options_.forget_workers_ms <= 0) return std::vector<WorkerRow>{};
   std::lock_guard lock(mu_);
   const int64_t now = Now();
-  // Never one that does not count as lost yet (see Workers).
-  const int64_t after = std::max(options_.forget_workers_ms, 3 * options_.heartbeat_ms + 1);
   Batch batch;
   for (const auto& [id, w] : workers_) {
-    if (!w.running.empty() || now - w.row.last_seen_ms < after) continue;
+    // Never one that does not count as lost yet.
+    if (!w.running.empty() || !LostLocked(w, now) || now - w.row.last_seen_ms < options_.forget_workers_ms)
+      continue;
     batch.workers.push_back(w.row);
     batch.workers.back().forgotten_ms = now;
   }

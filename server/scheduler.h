@@ -190,6 +190,10 @@ class Scheduler {
   // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
   absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
   void Notify();
+  // No heartbeat or call from the worker for three heartbeat intervals.
+  bool LostLocked(const Worker& w, int64_t now) const {
+    return now - w.row.last_seen_ms > 3 * options_.heartbeat_ms;
+  }
   // No sweep has a job waiting to be leased.
   bool NothingPendingLocked() const;
   // Heartbeat's requeue of jobs leased to `worker` that it does not hold (see Heartbeat).
