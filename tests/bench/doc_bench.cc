@@ -9,6 +9,7 @@
 #include "nlohmann/json.hpp"
 #include "server/result_doc.h"
 #include "worker/job/job.h"
+#include "worker/train/sha256.h"
 
 namespace {
 
@@ -45,6 +46,16 @@ void BM_IsJson(benchmark::State& s) {
   s.SetBytesProcessed(static_cast<int64_t>(s.iterations() * doc.size()));
 }
 BENCHMARK(BM_IsJson)->Unit(benchmark::kMicrosecond);
+
+// One SHA-256 digest: of a job's key material (~400 bytes; a submit hashes one a job) and
+// of a whole result document (the coordinator checks one a completion).
+void BM_Sha256(benchmark::State& s) {
+  const std::string& doc = Doc();
+  const std::string data = doc.substr(0, static_cast<size_t>(s.range(0)));
+  for (auto _ : s) benchmark::DoNotOptimize(tells::Sha256Hex(data));
+  s.SetBytesProcessed(static_cast<int64_t>(s.iterations() * data.size()));
+}
+BENCHMARK(BM_Sha256)->Arg(400)->Arg(26000)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
