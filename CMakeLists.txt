@@ -36,7 +36,31 @@ if(TELLS_STATIC_DEPS)
   if(TELLS_HAVE_RELR)
     add_link_options("LINKER:-z,pack-relative-relocs")
   endif()
+  # spdlog and fmt have no archive: compiled into the coordinator from their headers
+  # instead (the same sources), so that no shared C++ library is left beside the C++
+  # runtime, which tells_program() then links in too.
+  find_package(fmt CONFIG)
+  if(TARGET spdlog::spdlog_header_only AND TARGET fmt::fmt-header-only)
+    set_target_properties(spdlog::spdlog_header_only PROPERTIES
+      INTERFACE_LINK_LIBRARIES "Threads::Threads;fmt::fmt-header-only")
+    add_library(tells_spdlog ALIAS spdlog::spdlog_header_only)
+  endif()
 endif()
+if(NOT TARGET tells_spdlog)
+  add_library(tells_spdlog ALIAS spdlog::spdlog)
+endif()
+
+# tells_program(TARGET): one of the three programs. With the static dependencies they
+# also link the C++ runtime in (GCC's runtime library exception allows it): with no
+# shared C++ library left, the dynamic loader resolves ~6,000 fewer symbols at every
+# start (libstdc++'s own relocations and the programs' references into it), ~1.5-3 ms a
+# program on the machine the README's figures come from. Not in a sanitizer build, whose
+# runtimes expect the shared one.
+function(tells_program target)
+  if(TELLS_STATIC_DEPS AND NOT TELLS_SANITIZE)
+    target_link_options(${target} PRIVATE -static-libstdc++ -static-libgcc)
+  endif()
+endfunction()
 
 # A checking build, never the default: the sanitizers must reach every object and the
 # link, so this one opt-in is the exception to "no global flags". Any error aborts the

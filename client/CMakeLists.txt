@@ -7,4 +7,5 @@ set_source_files_properties(commands.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling
 
 add_executable(tells main.cc)
 target_link_libraries(tells PRIVATE tells_client tells_runtime CLI11::CLI11 tells_warnings)
+tells_program(tells)
 install(TARGETS tells RUNTIME DESTINATION bin)

@@ -5,10 +5,11 @@ target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_runtime tells_warnings)
 
 add_library(tells_rpc rpc.cc log_sink.cc)
-target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_runtime tells_warnings)
+target_link_libraries(tells_rpc PUBLIC tells_server tells_proto tells_spdlog PRIVATE tells_runtime tells_warnings)
 
 add_executable(tells-coordinator main.cc)
 target_link_libraries(tells-coordinator PRIVATE tells_rpc tells_runtime CLI11::CLI11 tells_warnings)
+tells_program(tells-coordinator)
 install(TARGETS tells-coordinator RUNTIME DESTINATION bin)
 # yaml-cpp 0.7's node/impl.h trips GCC 12's -Wdangling-pointer when instantiated.
 set_source_files_properties(sweep.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)

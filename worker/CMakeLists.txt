@@ -33,4 +33,5 @@ target_link_libraries(tells_daemon PUBLIC tells_job tells_proto tells_channel PR
 
 add_executable(tells-worker main.cc)
 target_link_libraries(tells-worker PRIVATE tells_daemon tells_runtime CLI11::CLI11 tells_warnings)
+tells_program(tells-worker)
 install(TARGETS tells-worker RUNTIME DESTINATION bin)
