@@ -21,11 +21,16 @@ namespace {
 
 constexpr size_t kTopPad = size_t{16} << 20;
 
-// Grows the heap by its top pad now and has the kernel map those pages in one call.
-// Touching a fresh page costs a fault each (10-15 us on the virtual machines the figures
-// were taken on, README "Speed"); MADV_POPULATE_WRITE maps them for ~1 us a page.
-// The blocks go back to the top of the heap, which keeps its pad.
-void MapInHeapTop() {
+// What MapInHeapTop left for MapInRestOfHeap: [g_later_from, g_later_to).
+char* g_later_from = nullptr;
+char* g_later_to = nullptr;
+
+// Grows the heap by its top pad now and has the kernel map its first `now` bytes in with
+// one call (the rest is left for MapInRestOfHeap). Touching a fresh page costs a fault
+// each (10-15 us on the virtual machines the figures were taken on, README "Speed");
+// MADV_POPULATE_WRITE maps them for ~1 us a page. The blocks go back to the top of the
+// heap, which keeps its pad.
+void MapInHeapTop(size_t now) {
   auto* const before = static_cast<char*>(sbrk(0));
   std::array<void*, 8> blocks{};  // each below the mmap threshold: from the heap's top
   size_t used = 0;
@@ -33,13 +38,18 @@ void MapInHeapTop() {
   auto* const after = static_cast<char*>(sbrk(0));
   const auto page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
   char* const from = before + (page - reinterpret_cast<uintptr_t>(before) % page) % page;
-  if (after > from) madvise(from, static_cast<size_t>(after - from), MADV_POPULATE_WRITE);
+  if (after > from) {
+    const size_t n = std::min(static_cast<size_t>(after - from), (now + page - 1) / page * page);
+    madvise(from, n, MADV_POPULATE_WRITE);
+    g_later_from = from + n;
+    g_later_to = after;
+  }
   for (size_t i = 0; i < used; ++i) free(blocks[i]);
 }
 
 }  // namespace
 
-void SetUpProcess(size_t mapped_heap) {
+void SetUpProcess(size_t mapped_heap, size_t mapped_at_start) {
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   // A coordinator or worker allocates and frees a result document (~30 KB) and its gRPC
   // buffers per job. With glibc's default the heap grows by what each allocation needs
@@ -54,9 +64,16 @@ void SetUpProcess(size_t mapped_heap) {
     // fault its pages in one by one), its first pages mapped in now.
     mallopt(M_ARENA_MAX, 1);
     mallopt(M_TOP_PAD, static_cast<int>(std::min(mapped_heap, kTopPad)));
-    MapInHeapTop();
+    MapInHeapTop(std::min(mapped_heap, mapped_at_start));
   }
   mallopt(M_TOP_PAD, static_cast<int>(kTopPad));
+}
+
+void MapInRestOfHeap() {
+  // Pages the program has touched since are skipped; a range the heap has given back
+  // meanwhile is refused (ENOMEM) and nothing else happens.
+  if (g_later_to > g_later_from) madvise(g_later_from, static_cast<size_t>(g_later_to - g_later_from), MADV_POPULATE_WRITE);
+  g_later_from = g_later_to = nullptr;
 }
 
 void ReleaseFreeHeap() {

@@ -31,7 +31,8 @@
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
-  tells::SetUpProcess(size_t{16} << 20);  // ~13 MB in use during a 1,000-job run
+  // ~13 MB in use during a 1,000-job run; the first 4 MB are what its start needs.
+  tells::SetUpProcess(size_t{16} << 20, size_t{4} << 20);
   // SIGTERM and SIGINT are held from the start, in every thread (threads inherit the
   // mask), and taken by sigwait below: a stop asked for while starting up is not lost,
   // and the main thread sleeps until then instead of polling a flag.
@@ -165,6 +166,9 @@ int main(int argc, char** argv) {
   }
   spdlog::info("listening on {} (port {}), database {}, auth {}, tls {}", listen, port, db,
                auth.enabled() ? "on" : "off", tls_cert.empty() ? "off" : "on");
+  // The rest of the heap is mapped in now, while the first clients connect, rather than
+  // before listening, where every client waits for it.
+  tells::MapInRestOfHeap();
 
   int sig = 0;
   while (sigwait(&stop_signals, &sig) != 0) {
