@@ -624,7 +624,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   // once a second, for work that trickles in (a Bob or two per finished Alice).
   if (!out.empty() && now - drained_checkpoint_ms_ >= 1000 && NothingPendingLocked()) {
     drained_checkpoint_ms_ = now;
-    store_->CheckpointSoon();
+    store_->CheckpointSoon(false);
   }
   return out;
 }
@@ -850,7 +850,7 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
     // Nothing left to run: the database may as well be made whole now, while clients read
     // their results, rather than when the coordinator closes it.
     if (leased_.empty() && NothingPendingLocked()) {
-      store_->CheckpointSoon();
+      store_->CheckpointSoon(true);
     }
   }
   if (unblocked_any) Notify();

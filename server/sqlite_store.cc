@@ -284,10 +284,11 @@ class SqliteStore final : public Store {
     return st;
   }
 
-  void CheckpointSoon() override {
+  void CheckpointSoon(bool idle) override {
     {
       std::lock_guard c(checkpoint_mu_);
       soon_ = true;
+      truncate_ = truncate_ || idle;
     }
     checkpoint_cv_.notify_one();
   }
@@ -706,20 +707,25 @@ class SqliteStore final : public Store {
         }
         if (stop_) return;
         soon_ = false;
+        const bool truncate = std::exchange(truncate_, false);
         checkpointed_ = commits_;
         lock.unlock();
         // The bulk is copied while the writer goes on. But the WAL starts over from its
         // beginning only if a write transaction begins with every frame copied, which,
         // under steady writes, never happens by itself: the WAL would grow without end.
         // So the few frames written meanwhile are copied with writes held (every use of
-        // db_ is under mu_), and the next transaction rewinds the WAL.
+        // db_ is under mu_), and the next transaction rewinds the WAL. With no work left,
+        // the WAL's file is also truncated then (no reader or writer can be in the way):
+        // the blocks of a long sweep's WAL take milliseconds to free, here rather than in
+        // the coordinator's shutdown, which deletes the file.
         int wal_frames = 0, copied = 0;
         int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
                                            &copied);
         if (rc == SQLITE_OK && wal_frames >= 0) {
           std::lock_guard writes(mu_);
-          rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
-                                         &copied);
+          rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr,
+                                         truncate ? SQLITE_CHECKPOINT_TRUNCATE : SQLITE_CHECKPOINT_PASSIVE,
+                                         &wal_frames, &copied);
         }
         if (rc != SQLITE_OK || wal_frames < 0) {  // -1: not in WAL mode after all
           sqlite3_wal_autocheckpoint(db_, 1000);  // the writer checkpoints again, as by default
@@ -738,6 +744,7 @@ class SqliteStore final : public Store {
   std::condition_variable checkpoint_cv_;
   bool stop_ = false;         // guarded by checkpoint_mu_
   bool soon_ = false;         // CheckpointSoon was called; checkpoint_mu_
+  bool truncate_ = false;     // ... with idle; checkpoint_mu_
   int64_t commits_ = 0;       // guarded by checkpoint_mu_
   int64_t checkpointed_ = 0;  // commits_ when the last checkpoint started; checkpoint_mu_
   std::vector<std::unique_ptr<Stmt>> stmts_;

@@ -131,7 +131,9 @@ class Store {
   // A consistent copy of the whole database into `path` (SQLite's online backup).
   virtual absl::Status Backup(const std::string& path) = 0;
   // A hint that writes have stopped for a while: fold the journal into the database now.
-  virtual void CheckpointSoon() {}
+  // `idle`: no work is left at all, and the journal's file is cut back to nothing too (so
+  // that closing the database, which deletes it, has no blocks left to free).
+  virtual void CheckpointSoon(bool /*idle*/) {}
 
  protected:
   // One read per item, in order; the first failure is the answer (the many-item reads).

@@ -53,7 +53,7 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override { return inner_->MaxIds(); }
   absl::Status Backup(const std::string& p) override { return inner_->Backup(p); }
   int checkpoints_asked = 0;
-  void CheckpointSoon() override { ++checkpoints_asked; }
+  void CheckpointSoon(bool /*idle*/) override { ++checkpoints_asked; }
 
  private:
   Store* inner_;

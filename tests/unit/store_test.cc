@@ -453,5 +453,48 @@ TEST(SqliteStore, UnderSteadyWritesTheWalStartsOverInsteadOfGrowing) {
   EXPECT_TRUE(*s->HasResult("r999"));
 }
 
+TEST(SqliteStore, ACheckpointWithNoWorkLeftTruncatesTheWal) {
+  // CheckpointSoon(true) comes when nothing is left to run: the WAL's file is cut back to
+  // nothing then, so that closing the store (which deletes it) has no blocks to free; a
+  // checkpoint while work goes on keeps the file for the writes that follow.
+  const std::string path = FreshDbPath("idle");
+  auto s = *OpenSqliteStore(path);
+  const std::string curves(40 * 1024, 'x');
+  auto wal_size = [&] {
+    std::error_code ec;
+    const uintmax_t n = std::filesystem::file_size(path + "-wal", ec);
+    return ec ? uintmax_t{0} : n;
+  };
+  auto write_results = [&](int from) {
+    Batch b;
+    for (int i = from; i < from + 20; ++i) {
+      b.results.push_back(ResultRow{"r" + std::to_string(i), "d", {{"m", 1.0}}, "\"" + curves + "\"", "", 5});
+    }
+    ASSERT_TRUE(s->Apply(b).ok());
+  };
+  // Waits up to 5 s for the WAL's size to satisfy `done`.
+  auto wait_for = [&](auto done) {
+    for (int i = 0; i < 100 && !done(wal_size()); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    return wal_size();
+  };
+  ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 1)).ok());
+  write_results(0);
+  const uintmax_t grown = wal_size();
+  ASSERT_GT(grown, 20 * curves.size());
+  s->CheckpointSoon(false);
+  // A passive checkpoint leaves the file as large as it was (the next commits reuse it).
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(wal_size(), grown);
+  write_results(100);
+  s->CheckpointSoon(true);
+  EXPECT_EQ(wait_for([](uintmax_t n) { return n == 0; }), 0u);
+  // The store goes on: later commits grow the WAL again, and everything reads back.
+  write_results(200);
+  EXPECT_GT(wal_size(), 0u);
+  EXPECT_TRUE(*s->HasResult("r19"));
+  EXPECT_TRUE(*s->HasResult("r119"));
+  EXPECT_TRUE(*s->HasResult("r219"));
+}
+
 }  // namespace
 }  // namespace tells
