@@ -148,6 +148,7 @@ int Local(const LocalOptions& o) {
             << " (logs in " << logs.string() << ")\n";
 
   int rc = 0;
+  std::thread closer;  // closes the session at the end (below)
   {
     Connection& c = *session;
     std::vector<int64_t> sweep_ids;
@@ -206,10 +207,12 @@ int Local(const LocalOptions& o) {
           break;
         }
         // Once the last results are in (and no report needs them), the stack stops while
-        // they are printed.
+        // they are printed, and this client's session closes meanwhile on a thread of its
+        // own (the coordinator's shutdown waits for its channel; its threads take a few
+        // milliseconds more to wind down).
         if (i + 1 == sweep_ids.size() && o.report_dir.empty()) {
-          session.reset();
           kill(coord, SIGTERM);
+          closer = std::thread([&session] { session.reset(); });
         }
         PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format);
       }
@@ -221,6 +224,7 @@ int Local(const LocalOptions& o) {
       rc = Report(c, refs, o.report_dir);
     }
   }
+  if (closer.joinable()) closer.join();
   std::cout << std::flush;
   // After an interrupt the workers stop first, so that they can hand their jobs back. A
   // finished sweep leaves them nothing to hand back, so then everything stops at once.

@@ -1,12 +1,16 @@
 #include "client/process.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
+#include <sys/syscall.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <chrono>
 #include <filesystem>
 #include <thread>
@@ -57,12 +61,25 @@ bool Exited(pid_t pid, int* status) { return waitpid(pid, status, WNOHANG) == pi
 int Stop(pid_t pid, int grace_ms) {
   int status = 0;
   if (Exited(pid, &status)) return status;
+  // A descriptor for the child that becomes readable when it exits (Linux 5.3): the
+  // wait ends then, not at the next poll of a sleep loop. Where there is none, every
+  // millisecond.
+  const int pidfd = static_cast<int>(syscall(SYS_pidfd_open, pid, 0));
   kill(pid, SIGTERM);
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(grace_ms);
-  while (std::chrono::steady_clock::now() < until) {
-    if (Exited(pid, &status)) return status;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  bool exited = false;
+  while (!(exited = Exited(pid, &status))) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    if (pidfd >= 0) {
+      pollfd p{pidfd, POLLIN, 0};
+      poll(&p, 1, static_cast<int>(std::min<int64_t>(left.count(), 100)));
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
   }
+  if (pidfd >= 0) close(pidfd);
+  if (exited) return status;
   kill(pid, SIGKILL);
   waitpid(pid, &status, 0);
   return status;
