@@ -3,8 +3,10 @@
 # static archives where Debian's -dev packages ship one, so that the programs link them
 # in. Each program then starts in ~10 ms instead of ~30 ms: most of a start went to the
 # dynamic loader mapping and relocating gRPC's ~60 shared libraries (README "Speed").
-# The C and C++ runtimes and the libraries without an archive (spdlog, fmt, benchmark)
-# stay shared. A target without an archive beside its shared library is left as it is.
+# The libraries without an archive stay shared (benchmark; spdlog and fmt, which the
+# coordinator compiles from their headers instead, see CMakeLists.txt), and so does the C
+# runtime; the C++ runtime is linked in by tells_program(). A target without an archive
+# beside its shared library is left as it is.
 function(tells_archive_of path out)
   set(${out} "" PARENT_SCOPE)
   if(path MATCHES "^(.*/)?lib([^/]+)\\.so(\\.[0-9.]+)?$")
