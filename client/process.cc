@@ -3,15 +3,15 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
-#include <sys/syscall.h>
 #include <sys/prctl.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
-#include <cstdint>
 #include <chrono>
+#include <cstdint>
 #include <filesystem>
 #include <thread>
 
@@ -69,7 +69,8 @@ int Stop(pid_t pid, int grace_ms) {
   const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(grace_ms);
   bool exited = false;
   while (!(exited = Exited(pid, &status))) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
     if (left.count() <= 0) break;
     if (pidfd >= 0) {
       pollfd p{pidfd, POLLIN, 0};

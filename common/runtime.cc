@@ -72,7 +72,8 @@ void SetUpProcess(size_t mapped_heap, size_t mapped_at_start) {
 void MapInRestOfHeap() {
   // Pages the program has touched since are skipped; a range the heap has given back
   // meanwhile is refused (ENOMEM) and nothing else happens.
-  if (g_later_to > g_later_from) madvise(g_later_from, static_cast<size_t>(g_later_to - g_later_from), MADV_POPULATE_WRITE);
+  if (g_later_to > g_later_from)
+    madvise(g_later_from, static_cast<size_t>(g_later_to - g_later_from), MADV_POPULATE_WRITE);
   g_later_from = g_later_to = nullptr;
 }
 

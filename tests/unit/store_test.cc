@@ -474,7 +474,8 @@ TEST(SqliteStore, ACheckpointWithNoWorkLeftTruncatesTheWal) {
   };
   // Waits up to 5 s for the WAL's size to satisfy `done`.
   auto wait_for = [&](auto done) {
-    for (int i = 0; i < 100 && !done(wal_size()); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    for (int i = 0; i < 100 && !done(wal_size()); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
     return wal_size();
   };
   ASSERT_TRUE(s->Apply(SweepWithJobs(1, 1, 1)).ok());
