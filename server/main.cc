@@ -28,6 +28,7 @@
 #include "server/scheduler.h"
 #include "server/store.h"
 #include "server/wal_vfs.h"
+#include "worker/train/sha256.h"
 #include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
@@ -166,8 +167,10 @@ int main(int argc, char** argv) {
   }
   spdlog::info("listening on {} (port {}), database {}, auth {}, tls {}", listen, port, db,
                auth.enabled() ? "on" : "off", tls_cert.empty() ? "off" : "on");
-  // The rest of the heap is mapped in now, while the first clients connect, rather than
-  // before listening, where every client waits for it.
+  // Work every first request would otherwise wait for is done now, while the first
+  // clients connect: OpenSSL sets its providers up at the first digest (~1 ms; a submit
+  // hashes every job's key), and the rest of the heap is mapped in.
+  (void)tells::Sha256Hex("");
   tells::MapInRestOfHeap();
 
   int sig = 0;
