@@ -44,6 +44,7 @@ if(TELLS_STATIC_DEPS)
     set_target_properties(spdlog::spdlog_header_only PROPERTIES
       INTERFACE_LINK_LIBRARIES "Threads::Threads;fmt::fmt-header-only")
     add_library(tells_spdlog ALIAS spdlog::spdlog_header_only)
+    set(TELLS_STATIC_CXX_RUNTIME ON)
   endif()
 endif()
 if(NOT TARGET tells_spdlog)
@@ -55,9 +56,10 @@ endif()
 # shared C++ library left, the dynamic loader resolves ~6,000 fewer symbols at every
 # start (libstdc++'s own relocations and the programs' references into it), ~1.5-3 ms a
 # program on the machine the README's figures come from. Not in a sanitizer build, whose
-# runtimes expect the shared one.
+# runtimes expect the shared one, and not where spdlog stays shared (two copies of the
+# runtime in one process).
 function(tells_program target)
-  if(TELLS_STATIC_DEPS AND NOT TELLS_SANITIZE)
+  if(TELLS_STATIC_CXX_RUNTIME AND NOT TELLS_SANITIZE)
     target_link_options(${target} PRIVATE -static-libstdc++ -static-libgcc)
   endif()
 endfunction()

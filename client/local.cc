@@ -148,7 +148,7 @@ int Local(const LocalOptions& o) {
             << " (logs in " << logs.string() << ")\n";
 
   int rc = 0;
-  std::thread closer;  // closes the session at the end (below)
+  std::jthread closer;  // closes the session at the end (joined below)
   {
     Connection& c = *session;
     std::vector<int64_t> sweep_ids;
@@ -212,7 +212,7 @@ int Local(const LocalOptions& o) {
         // milliseconds more to wind down).
         if (i + 1 == sweep_ids.size() && o.report_dir.empty()) {
           kill(coord, SIGTERM);
-          closer = std::thread([&session] { session.reset(); });
+          closer = std::jthread([&session] { session.reset(); });
         }
         PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format);
       }
