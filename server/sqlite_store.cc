@@ -716,24 +716,28 @@ class SqliteStore final : public Store {
         // So the few frames written meanwhile are copied with writes held (every use of
         // db_ is under mu_), and the next transaction rewinds the WAL.
         int wal_frames = 0, copied = 0;
-        int rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
-                                           &copied);
-        if (rc == SQLITE_OK && wal_frames >= 0) {
-          std::lock_guard writes(mu_);
+        int rc = SQLITE_BUSY;
+        if (truncate) {
+          // Nothing is left to run: one checkpoint copies the rest (holding writers off
+          // meanwhile; none are expected), syncs once and truncates the WAL's file, whose
+          // blocks would otherwise be freed in the coordinator's shutdown (which deletes
+          // it). Not under mu_: clients reading their results go on. If a writer keeps it
+          // out, it does what it can and the ordinary passes below follow.
+          rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, &wal_frames,
+                                         &copied);
+        }
+        if (rc == SQLITE_BUSY) {
           rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
                                          &copied);
+          if (rc == SQLITE_OK && wal_frames >= 0) {
+            std::lock_guard writes(mu_);
+            rc = sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_PASSIVE, &wal_frames,
+                                           &copied);
+          }
         }
         if (rc != SQLITE_OK || wal_frames < 0) {  // -1: not in WAL mode after all
           sqlite3_wal_autocheckpoint(db_, 1000);  // the writer checkpoints again, as by default
           return;
-        }
-        // With no work left, the WAL's file is also truncated: the blocks of a long
-        // sweep's WAL take milliseconds to free, better now than in the coordinator's
-        // shutdown, which deletes the file. Not under mu_: the clients reading their
-        // results meanwhile go on (SQLite holds off writers for the few milliseconds,
-        // and if one is in the way the truncation waits for the next idle moment).
-        if (truncate) {
-          sqlite3_wal_checkpoint_v2(checkpoint_db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr);
         }
         lock.lock();
       }
