@@ -673,8 +673,9 @@ class SqliteStore final : public Store {
   // need and never block the writer. One runs once writes pause for kQuiet, or kEvery
   // after the first commit it would cover while they go on: so the WAL is already copied
   // (and fsynced) when a sweep's last result is in, and closing the database has nothing
-  // left to do. If the second connection cannot be opened, the writer keeps SQLite's
-  // automatic checkpoints.
+  // left to do. When no work is left (CheckpointSoon(true)) it is a truncating one
+  // instead, which holds writers off while it copies. If the second connection cannot be
+  // opened, the writer keeps SQLite's automatic checkpoints.
   void StartCheckpointer(const std::string& path) {
     if (sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
                         WalVfsName()) != SQLITE_OK) {
