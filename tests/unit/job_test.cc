@@ -137,14 +137,14 @@ TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
 // change is meant, it comes with a new kTrainingVersion (job keys, and so the result
 // cache, depend on it) and the new digests here.
 TEST(Job, ThisTrainingVersionWritesTheseBytes) {
-  ASSERT_EQ(kTrainingVersion, "tells-train/2");
+  ASSERT_EQ(kTrainingVersion, "tells-train/3");
   const std::string alice = *RunJob(*ParseJob(SmallAlice(), "a", "."));
-  EXPECT_EQ(Sha256Hex(alice), "0f17544e17eeb39dafcef004cd8a0542420367f0aa42ac63d3ade886dcf6b98c");
+  EXPECT_EQ(Sha256Hex(alice), "027d31cf1e57eb5e51e8a2e682fd57d21f8b680bea55a40877051ac8f3e1a9b2");
   const json result = json::parse(alice);
   const json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
                     {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
   EXPECT_EQ(Sha256Hex(*RunJob(*ParseJob(bob, "b", "."))),
-            "4ff6e4cee0a3b39b4e5783fedbe717ab05abc4695c61d525f6e9e88d2955f2f0");
+            "a6a510d1cb343b907dd04590de13d3b584f50add4b4587f834e190171a1d3a62");
   // The digest member is the last, and is that of the document without it.
   nlohmann::ordered_json without = nlohmann::ordered_json::parse(alice);
   const std::string digest = without["digest"];

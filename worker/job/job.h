@@ -29,7 +29,7 @@ namespace tells {
 
 // Version of the training code; part of every job key. Bump it whenever a change to the
 // training library can change a result for the same job.
-inline constexpr std::string_view kTrainingVersion = "tells-train/2";
+inline constexpr std::string_view kTrainingVersion = "tells-train/3";
 
 // Upper bound on a job document, in bytes (a keydoor policy is ~20 kB).
 inline constexpr size_t kMaxJobBytes = 8 << 20;

@@ -12,7 +12,7 @@ using Curves = std::vector<std::pair<std::string, std::vector<double>>>;
 
 // SPEC.md allows up to 2,000 points per series; 500 draw the paper's figures and keep a
 // result document small (~20 kB), which matters when jobs take milliseconds.
-inline constexpr int kMaxCurvePoints = 500;
+inline constexpr int kMaxCurvePoints = 200;
 
 // Means of consecutive bins: min(n, max_points) bins, bin i = [i*n/m, (i+1)*n/m).
 std::vector<double> BinMeans(const std::vector<double>& x, int max_points = kMaxCurvePoints);
