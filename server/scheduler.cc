@@ -130,6 +130,11 @@ absl::Status Scheduler::ApplyLocked(Batch& batch) {
   return absl::OkStatus();
 }
 
+void Scheduler::MarkDirtyLocked(int64_t job_id, int64_t now) {
+  if (dirty_.empty()) dirty_since_ms_ = now;
+  dirty_.insert(job_id);
+}
+
 void Scheduler::SetJobLocked(Job& job, JobRow row) {
   Sweep& s = sweeps_.at(row.sweep_id);
   const JobState old = job.row.state;
@@ -616,7 +621,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   }
   for (const auto& r : batch.jobs) {
     SetJobLocked(jobs_.at(r.id), r);
-    dirty_.insert(r.id);  // written behind, with the next batch or tick
+    MarkDirtyLocked(r.id, now);  // written behind, with the next batch or tick
   }
   // The last waiting job is out: the journal is folded into the database while the last
   // jobs run, so that the checkpoint at the end of the work (Complete) has only their
@@ -687,7 +692,7 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         row.lease_expiry_ms = now + options_.lease_ms;
         SetJobLocked(job, row);
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
-        dirty_.insert(r.job_id);
+        MarkDirtyLocked(r.job_id, now);
       } else if (job.row.state != JobState::kDone) {
         out.cancel.push_back(r.job_id);  // cancelled, failed, leased to someone else, or given back
       }
@@ -719,7 +724,7 @@ void Scheduler::RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob
     row.updated_ms = now;
     SetJobLocked(job, row);
     job.unlisted = 0;
-    dirty_.insert(id);  // written behind: a crash meanwhile leaves it to lease expiry, as before
+    MarkDirtyLocked(id, now);  // written behind: a crash meanwhile leaves it to lease expiry, as before
     out->requeued.push_back(id);
   }
 }
@@ -916,7 +921,8 @@ absl::Status Scheduler::Tick() {
       r.updated_ms = now;
       batch.jobs.push_back(std::move(r));
     }
-    if (batch.jobs.empty() && dirty_.empty()) return absl::OkStatus();
+    const bool write_behind = !dirty_.empty() && now - dirty_since_ms_ >= kWriteBehindMs;
+    if (batch.jobs.empty() && !write_behind) return absl::OkStatus();
     if (auto st = ApplyLocked(batch); !st.ok()) return st;
     for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
     requeued = !batch.jobs.empty();

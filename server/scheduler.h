@@ -217,9 +217,15 @@ class Scheduler {
   int64_t drained_checkpoint_ms_ = 0;  // when TryLease last asked for a checkpoint
   std::function<void()> on_pending_;
   // Jobs whose lease changed in memory but not yet in the store. Leases are written
-  // behind (with the next batch or tick): losing one in a crash only makes the job
-  // pending again, and its worker re-attaches by heartbeat or completes it anyway.
+  // behind, with the next batch, or by Tick once the oldest has waited kWriteBehindMs:
+  // losing one in a crash only makes the job pending again, and its worker re-attaches
+  // by heartbeat or completes it anyway. While results come in, their batches carry the
+  // leases and Tick writes nothing (it had been a transaction of its own ten times a
+  // second).
+  static constexpr int64_t kWriteBehindMs = 1000;
+  void MarkDirtyLocked(int64_t job_id, int64_t now);
   std::set<int64_t> dirty_;
+  int64_t dirty_since_ms_ = 0;  // when dirty_ last became non-empty
   std::set<int64_t> leased_;  // every job in state leased, so that Tick need not scan them all
   // The sweeps with a pending job, in id order, so that a lease need not walk every sweep
   // ever submitted.

@@ -149,6 +149,37 @@ TEST_F(SchedulerTest, ExpiredLeaseIsRequeuedWithoutCountingAFailureAndDuplicates
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 1);
 }
 
+// A new lease is written behind: with the next batch of results, or by a tick once it
+// has waited a second, not by every tick (each would be a transaction of its own).
+TEST_F(SchedulerTest, ANewLeaseIsWrittenWithTheNextResultOrByATickASecondLater) {
+  *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "two.yaml", 0, {});
+  const std::string w = Worker();
+  const Lease first = (*scheduler_->TryLease(w, 1))[0];
+  auto stored = [&](int64_t id) {
+    const Snapshot snapshot = *memory_->Load();
+    for (const JobRow& r : snapshot.jobs) {
+      if (r.id == id) return r.state;
+    }
+    return JobState::kCancelled;
+  };
+  EXPECT_EQ(stored(first.job_id), JobState::kPending);
+  for (int i = 0; i < 9; ++i) {
+    now_ += 100;
+    ASSERT_TRUE(scheduler_->Tick().ok());
+    EXPECT_EQ(stored(first.job_id), JobState::kPending) << i;
+  }
+  now_ += 100;  // renewed in memory, so still held 1,000 ms after the lease
+  EXPECT_TRUE(scheduler_->Heartbeat(w, {{first.job_id, first.lease_id, 0.5}}).cancel.empty());
+  ASSERT_TRUE(scheduler_->Tick().ok());
+  EXPECT_EQ(stored(first.job_id), JobState::kLeased);
+  // The second job's lease goes in with the first job's result, at once.
+  const Lease second = (*scheduler_->TryLease(w, 1))[0];
+  EXPECT_EQ(stored(second.job_id), JobState::kPending);
+  EXPECT_TRUE(*scheduler_->Complete(w, first.job_id, first.lease_id, first.key, Run(first)));
+  EXPECT_EQ(stored(first.job_id), JobState::kDone);
+  EXPECT_EQ(stored(second.job_id), JobState::kLeased);
+}
+
 TEST_F(SchedulerTest, HeartbeatsRenewLeasesAndCarryProgress) {
   const SweepInfo s =
       *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
