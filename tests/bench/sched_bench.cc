@@ -46,6 +46,18 @@ double LogTimeMs(const std::string& line) {
   return 1000.0 * static_cast<double>(std::mktime(&tm)) + ms;
 }
 
+// CPU time the hypervisor gave to other guests while this one's vCPUs wanted to run
+// ("steal", the eighth number of /proc/stat's cpu line), summed over the vCPUs, in seconds.
+double StealSeconds() {
+  std::ifstream stat("/proc/stat");
+  std::string cpu;
+  long long v[8] = {};
+  stat >> cpu;
+  for (auto& x : v) stat >> x;
+  if (cpu != "cpu") return 0.0;
+  return static_cast<double>(v[7]) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
 double NowMs() {
   return std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch())
       .count();
@@ -56,6 +68,7 @@ double NowMs() {
 struct Phases {
   double start_ms = -1, end_ms = -1, steady_pct = 0, coordinator_cpu_ms = -1, worker_rest_ms = 0;
   int result_calls = 0;  // the workers' CompleteBatch calls
+  double steal_s = 0;    // taken by the host from the 2 vCPUs during the run
 };
 
 }  // namespace
@@ -123,8 +136,10 @@ int main(int argc, char** argv) {
     const auto t = Clock::now();
     const double began_ms = NowMs();
     const double cpu0 = cpu_seconds(RUSAGE_CHILDREN);
+    const double steal0 = StealSeconds();
     const int rc = std::system(cmd.c_str());
     const double wall = seconds_since(t);
+    const double steal = StealSeconds() - steal0;
     const double ended_ms = NowMs();
     const double cpu = cpu_seconds(RUSAGE_CHILDREN) - cpu0;  // tells, the coordinator and the workers
     // What the workers' slots spent inside the jobs, and when the last result went, from
@@ -132,6 +147,7 @@ int main(int argc, char** argv) {
     double slot_cpu = 0.0;
     double last_delivery_ms = -1.0;
     Phases ph;
+    ph.steal_s = steal;
     for (int w = 0; w < workers; ++w) {
       std::ifstream log(dir + "/overhead.db.logs/worker" + std::to_string(w) + ".log");
       std::string line;
@@ -194,12 +210,16 @@ int main(int argc, char** argv) {
   // measured in turns and compared pairwise; the median pair is the figure.
   std::vector<double> overheads;
   std::vector<double> same_run;  // against the jobs' CPU time measured in the same run
+  std::vector<double> unstolen;  // the same, with the time the host took from the vCPUs left out
   for (int r = 0; r < repeat; ++r) {
     const auto [ideal, ideal_cpu] = own_on_two_threads();
     if (failed) return 1;
     const auto [wall, cpu, slot_cpu, ph] = through_tells_local();
     overheads.push_back(100.0 * (wall / ideal - 1.0));
     same_run.push_back(100.0 * (wall / (slot_cpu / 2.0) - 1.0));
+    // Stolen time counts in no process's CPU but in the wall time: with both vCPUs busy, a
+    // second taken from either delays the run by about half a second.
+    unstolen.push_back(100.0 * ((wall - ph.steal_s / 2.0) / (slot_cpu / 2.0) - 1.0));
     std::printf(
         "round %d: own time on 2 threads %.2f s (%.2f s CPU); tells local --workers %d --slots %d %.2f s "
         "wall, "
@@ -215,15 +235,23 @@ int main(int argc, char** argv) {
     // overhead cannot be below this ratio, whatever overlaps (the start and end add to it).
     std::printf("  floor: the CPU beside the jobs is %.1f%% of the CPU in them\n",
                 100.0 * (cpu - slot_cpu) / slot_cpu);
+    std::printf(
+        "  same run: %+.1f%%; the host took %.0f ms of the 2 vCPUs' time (steal), without it %+.1f%%\n",
+        same_run.back(), 1000.0 * ph.steal_s, unstolen.back());
     std::fflush(stdout);
   }
   std::sort(overheads.begin(), overheads.end());
   std::sort(same_run.begin(), same_run.end());
+  std::sort(unstolen.begin(), unstolen.end());
   std::printf("scheduling overhead, median of %d rounds: %+.1f%% against the same jobs on 2 threads alone\n",
               repeat, overheads[overheads.size() / 2]);
   // Immune to the machine's drift between the two measurements: both sides come from one run.
   std::printf(
       "                                        %+.1f%% against the jobs' own CPU time in the same run / 2\n",
       same_run[same_run.size() / 2]);
+  std::printf(
+      "                                        %+.1f%% the same, with the time the host took from the vCPUs "
+      "left out\n",
+      unstolen[unstolen.size() / 2]);
   return 0;
 }
