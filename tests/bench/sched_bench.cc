@@ -207,14 +207,26 @@ int main(int argc, char** argv) {
   std::printf("%d jobs of %d steps: own time %.2f s back to back (%.1f ms/job) / 2 slots = %.2f s\n", jobs,
               steps, own, 1000.0 * own / jobs, own / 2.0);
   // This machine's speed drifts by 10-20% over minutes (a shared host), so the two are
-  // measured in turns and compared pairwise; the median pair is the figure.
+  // measured in turns and compared pairwise, in alternating order; the median pair is the
+  // figure.
   std::vector<double> overheads;
   std::vector<double> same_run;  // against the jobs' CPU time measured in the same run
   std::vector<double> unstolen;  // the same, with the time the host took from the vCPUs left out
   for (int r = 0; r < repeat; ++r) {
-    const auto [ideal, ideal_cpu] = own_on_two_threads();
+    // Every other pair runs tells local first, so a steady drift of the machine's speed
+    // favours neither side.
+    std::pair<double, double> alone;
+    std::tuple<double, double, double, Phases> local;
+    if (r % 2 == 0) {
+      alone = own_on_two_threads();
+      local = through_tells_local();
+    } else {
+      local = through_tells_local();
+      alone = own_on_two_threads();
+    }
     if (failed) return 1;
-    const auto [wall, cpu, slot_cpu, ph] = through_tells_local();
+    const auto [ideal, ideal_cpu] = alone;
+    const auto [wall, cpu, slot_cpu, ph] = local;
     overheads.push_back(100.0 * (wall / ideal - 1.0));
     same_run.push_back(100.0 * (wall / (slot_cpu / 2.0) - 1.0));
     // Stolen time counts in no process's CPU but in the wall time: with both vCPUs busy, a
