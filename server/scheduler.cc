@@ -931,4 +931,11 @@ absl::Status Scheduler::Tick() {
   return absl::OkStatus();
 }
 
+absl::Status Scheduler::Flush() {
+  std::lock_guard lock(mu_);
+  if (dirty_.empty()) return absl::OkStatus();
+  Batch batch;  // ApplyLocked adds the unwritten leases
+  return ApplyLocked(batch);
+}
+
 }  // namespace tells

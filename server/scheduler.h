@@ -150,6 +150,9 @@ class Scheduler {
 
   // Requeues expired leases. Call periodically.
   absl::Status Tick();
+  // Writes the leases held only in memory (see dirty_): a coordinator that stops calls it
+  // once no more results can arrive, so that its database shows every job it had leased.
+  absl::Status Flush();
   // Forgets the workers SchedulerOptions::forget_workers_ms says to; returns them.
   absl::StatusOr<std::vector<WorkerRow>> ForgetWorkers();
   // Called (outside the lock) whenever jobs may have become available to lease.
@@ -226,7 +229,7 @@ class Scheduler {
   void MarkDirtyLocked(int64_t job_id, int64_t now);
   std::set<int64_t> dirty_;
   int64_t dirty_since_ms_ = 0;  // when dirty_ last became non-empty
-  std::set<int64_t> leased_;  // every job in state leased, so that Tick need not scan them all
+  std::set<int64_t> leased_;    // every job in state leased, so that Tick need not scan them all
   // The sweeps with a pending job, in id order, so that a lease need not walk every sweep
   // ever submitted.
   std::set<int64_t> with_pending_;

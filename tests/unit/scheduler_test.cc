@@ -180,6 +180,26 @@ TEST_F(SchedulerTest, ANewLeaseIsWrittenWithTheNextResultOrByATickASecondLater) 
   EXPECT_EQ(stored(second.job_id), JobState::kLeased);
 }
 
+// A coordinator that stops writes the leases it holds only in memory, so that its
+// database shows them leased (and a restart has nothing to re-attach).
+TEST_F(SchedulerTest, FlushWritesTheLeasesNotYetWritten) {
+  *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "two.yaml", 0, {});
+  const std::string w = Worker();
+  const std::vector<Lease> leases = *scheduler_->TryLease(w, 2);
+  ASSERT_EQ(leases.size(), 2u);
+  auto leased_in_store = [&] {
+    int n = 0;
+    const Snapshot snapshot = *memory_->Load();
+    for (const JobRow& r : snapshot.jobs) n += r.state == JobState::kLeased ? 1 : 0;
+    return n;
+  };
+  EXPECT_EQ(leased_in_store(), 0);
+  ASSERT_TRUE(scheduler_->Flush().ok());
+  EXPECT_EQ(leased_in_store(), 2);
+  ASSERT_TRUE(scheduler_->Flush().ok());  // nothing left to write
+  EXPECT_EQ(leased_in_store(), 2);
+}
+
 TEST_F(SchedulerTest, HeartbeatsRenewLeasesAndCarryProgress) {
   const SweepInfo s =
       *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
