@@ -53,6 +53,7 @@ int main(int argc, char** argv) {
   int max_attempts = 3;
   int64_t forget_workers_s = 3600;
   size_t max_sweep_jobs = 100000;
+  size_t max_workers = 10000;
   int max_message_mb = 16;
   app.add_option("--listen", listen, "address to listen on (binds loopback unless told otherwise)");
   app.add_option("--db", db, "SQLite database file (created if missing)");
@@ -68,6 +69,10 @@ int main(int argc, char** argv) {
                  "stop tracking a worker not heard from for this long that holds no job (0: never); "
                  "`tells workers --all` still lists it")
       ->check(CLI::Range(int64_t{0}, int64_t{365} * 24 * 3600));
+  app.add_option("--max-workers", max_workers,
+                 "workers tracked at once; beyond it a registration forgets the longest silent stopped "
+                 "or lost worker holding no job, or is refused")
+      ->check(CLI::Range(size_t{1}, size_t{1000000}));
   app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")
       ->check(CLI::Range(1, 100));
   app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")
@@ -115,6 +120,7 @@ int main(int argc, char** argv) {
   options.heartbeat_ms = heartbeat_ms;
   options.max_attempts = max_attempts;
   options.forget_workers_ms = 1000 * forget_workers_s;
+  options.max_workers = max_workers;
   options.limits.max_jobs = max_sweep_jobs;
   auto scheduler = tells::Scheduler::Create(store->get(), options);
   if (!scheduler.ok()) {

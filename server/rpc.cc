@@ -795,6 +795,10 @@ grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* c
     }
     auto r = scheduler_->Register(req->name(), req->slots());
     if (!r.ok()) return ToGrpc(r.status());
+    if (r->forgotten) {
+      spdlog::info("worker {} forgotten to make room (--max-workers): not heard from for {} s",
+                   r->forgotten->id, (r->forgotten->forgotten_ms - r->forgotten->last_seen_ms) / 1000);
+    }
     spdlog::info("worker {} registered with {} slots", r->worker_id, req->slots());
     reply->set_worker_id(r->worker_id);
     reply->set_heartbeat_ms(static_cast<int32_t>(r->heartbeat_ms));

@@ -488,10 +488,33 @@ absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_
   w.last_seen_ms = now;
   Batch batch;
   batch.workers.push_back(w);
+  if (workers_.size() >= options_.max_workers) {
+    // Room is made by forgetting, as ForgetWorkers would later, the longest silent worker
+    // that no longer counts (stopped or lost) and holds nothing.
+    const Worker* oldest = nullptr;
+    for (const auto& [id, t] : workers_) {
+      if (t.running.empty() && (t.leaving || LostLocked(t, now)) &&
+          (oldest == nullptr || t.row.last_seen_ms < oldest->row.last_seen_ms))
+        oldest = &t;
+    }
+    if (oldest == nullptr) {
+      return absl::ResourceExhaustedError(Cat(workers_.size(),
+                                              " workers are registered, each alive or holding a job; "
+                                              "the coordinator's --max-workers is ",
+                                              options_.max_workers));
+    }
+    batch.workers.push_back(oldest->row);
+    batch.workers.back().forgotten_ms = now;
+  }
   if (auto st = ApplyLocked(batch); !st.ok()) return st;
   ++next_worker_;
+  Registration out{w.id, options_.heartbeat_ms, options_.lease_ms, std::nullopt};
+  if (batch.workers.size() > 1) {
+    out.forgotten = batch.workers[1];
+    workers_.erase(batch.workers[1].id);
+  }
   workers_[w.id].row = w;
-  return Registration{w.id, options_.heartbeat_ms, options_.lease_ms};
+  return out;
 }
 
 absl::StatusOr<std::pair<std::string, std::string>> Scheduler::BobDocumentLocked(const Job& bob) {

@@ -39,6 +39,9 @@ struct SchedulerOptions {
   // A worker that has not been heard from for this long (stopped, or lost) and holds no
   // job is forgotten: no longer listed, walked or loaded (its row stays, marked). 0: never.
   int64_t forget_workers_ms = 3600 * 1000;
+  // Workers tracked at once. A registration beyond it forgets the longest silent one that
+  // is lost or gone and holds no job; with none such, it is refused (RESOURCE_EXHAUSTED).
+  size_t max_workers = 10000;
   SweepLimits limits;
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
@@ -76,6 +79,7 @@ struct Registration {
   std::string worker_id;
   int64_t heartbeat_ms = 0;
   int64_t lease_ms = 0;
+  std::optional<WorkerRow> forgotten;  // the worker forgotten to make room (max_workers)
 };
 
 struct RunningJob {

@@ -240,8 +240,12 @@ class Daemon {
         stub_ = NewStub();
         continue;
       }
-      if (slow % 10 == 0)
+      if (slow % 10 == 0 && st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
+        Log(Cat("coordinator ", o_.coordinator, " has no room for another worker (", st.error_message(),
+                "); retrying"));
+      } else if (slow % 10 == 0) {
         Log(Cat("coordinator ", o_.coordinator, " unreachable (", st.error_message(), "); retrying"));
+      }
       if (!Backoff(slow++)) return false;
     }
     return false;

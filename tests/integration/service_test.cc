@@ -929,6 +929,37 @@ TEST(Service, StoppedWorkersAreForgottenAndListedWithAll) {
             std::vector<std::string>{"1"});
 }
 
+// --max-workers bounds the workers a coordinator tracks: one more registration is refused
+// while every worker is alive, with a message naming the limit, and the coordinator stays
+// up; once one has stopped, the next registration takes its place.
+TEST(Service, RegistrationsBeyondMaxWorkersAreRefusedUntilOneStops) {
+  Stack s("max-workers");
+  s.StartCoordinator({"--max-workers", "1"});
+  const pid_t one = s.StartWorker("one");
+  ASSERT_TRUE(WaitFor([&] { return s.Tells({"workers"}).out.find("one-") != std::string::npos; },
+                      std::chrono::seconds(10)));
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  v1::RegisterRequest reg;
+  reg.set_name("two");
+  reg.set_slots(1);
+  v1::RegisterReply reply;
+  const grpc::Status refused = stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &reply);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(refused.error_message().find("--max-workers is 1"), std::string::npos) << refused.error_message();
+  const auto listed = s.Tells({"workers"});
+  ASSERT_EQ(listed.code, 0) << listed.err;
+  EXPECT_EQ(listed.out.find("two-"), std::string::npos) << listed.out;
+  const int status = s.KillWorker(one, SIGTERM);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  const grpc::Status taken = stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &reply);
+  ASSERT_TRUE(taken.ok()) << taken.error_message();
+  EXPECT_EQ(reply.worker_id().rfind("two-", 0), 0u) << reply.worker_id();
+  EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("forgotten to make room (--max-workers)"),
+            std::string::npos);
+  const auto all = s.Tells({"workers", "--all"});
+  EXPECT_NE(all.out.find("forgotten"), std::string::npos) << all.out;
+}
+
 // A watch asked for one update a minute still ends as soon as its sweep does, whether a
 // client cancels it or its last job fails for good: both wake the coordinator's watches,
 // which otherwise speak only at their interval.

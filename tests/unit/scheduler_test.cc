@@ -69,6 +69,7 @@ class SchedulerTest : public ::testing::Test {
     o.heartbeat_ms = 200;
     o.max_attempts = 2;
     o.forget_workers_ms = forget_ms_;
+    o.max_workers = max_workers_;
     o.now_ms = [this] { return now_; };
     scheduler_ = *Scheduler::Create(&flaky_, o);
   }
@@ -98,6 +99,7 @@ class SchedulerTest : public ::testing::Test {
 
   int64_t now_ = 1000000;
   int64_t forget_ms_ = 60000;
+  size_t max_workers_ = 10000;
   std::unique_ptr<Store> memory_ = NewMemoryStore();
   FlakyStore flaky_{memory_.get()};
   std::unique_ptr<Scheduler> scheduler_;
@@ -660,6 +662,54 @@ TEST_F(SchedulerTest, WithForgettingOffWorkersAreKeptForever) {
   now_ += int64_t{365} * 24 * 3600 * 1000;
   EXPECT_TRUE(scheduler_->ForgetWorkers()->empty());
   EXPECT_EQ(scheduler_->Workers()->size(), 1u);
+}
+
+// A registration beyond --max-workers makes room by forgetting the longest silent worker
+// that is gone or lost and holds nothing; when every one is alive or busy, it is refused
+// and nothing changes.
+TEST_F(SchedulerTest, ARegistrationBeyondTheLimitForgetsTheLongestSilentIdleWorkerOrIsRefused) {
+  max_workers_ = 3;
+  Restart();
+  *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
+  const std::string busy = Worker("busy");
+  ASSERT_EQ(scheduler_->TryLease(busy, 1)->size(), 1u);
+  now_ += 100;
+  const std::string a = Worker("a");
+  now_ += 100;
+  const std::string b = Worker("b");
+  auto ids = [&] {
+    std::vector<std::string> out;
+    const auto workers = scheduler_->Workers();  // kept: a range-for over *temporary dangles
+    EXPECT_TRUE(workers.ok()) << workers.status();
+    if (workers.ok()) {
+      for (const auto& w : *workers) out.push_back(w.row.id);
+    }
+    return out;
+  };
+  const auto full = scheduler_->Register("c", 1);
+  ASSERT_EQ(full.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(full.status().message().find("--max-workers is 3"), std::string::npos) << full.status();
+  EXPECT_EQ(ids(), (std::vector<std::string>{"a-2", "b-3", "busy-1"}));
+  // All three are silent past three heartbeats now; busy still holds its job, and a was
+  // heard from before b.
+  now_ += 3 * 200 + 1;
+  const auto c = scheduler_->Register("c", 1);
+  ASSERT_TRUE(c.ok()) << c.status();
+  ASSERT_TRUE(c->forgotten.has_value());
+  EXPECT_EQ(c->forgotten->id, a);
+  EXPECT_EQ(c->forgotten->forgotten_ms, now_);
+  EXPECT_EQ(ids(), (std::vector<std::string>{"b-3", "busy-1", c->worker_id}));
+  // b says it stops: gone counts like lost, however recently heard from.
+  ASSERT_TRUE(scheduler_->Heartbeat(b, {}).cancel.empty());
+  EXPECT_TRUE(scheduler_->Leaving(b));
+  const auto d = scheduler_->Register("d", 1);
+  ASSERT_TRUE(d.ok()) << d.status();
+  ASSERT_TRUE(d->forgotten.has_value());
+  EXPECT_EQ(d->forgotten->id, b);
+  // The forgotten rows are kept, and stay forgotten after a restart.
+  Restart();
+  EXPECT_EQ(ids(), (std::vector<std::string>{"busy-1", c->worker_id, d->worker_id}));
+  EXPECT_EQ(scheduler_->Workers(/*all=*/true)->size(), 5u);
 }
 
 }  // namespace
