@@ -436,6 +436,10 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
 
 absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
   std::vector<WorkerInfo> out;
+  // Every row, for `all`, read before the lock is taken, so that leases and results do not
+  // wait on the store for a client's listing.
+  std::optional<absl::StatusOr<std::vector<WorkerRow>>> rows;
+  if (all) rows.emplace(store_->GetWorkers());
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
@@ -447,10 +451,10 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
     return out;
   }
   // Every row, in registration order; the tracked ones as the scheduler knows them now
-  // (their rows in the store lag behind: last seen is written with other changes).
-  auto rows = store_->GetWorkers();
-  if (!rows.ok()) return rows.status();
-  for (auto& r : *rows) {
+  // (their rows in the store lag behind: last seen is written with other changes). One
+  // registered since the rows were read is left out, as if listed a moment earlier.
+  if (!rows->ok()) return rows->status();
+  for (auto& r : **rows) {
     auto it = workers_.find(r.id);
     out.push_back(it != workers_.end() ? tracked(it->second) : WorkerInfo{std::move(r), 0, "forgotten"});
   }
