@@ -191,6 +191,8 @@ namespace {
 
 // How often the hub ticks the scheduler: lease expiry, and the leases written behind.
 constexpr auto kTickEvery = std::chrono::milliseconds(100);
+// Workers are forgotten after at least a second of silence: looking once a second is enough.
+constexpr auto kForgetEvery = std::chrono::seconds(1);
 
 // Puts leased jobs into a reply, one log line each.
 void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
@@ -449,6 +451,7 @@ void ServiceHub::WatchWriteDone(WatchCall* call, bool ok) {
 void ServiceHub::Loop() {
   NameThisThread("tells-hub");
   auto last_tick = Clock::now();
+  auto last_forget = last_tick;
   std::unique_lock lock(mu_);
   while (true) {
     // Asleep until the first deadline (a parked lease's wait, a watch's next update, the
@@ -492,12 +495,16 @@ void ServiceHub::Loop() {
       lock.unlock();
       if (auto st = scheduler_->Tick(); !st.ok())
         spdlog::error("lease expiry failed: {}", std::string(st.message()));
-      if (auto gone = scheduler_->ForgetWorkers(); !gone.ok()) {
-        spdlog::error("forgetting workers failed: {}", std::string(gone.status().message()));
-      } else {
-        for (const auto& w : *gone) {
-          spdlog::info("worker {} forgotten: not heard from for {} s", w.id,
-                       (w.forgotten_ms - w.last_seen_ms) / 1000);
+      if (now - last_forget >= kForgetEvery) {
+        last_forget = now;
+        const auto gone = scheduler_->ForgetWorkers();
+        if (!gone.ok()) {
+          spdlog::error("forgetting workers failed: {}", std::string(gone.status().message()));
+        } else {
+          for (const auto& w : *gone) {
+            spdlog::info("worker {} forgotten: not heard from for {} s", w.id,
+                         (w.forgotten_ms - w.last_seen_ms) / 1000);
+          }
         }
       }
       lock.lock();
