@@ -333,7 +333,7 @@ class Reporter {
       gp << "set multiplot layout 2," << regs.size() << " title '"
          << (best_only ? "Bob against each Alice: best of N Bobs (lowest final normalized length)"
                        : "Bob against each Alice: mean over all Bobs")
-         << "'\nset key top right\nset grid\nset xlabel \"Bob's training steps\"\n";
+         << "'\nset key top right\nset grid\nset xlabel \"Bob's training steps\"\nset autoscale xfix\n";
       for (int row = 0; row < 2; ++row) {
         for (const auto& reg : regs) {
           std::ostringstream plot;
@@ -441,9 +441,11 @@ class Reporter {
     }
     bars.close();  // gnuplot reads it next
     std::ostringstream gp;
-    gp << "set multiplot layout 1,2 title 'Key and door'\nset grid\n";
+    // Room under both axes for the bars' labels of up to three lines (beta, local, master key).
+    gp << "set multiplot layout 1,2 title 'Key and door'\nset grid\nset bmargin 5\n";
     gp << "set title \"Episodes in which Alice takes the master key (%, mean over Alices)\"\n"
-       << "set xlabel \"Alice's training steps\"\nset yrange [0:100]\nset key top right font ',8'\n"
+       << "set xlabel \"Alice's training steps\"\nset autoscale xfix\nset yrange [0:100]\n"
+       << "set key top right font ',8'\n"
        << left.str() << "\n";
     gp << "set title \"Bob beats or ties Alice (% of episodes, mean over Bobs)\"\nunset xlabel\nset xtics ("
        << xtics.str() << ")\nset xrange [-0.6:" << bar - 0.4
