@@ -54,6 +54,7 @@ int main(int argc, char** argv) {
   int64_t forget_workers_s = 3600;
   size_t max_sweep_jobs = 100000;
   size_t max_workers = 10000;
+  int db_cache_mb = 0;
   int max_message_mb = 16;
   app.add_option("--listen", listen, "address to listen on (binds loopback unless told otherwise)");
   app.add_option("--db", db, "SQLite database file (created if missing)");
@@ -73,6 +74,10 @@ int main(int argc, char** argv) {
                  "workers tracked at once; beyond it a registration forgets the longest silent stopped "
                  "or lost worker holding no job, or is refused")
       ->check(CLI::Range(size_t{1}, size_t{1000000}));
+  app.add_option("--db-cache-mb", db_cache_mb,
+                 "SQLite's page cache for the writing connection, in MB (0: SQLite's default, ~2 MB); "
+                 "a bigger one keeps big submits into a big database from spilling to the WAL")
+      ->check(CLI::Range(0, 4096));
   app.add_option("--max-attempts", max_attempts, "failed runs before a job fails for good")
       ->check(CLI::Range(1, 100));
   app.add_option("--max-sweep-jobs", max_sweep_jobs, "largest sweep accepted, in jobs")
@@ -110,7 +115,7 @@ int main(int argc, char** argv) {
     }
     auth = *a;
   }
-  auto store = tells::OpenSqliteStore(db);
+  auto store = tells::OpenSqliteStore(db, tells::SqliteOptions{db_cache_mb});
   if (!store.ok()) {
     std::cerr << "tells-coordinator: " << store.status().message() << "\n";
     return 1;

@@ -211,7 +211,7 @@ class SqliteStore final : public Store {
     if (db_ != nullptr) sqlite3_close_v2(db_);  // the last connection: checkpoints and removes the WAL
   }
 
-  absl::Status Open(const std::string& path) {
+  absl::Status Open(const std::string& path, const SqliteOptions& options) {
     // A database made now holds nothing until its schema is in: it is made without waiting
     // for the disk (the switch to WAL and the schema cost ~10 fsyncs otherwise). A crash
     // meanwhile loses nothing: at worst the file is unreadable and is made again.
@@ -227,6 +227,10 @@ class SqliteStore final : public Store {
     for (const char* pragma : {fresh ? "PRAGMA synchronous=OFF" : "PRAGMA synchronous=NORMAL",
                                "PRAGMA journal_mode=WAL", "PRAGMA foreign_keys=ON"}) {
       if (auto st = Exec(pragma); !st.ok()) return st;
+    }
+    if (options.cache_mb > 0) {
+      if (auto st = Exec(Cat("PRAGMA cache_size=-", int64_t{1024} * options.cache_mb).c_str()); !st.ok())
+        return st;
     }
     int version = 0;
     {
@@ -784,9 +788,10 @@ std::string SqliteMigrationForTest(int version) {
   return version >= 1 && version <= kSchemaVersion ? kMigrations[version - 1] : "";
 }
 
-absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path) {
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
+                                                       const SqliteOptions& options) {
   auto store = std::make_unique<SqliteStore>();
-  if (auto st = store->Open(path); !st.ok()) return st;
+  if (auto st = store->Open(path, options); !st.ok()) return st;
   return std::unique_ptr<Store>(std::move(store));
 }
 

@@ -150,8 +150,16 @@ class Store {
   }
 };
 
+struct SqliteOptions {
+  // The writing connection's page cache, in MB; 0: SQLite's default (~2 MB). A transaction
+  // that dirties more pages than it holds (a big submit into a big file) spills them to the
+  // WAL before it commits and writes them again at the commit.
+  int cache_mb = 0;
+};
+
 // Opens (creating or migrating) the SQLite database at `path`.
-absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path);
+absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
+                                                       const SqliteOptions& options = {});
 // Tests only: the SQL that takes a database from schema version `version - 1` to
 // `version` (1: the first schema), to make files as earlier coordinators wrote them.
 std::string SqliteMigrationForTest(int version);

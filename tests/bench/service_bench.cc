@@ -5,6 +5,7 @@
 //
 //   build/tests/bench/service_bench [--workers 64] [--jobs 10000] [--big 100000] [--page 5000]
 //                              [--coordinator PATH]  (another build's, to compare the two)
+//                              [--db-cache-mb N]     (the coordinator's SQLite page cache)
 #include <grpcpp/grpcpp.h>
 #include <signal.h>
 #include <unistd.h>
@@ -37,13 +38,14 @@ struct Coordinator {
 };
 
 std::string coordinator_bin = TELLS_COORDINATOR_BIN;  // --coordinator: another build's
+std::string db_cache_mb = "0";                        // --db-cache-mb: the coordinator's
 
 Coordinator Start(const std::string& dir, const std::string& db) {
   const std::string port_file = dir + "/port";
   std::filesystem::remove(port_file);
   Coordinator c;
   c.pid = tells::Spawn({coordinator_bin, "--listen", "127.0.0.1:0", "--db", db, "--port-file", port_file,
-                        "--log-level", "warn", "--max-sweep-jobs", "1000000"},
+                        "--log-level", "warn", "--max-sweep-jobs", "1000000", "--db-cache-mb", db_cache_mb},
                        dir + "/coordinator.log");
   if (c.pid < 0) {
     std::perror(coordinator_bin.c_str());
@@ -125,6 +127,7 @@ int main(int argc, char** argv) {
     if (a == "--big") big = std::stoi(argv[i + 1]);
     if (a == "--page") page_jobs = std::stoi(argv[i + 1]);
     if (a == "--coordinator") coordinator_bin = argv[i + 1];
+    if (a == "--db-cache-mb") db_cache_mb = argv[i + 1];
   }
   const std::string dir =
       std::filesystem::temp_directory_path() / ("tells-bench-" + std::to_string(getpid()));

@@ -332,6 +332,31 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
   EXPECT_EQ(s->Load()->jobs[131].state, JobState::kLeased);
 }
 
+// A submit that dirties more pages than the page cache holds spills them to the WAL
+// before it commits, and writes them again at the commit: a bigger cache
+// (`--db-cache-mb`) writes each page once.
+TEST(SqliteStore, ABiggerPageCacheKeepsABigSubmitFromSpilling) {
+  auto frames_for = [](int cache_mb) -> uint64_t {
+    auto s = OpenSqliteStore(FreshDbPath(Cat("cache_", cache_mb)), SqliteOptions{cache_mb});
+    EXPECT_TRUE(s.ok()) << s.status();
+    if (!s.ok()) return 0;
+    for (int64_t sweep = 1; sweep <= 2; ++sweep) {
+      Batch b = SweepWithJobs(sweep, 1 + (sweep - 1) * 20000, 20000);
+      for (auto& j : b.jobs) j.key = Sha256Hex(j.key);  // spread over the index, like real keys
+      const uint64_t before = GetWalVfsStats().wal_writes;
+      EXPECT_TRUE((*s)->Apply(b).ok());
+      if (sweep == 2) return (GetWalVfsStats().wal_writes - before) / 2;  // two writes a frame
+    }
+    return 0;
+  };
+  const uint64_t spilled = frames_for(0);
+  const uint64_t once = frames_for(64);
+  std::printf(
+      "WAL frames for a 20,000-job submit into 20,000 jobs: %llu with the default cache, %llu with 64 MB\n",
+      static_cast<unsigned long long>(spilled), static_cast<unsigned long long>(once));
+  EXPECT_LT(once, spilled);
+}
+
 TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   // Schema 2 keys metrics by an integer result id instead of the result's key.
   const std::string path = FreshDbPath("v1");
