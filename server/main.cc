@@ -192,9 +192,10 @@ int main(int argc, char** argv) {
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
   server->Wait();
   writer.Stop();
-  if (auto st = (*scheduler)->Flush(); !st.ok())
+  if (auto st = (*scheduler)->Flush(); !st.ok()) {
     spdlog::warn("leases not written at shutdown (their jobs will be re-attached): {}",
                  std::string(st.message()));
+  }
   server.reset();
   spdlog::debug("server stopped; closing the database");
   // Close the database cleanly (checkpointing the WAL), then exit without running the
