@@ -44,9 +44,14 @@ Coordinator Start(const std::string& dir, const std::string& db) {
   const std::string port_file = dir + "/port";
   std::filesystem::remove(port_file);
   Coordinator c;
-  c.pid = tells::Spawn({coordinator_bin, "--listen", "127.0.0.1:0", "--db", db, "--port-file", port_file,
-                        "--log-level", "warn", "--max-sweep-jobs", "1000000", "--db-cache-mb", db_cache_mb},
-                       dir + "/coordinator.log");
+  std::vector<std::string> args = {coordinator_bin, "--listen", "127.0.0.1:0", "--db", db,
+                                   "--port-file",   port_file,  "--log-level", "warn", "--max-sweep-jobs",
+                                   "1000000"};
+  if (db_cache_mb != "0") {  // only then: builds from before the flag refuse it
+    args.emplace_back("--db-cache-mb");
+    args.push_back(db_cache_mb);
+  }
+  c.pid = tells::Spawn(args, dir + "/coordinator.log");
   if (c.pid < 0) {
     std::perror(coordinator_bin.c_str());
     std::exit(1);
