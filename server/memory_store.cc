@@ -61,7 +61,10 @@ class MemoryStore final : public Store {
       s.jobs.push_back(r);
       s.jobs.back().config_json.clear();  // as SqliteStore: read with GetJobConfig
     }
+    for (const auto& [id, r] : workers_)
+      s.max_worker_number = std::max(s.max_worker_number, WorkerNumber(id));
     s.workers = WorkersLocked();
+    std::erase_if(s.workers, [](const WorkerRow& w) { return w.forgotten_ms != 0; });
     return s;
   }
 

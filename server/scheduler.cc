@@ -68,14 +68,9 @@ absl::Status Scheduler::Load() {
   }
   // Leases handed out but not yet written before a crash must not be reused.
   next_lease_id_ = std::max(next_lease_id_, now * 1000);
+  // Forgotten workers are not loaded; their numbers are still never given again.
+  next_worker_ = std::max(next_worker_, snap->max_worker_number + 1);
   for (auto& r : snap->workers) {
-    const auto n = r.id.rfind('-');
-    if (n != std::string::npos) {
-      try {
-        next_worker_ = std::max<int64_t>(next_worker_, std::stoll(r.id.substr(n + 1)) + 1);
-      } catch (...) {
-      }
-    }
     if (r.forgotten_ms == 0) workers_[r.id].row = std::move(r);
   }
   for (auto& [id, job] : jobs_) {

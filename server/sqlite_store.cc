@@ -338,7 +338,7 @@ class SqliteStore final : public Store {
         snap.jobs.push_back(std::move(r));
       }
     }
-    auto workers = WorkersLocked();
+    auto workers = WorkersLocked(/*tracked_only=*/true, &snap.max_worker_number);
     if (!workers.ok()) return workers.status();
     snap.workers = *std::move(workers);
     return snap;
@@ -652,13 +652,21 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
-  absl::StatusOr<std::vector<WorkerRow>> WorkersLocked() {
+  // Every worker row, or only the tracked ones; `max_number`, if given, gets the highest
+  // WorkerNumber of every row (the forgotten ones' are read but not kept).
+  absl::StatusOr<std::vector<WorkerRow>> WorkersLocked(bool tracked_only = false,
+                                                       int64_t* max_number = nullptr) {
     std::vector<WorkerRow> out;
     auto q = Cached(
         "SELECT id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms FROM workers "
         "ORDER BY registered_ms, id");
     int rc = SQLITE_ROW;
     while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
+      if (max_number != nullptr) {
+        const auto* id = reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0));
+        if (id != nullptr) *max_number = std::max(*max_number, WorkerNumber(id));
+      }
+      if (tracked_only && sqlite3_column_int64(q.get(), 6) != 0) continue;
       WorkerRow r;
       r.id = Text(q.get(), 0);
       r.name = Text(q.get(), 1);

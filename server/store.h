@@ -17,6 +17,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -91,8 +92,24 @@ struct Batch {
 struct Snapshot {
   std::vector<SweepRow> sweeps;
   std::vector<JobRow> jobs;        // config_json left empty: GetJobConfig reads it
-  std::vector<WorkerRow> workers;  // forgotten ones too: their numbers are not given again
+  std::vector<WorkerRow> workers;  // the tracked ones (forgotten_ms 0), in registration order
+  // The highest WorkerNumber of every worker row, forgotten ones included, so that a
+  // restarted coordinator never hands a number out again without reading those rows.
+  int64_t max_worker_number = 0;
 };
+
+// The number a worker id ends with ("name-12": 12), as the scheduler gives them; 0 for
+// an id without one.
+inline int64_t WorkerNumber(std::string_view id) {
+  const auto dash = id.rfind('-');
+  if (dash == std::string_view::npos || dash + 1 >= id.size() || id.size() - dash > 19) return 0;
+  int64_t n = 0;
+  for (const char c : id.substr(dash + 1)) {
+    if (c < '0' || c > '9') return 0;
+    n = 10 * n + (c - '0');
+  }
+  return n;
+}
 
 class Store {
  public:

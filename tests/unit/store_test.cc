@@ -95,8 +95,27 @@ TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
   EXPECT_EQ((*workers)[0].completed, 3);
   EXPECT_EQ((*workers)[0].forgotten_ms, 9000);
   EXPECT_EQ((*workers)[1].forgotten_ms, 0);
-  // The snapshot has them all (a restarted coordinator must not hand out their numbers).
-  EXPECT_EQ(store_->Load()->workers.size(), 2u);
+  // The snapshot leaves the forgotten one out but counts its number, so that a restarted
+  // coordinator neither holds the rows of every worker ever registered nor hands it out.
+  Batch later;
+  later.workers.push_back(WorkerRow{"w-7", "w", 1, 50, 60, 0, 9500});
+  later.workers.push_back(WorkerRow{"odd-name-x", "odd-name-x", 1, 55, 60, 0});
+  ASSERT_TRUE(store_->Apply(later).ok());
+  const auto snap = store_->Load();
+  ASSERT_TRUE(snap.ok());
+  ASSERT_EQ(snap->workers.size(), 2u);
+  EXPECT_EQ(snap->workers[0].id, "w-2");
+  EXPECT_EQ(snap->workers[1].id, "odd-name-x");
+  EXPECT_EQ(snap->max_worker_number, 7);
+}
+
+TEST(WorkerNumber, IsTheNumberAfterTheLastDash) {
+  EXPECT_EQ(WorkerNumber("gpu-box-12"), 12);
+  EXPECT_EQ(WorkerNumber("worker-1"), 1);
+  EXPECT_EQ(WorkerNumber("no-number-x"), 0);
+  EXPECT_EQ(WorkerNumber("nodash"), 0);
+  EXPECT_EQ(WorkerNumber("trailing-"), 0);
+  EXPECT_EQ(WorkerNumber("w-1234567890123456789"), 0);  // more digits than an id has
 }
 
 TEST_P(StoreContract, JobUpdatesReplaceStateButNotConfig) {
