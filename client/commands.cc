@@ -398,10 +398,11 @@ int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
   return 0;
 }
 
-int Workers(Connection& c, bool all) {
+int Workers(Connection& c, bool all, int limit) {
   v1::WorkersReply reply;
   v1::WorkersRequest req;
   req.set_all(all);
+  req.set_limit(limit);
   auto ctx = c.Context();
   const grpc::Status st = c.stub().Workers(ctx.get(), req, &reply);
   if (!st.ok()) return ReportError("workers", st);
@@ -411,6 +412,10 @@ int Workers(Connection& c, bool all) {
                     std::to_string(w.completed())});
   }
   PrintTable({"worker", "state", "slots", "running", "completed"}, rows, std::cout);
+  if (reply.forgotten_left_out() > 0) {
+    std::cerr << "tells: workers: " << reply.forgotten_left_out()
+              << " forgotten workers registered earlier are not listed (--limit N lists more)\n";
+  }
   return 0;
 }
 

@@ -31,7 +31,8 @@ void PrintResults(const std::vector<ResultRow2>& rows, const std::vector<std::st
                   const std::string& format);
 int PrintCurves(Connection& c, int64_t job, const std::string& format);
 int PrintPolicy(Connection& c, int64_t job, const std::string& format);
-int Workers(Connection& c, bool all);  // all: also the forgotten ones
+// all: also the `limit` most recently registered forgotten ones (0: the coordinator's 1,000).
+int Workers(Connection& c, bool all, int limit = 0);
 // Splits a file into YAML documents; each is padded with blank lines to keep its line numbers.
 std::vector<std::string> SplitDocuments(const std::string& text);
 int Export(Connection& c, const std::string& out);

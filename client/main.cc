@@ -60,6 +60,11 @@ int main(int argc, char** argv) {
   auto* c_workers = app.add_subcommand("workers", "workers known to the coordinator");
   bool all_workers = false;
   c_workers->add_flag("--all", all_workers, "also the workers it has forgotten (gone or lost for long)");
+  int workers_limit = 0;
+  c_workers
+      ->add_option("--limit", workers_limit,
+                   "with --all: the most recently registered forgotten workers to list (default 1000)")
+      ->check(CLI::Range(1, 1000000));
   std::string report_dir;
   auto* c_report = app.add_subcommand("report", "figures and summary of a finished sweep");
   std::vector<std::string> report_sweeps;
@@ -117,7 +122,7 @@ int main(int argc, char** argv) {
   if (c_results->parsed()) return Results(c, sweep, split(group_by), format);
   if (c_curves->parsed()) return PrintCurves(c, job, doc_format);
   if (c_policy->parsed()) return PrintPolicy(c, job, doc_format);
-  if (c_workers->parsed()) return Workers(c, all_workers);
+  if (c_workers->parsed()) return Workers(c, all_workers, workers_limit);
   if (c_report->parsed()) return Report(c, report_sweeps, report_dir);
   if (c_export->parsed()) return Export(c, out);
   return 2;

@@ -68,9 +68,16 @@ class MemoryStore final : public Store {
     return s;
   }
 
-  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override {
+  absl::StatusOr<WorkerRows> GetWorkers(size_t forgotten_limit) override {
     std::lock_guard lock(mu_);
-    return WorkersLocked();
+    WorkerRows out;
+    out.rows = WorkersLocked();
+    const auto forgotten = static_cast<size_t>(std::count_if(
+        out.rows.begin(), out.rows.end(), [](const WorkerRow& w) { return w.forgotten_ms != 0; }));
+    int64_t skip = static_cast<int64_t>(forgotten > forgotten_limit ? forgotten - forgotten_limit : 0);
+    out.forgotten_left_out = skip;
+    std::erase_if(out.rows, [&skip](const WorkerRow& w) { return w.forgotten_ms != 0 && skip-- > 0; });
+    return out;
   }
 
   absl::StatusOr<std::optional<ResultRow>> GetResult(const std::string& key) override {

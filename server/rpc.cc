@@ -757,8 +757,11 @@ grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx,
 grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx,
                                                 const v1::WorkersRequest* req, v1::WorkersReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
-    auto workers = scheduler_->Workers(req->all());
+    if (req->limit() < 0 || req->limit() > 1000000) return Invalid("limit", "must be in [0, 1000000]");
+    int64_t left_out = 0;
+    auto workers = scheduler_->Workers(req->all(), req->limit() > 0 ? req->limit() : 1000, &left_out);
     if (!workers.ok()) return ToGrpc(workers.status());
+    reply->set_forgotten_left_out(left_out);
     for (const auto& w : *workers) {
       auto* out = reply->add_workers();
       out->set_id(w.row.id);

@@ -429,12 +429,14 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   return out.dump();
 }
 
-absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
+absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forgotten_limit,
+                                                           int64_t* forgotten_left_out) {
   std::vector<WorkerInfo> out;
   // Every row, for `all`, read before the lock is taken, so that leases and results do not
   // wait on the store for a client's listing.
-  std::optional<absl::StatusOr<std::vector<WorkerRow>>> rows;
-  if (all) rows.emplace(store_->GetWorkers());
+  std::optional<absl::StatusOr<WorkerRows>> rows;
+  if (all) rows.emplace(store_->GetWorkers(forgotten_limit));
+  if (forgotten_left_out != nullptr) *forgotten_left_out = 0;
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
@@ -449,7 +451,8 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all) {
   // (their rows in the store lag behind: last seen is written with other changes). One
   // registered since the rows were read is left out, as if listed a moment earlier.
   if (!rows->ok()) return rows->status();
-  for (auto& r : **rows) {
+  if (forgotten_left_out != nullptr) *forgotten_left_out = (*rows)->forgotten_left_out;
+  for (auto& r : (*rows)->rows) {
     auto it = workers_.find(r.id);
     out.push_back(it != workers_.end() ? tracked(it->second) : WorkerInfo{std::move(r), 0, "forgotten"});
   }

@@ -118,8 +118,11 @@ class Scheduler {
   absl::StatusOr<int64_t> Cancel(int64_t sweep_id);
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);
-  // The workers tracked; with `all`, the forgotten ones too (read from the store).
-  absl::StatusOr<std::vector<WorkerInfo>> Workers(bool all = false);
+  // The workers tracked; with `all`, the `forgotten_limit` most recently registered
+  // forgotten ones too (read from the store), and `*forgotten_left_out` (if given) how
+  // many older forgotten ones are not listed.
+  absl::StatusOr<std::vector<WorkerInfo>> Workers(bool all = false, size_t forgotten_limit = SIZE_MAX,
+                                                  int64_t* forgotten_left_out = nullptr);
   // How many jobs are leased (running, or finished with their results on the way).
   size_t LeasedJobs();
   absl::Status Backup(const std::string& path);

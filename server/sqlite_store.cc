@@ -338,7 +338,7 @@ class SqliteStore final : public Store {
         snap.jobs.push_back(std::move(r));
       }
     }
-    auto workers = WorkersLocked(/*tracked_only=*/true, &snap.max_worker_number);
+    auto workers = WorkersLocked(kEveryForgotten, &snap.max_worker_number);
     if (!workers.ok()) return workers.status();
     snap.workers = *std::move(workers);
     return snap;
@@ -441,9 +441,18 @@ class SqliteStore final : public Store {
     return std::optional<std::string>(Text(q.get(), 0));
   }
 
-  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override {
+  absl::StatusOr<WorkerRows> GetWorkers(size_t forgotten_limit) override {
     std::lock_guard lock(mu_);
-    return WorkersLocked();
+    auto n = Cached("SELECT COUNT(*) FROM workers WHERE forgotten_ms != 0");
+    if (sqlite3_step(n.get()) != SQLITE_ROW) return Error("counting workers");
+    const auto forgotten = static_cast<size_t>(sqlite3_column_int64(n.get(), 0));
+    WorkerRows out;
+    out.forgotten_left_out =
+        static_cast<int64_t>(forgotten > forgotten_limit ? forgotten - forgotten_limit : 0);
+    auto rows = WorkersLocked(out.forgotten_left_out);
+    if (!rows.ok()) return rows.status();
+    out.rows = *std::move(rows);
+    return out;
   }
 
   absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() override {
@@ -652,9 +661,12 @@ class SqliteStore final : public Store {
     return absl::OkStatus();
   }
 
-  // Every worker row, or only the tracked ones; `max_number`, if given, gets the highest
-  // WorkerNumber of every row (the forgotten ones' are read but not kept).
-  absl::StatusOr<std::vector<WorkerRow>> WorkersLocked(bool tracked_only = false,
+  // The worker rows in registration order but for the first `skip_forgotten` forgotten
+  // ones (kEveryForgotten: the tracked ones only); `max_number`, if given, gets the
+  // highest WorkerNumber of every row, those left out included. Rows left out are stepped
+  // over, never kept.
+  static constexpr int64_t kEveryForgotten = INT64_MAX;
+  absl::StatusOr<std::vector<WorkerRow>> WorkersLocked(int64_t skip_forgotten,
                                                        int64_t* max_number = nullptr) {
     std::vector<WorkerRow> out;
     auto q = Cached(
@@ -666,7 +678,10 @@ class SqliteStore final : public Store {
         const auto* id = reinterpret_cast<const char*>(sqlite3_column_text(q.get(), 0));
         if (id != nullptr) *max_number = std::max(*max_number, WorkerNumber(id));
       }
-      if (tracked_only && sqlite3_column_int64(q.get(), 6) != 0) continue;
+      if (skip_forgotten > 0 && sqlite3_column_int64(q.get(), 6) != 0) {
+        --skip_forgotten;
+        continue;
+      }
       WorkerRow r;
       r.id = Text(q.get(), 0);
       r.name = Text(q.get(), 1);

@@ -98,6 +98,11 @@ struct Snapshot {
   int64_t max_worker_number = 0;
 };
 
+struct WorkerRows {
+  std::vector<WorkerRow> rows;
+  int64_t forgotten_left_out = 0;  // forgotten workers registered earlier than those in rows
+};
+
 // The number a worker id ends with ("name-12": 12), as the scheduler gives them; 0 for
 // an id without one.
 inline int64_t WorkerNumber(std::string_view id) {
@@ -140,9 +145,9 @@ class Store {
   virtual absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
       int64_t sweep_id, int64_t first_id, int64_t last_id) = 0;
   virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
-  // Every worker ever registered, forgotten ones included, in registration order (those
-  // of the same millisecond by id).
-  virtual absl::StatusOr<std::vector<WorkerRow>> GetWorkers() = 0;
+  // Every tracked worker and the `forgotten_limit` most recently registered forgotten
+  // ones, in registration order (those of the same millisecond by id).
+  virtual absl::StatusOr<WorkerRows> GetWorkers(size_t forgotten_limit) = 0;
   // Largest ids in use (0 when empty), so that new ids never collide after a restart.
   virtual absl::StatusOr<std::pair<int64_t, int64_t>> MaxIds() = 0;  // sweeps, jobs
   // A consistent copy of the whole database into `path` (SQLite's online backup).

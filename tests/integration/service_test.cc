@@ -934,7 +934,7 @@ TEST(Service, StoppedWorkersAreForgottenAndListedWithAll) {
 // up; once one has stopped, the next registration takes its place.
 TEST(Service, RegistrationsBeyondMaxWorkersAreRefusedUntilOneStops) {
   Stack s("max-workers");
-  s.StartCoordinator({"--max-workers", "1"});
+  s.StartCoordinator({"--max-workers", "1", "--heartbeat-ms", "250"});
   const pid_t one = s.StartWorker("one");
   ASSERT_TRUE(WaitFor([&] { return s.Tells({"workers"}).out.find("one-") != std::string::npos; },
                       std::chrono::seconds(10)));
@@ -957,7 +957,22 @@ TEST(Service, RegistrationsBeyondMaxWorkersAreRefusedUntilOneStops) {
   EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("forgotten to make room (--max-workers)"),
             std::string::npos);
   const auto all = s.Tells({"workers", "--all"});
+  EXPECT_NE(all.out.find("one-"), std::string::npos) << all.out;
   EXPECT_NE(all.out.find("forgotten"), std::string::npos) << all.out;
+  // two never heartbeats: lost after three intervals, it makes room for three. `--all`
+  // then lists the latest forgotten workers up to --limit, and says how many it left out.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // > 3 x 250 ms
+  reg.set_name("three");
+  const grpc::Status third = stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &reply);
+  ASSERT_TRUE(third.ok()) << third.error_message();
+  const auto latest = s.Tells({"workers", "--all", "--limit", "1"});
+  ASSERT_EQ(latest.code, 0) << latest.err;
+  EXPECT_NE(latest.out.find("three-"), std::string::npos) << latest.out;
+  EXPECT_NE(latest.out.find("two-"), std::string::npos) << latest.out;
+  EXPECT_EQ(latest.out.find("one-"), std::string::npos) << latest.out;
+  EXPECT_NE(latest.err.find("1 forgotten workers registered earlier are not listed"), std::string::npos)
+      << latest.err;
+  EXPECT_EQ(s.Tells({"workers", "--all", "--limit", "0"}).code, 2);  // out of range
 }
 
 // A watch asked for one update a minute still ends as soon as its sweep does, whether a

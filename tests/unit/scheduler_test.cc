@@ -39,7 +39,9 @@ class FlakyStore final : public Store {
   absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& d) override {
     return inner_->GetPolicy(d);
   }
-  absl::StatusOr<std::vector<WorkerRow>> GetWorkers() override { return inner_->GetWorkers(); }
+  absl::StatusOr<WorkerRows> GetWorkers(size_t forgotten_limit) override {
+    return inner_->GetWorkers(forgotten_limit);
+  }
   absl::StatusOr<bool> HasResult(const std::string& k) override { return inner_->HasResult(k); }
   absl::StatusOr<std::string> GetJobConfig(int64_t id) override { return inner_->GetJobConfig(id); }
   absl::StatusOr<std::map<int64_t, std::string>> GetSweepJobConfigs(int64_t s, int64_t first,

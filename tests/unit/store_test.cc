@@ -87,14 +87,16 @@ TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
   forget.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 25, 3, 9000});
   ASSERT_TRUE(store_->Apply(forget).ok());
   Reopen();
-  const auto workers = store_->GetWorkers();
-  ASSERT_TRUE(workers.ok());
-  ASSERT_EQ(workers->size(), 2u);
-  EXPECT_EQ((*workers)[0].id, "w-1");  // registration order
-  EXPECT_EQ((*workers)[0].last_seen_ms, 25);
-  EXPECT_EQ((*workers)[0].completed, 3);
-  EXPECT_EQ((*workers)[0].forgotten_ms, 9000);
-  EXPECT_EQ((*workers)[1].forgotten_ms, 0);
+  const auto listed = store_->GetWorkers(100);
+  ASSERT_TRUE(listed.ok());
+  const std::vector<WorkerRow>& workers = listed->rows;
+  ASSERT_EQ(workers.size(), 2u);
+  EXPECT_EQ(workers[0].id, "w-1");  // registration order
+  EXPECT_EQ(workers[0].last_seen_ms, 25);
+  EXPECT_EQ(workers[0].completed, 3);
+  EXPECT_EQ(workers[0].forgotten_ms, 9000);
+  EXPECT_EQ(workers[1].forgotten_ms, 0);
+  EXPECT_EQ(listed->forgotten_left_out, 0);
   // The snapshot leaves the forgotten one out but counts its number, so that a restarted
   // coordinator neither holds the rows of every worker ever registered nor hands it out.
   Batch later;
@@ -107,6 +109,34 @@ TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
   EXPECT_EQ(snap->workers[0].id, "w-2");
   EXPECT_EQ(snap->workers[1].id, "odd-name-x");
   EXPECT_EQ(snap->max_worker_number, 7);
+}
+
+// A listing of forgotten workers is bounded: every tracked worker, and the most recently
+// registered forgotten ones up to the limit, with the count of those left out.
+TEST_P(StoreContract, WorkersListTheTrackedOnesAndTheLatestForgottenOnes) {
+  Batch b;
+  for (int i = 1; i <= 6; ++i) {
+    // w-1..w-6 registered at 10..60; w-2, w-3, w-5 and w-6 forgotten.
+    const bool forgotten = i != 1 && i != 4;
+    b.workers.push_back(WorkerRow{Cat("w-", i), "w", 1, 10 * i, 10 * i + 5, 0, forgotten ? 1000 : 0});
+  }
+  ASSERT_TRUE(store_->Apply(b).ok());
+  auto ids = [&](size_t limit, int64_t* left_out) {
+    std::vector<std::string> out;
+    const auto listed = store_->GetWorkers(limit);
+    EXPECT_TRUE(listed.ok()) << listed.status();
+    if (!listed.ok()) return out;
+    for (const auto& w : listed->rows) out.push_back(w.id);
+    *left_out = listed->forgotten_left_out;
+    return out;
+  };
+  int64_t left_out = -1;
+  EXPECT_EQ(ids(2, &left_out), (std::vector<std::string>{"w-1", "w-4", "w-5", "w-6"}));
+  EXPECT_EQ(left_out, 2);
+  EXPECT_EQ(ids(0, &left_out), (std::vector<std::string>{"w-1", "w-4"}));
+  EXPECT_EQ(left_out, 4);
+  EXPECT_EQ(ids(10, &left_out), (std::vector<std::string>{"w-1", "w-2", "w-3", "w-4", "w-5", "w-6"}));
+  EXPECT_EQ(left_out, 0);
 }
 
 TEST(WorkerNumber, IsTheNumberAfterTheLastDash) {
@@ -420,11 +450,11 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   EXPECT_EQ((*again->GetResult("k3"))->metrics, (std::map<std::string, double>{{"m", 3.5}}));
   EXPECT_EQ((*again->GetResult("k2"))->created_ms, 6);
   // Schema 3: its workers are still tracked (not forgotten).
-  const auto workers = again->GetWorkers();
-  ASSERT_TRUE(workers.ok());
-  ASSERT_EQ(workers->size(), 1u);
-  EXPECT_EQ((*workers)[0].completed, 1);
-  EXPECT_EQ((*workers)[0].forgotten_ms, 0);
+  const auto listed = again->GetWorkers(100);
+  ASSERT_TRUE(listed.ok());
+  ASSERT_EQ(listed->rows.size(), 1u);
+  EXPECT_EQ(listed->rows[0].completed, 1);
+  EXPECT_EQ(listed->rows[0].forgotten_ms, 0);
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
