@@ -193,6 +193,8 @@ namespace {
 constexpr auto kTickEvery = std::chrono::milliseconds(100);
 // Workers are forgotten after at least a second of silence: looking once a second is enough.
 constexpr auto kForgetEvery = std::chrono::seconds(1);
+// Forgotten workers listed by `tells workers --all` when the request sets no limit.
+constexpr size_t kForgottenListed = 1000;
 
 // Puts leased jobs into a reply, one log line each.
 void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
@@ -759,7 +761,8 @@ grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
     if (req->limit() < 0 || req->limit() > 1000000) return Invalid("limit", "must be in [0, 1000000]");
     int64_t left_out = 0;
-    auto workers = scheduler_->Workers(req->all(), req->limit() > 0 ? req->limit() : 1000, &left_out);
+    auto workers = scheduler_->Workers(
+        req->all(), req->limit() > 0 ? static_cast<size_t>(req->limit()) : kForgottenListed, &left_out);
     if (!workers.ok()) return ToGrpc(workers.status());
     reply->set_forgotten_left_out(left_out);
     for (const auto& w : *workers) {

@@ -70,9 +70,7 @@ absl::Status Scheduler::Load() {
   next_lease_id_ = std::max(next_lease_id_, now * 1000);
   // Forgotten workers are not loaded; their numbers are still never given again.
   next_worker_ = std::max(next_worker_, snap->max_worker_number + 1);
-  for (auto& r : snap->workers) {
-    if (r.forgotten_ms == 0) workers_[r.id].row = std::move(r);
-  }
+  for (auto& r : snap->workers) workers_[r.id].row = std::move(r);
   for (auto& [id, job] : jobs_) {
     if (job.row.state == JobState::kLeased) {
       auto it = workers_.find(job.row.worker);
@@ -434,9 +432,13 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forg
   std::vector<WorkerInfo> out;
   // Every row, for `all`, read before the lock is taken, so that leases and results do not
   // wait on the store for a client's listing.
-  std::optional<absl::StatusOr<WorkerRows>> rows;
-  if (all) rows.emplace(store_->GetWorkers(forgotten_limit));
-  if (forgotten_left_out != nullptr) *forgotten_left_out = 0;
+  WorkerRows rows;
+  if (all) {
+    auto read = store_->GetWorkers(forgotten_limit);
+    if (!read.ok()) return read.status();
+    rows = *std::move(read);
+  }
+  if (forgotten_left_out != nullptr) *forgotten_left_out = rows.forgotten_left_out;
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
@@ -450,9 +452,7 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forg
   // Every row, in registration order; the tracked ones as the scheduler knows them now
   // (their rows in the store lag behind: last seen is written with other changes). One
   // registered since the rows were read is left out, as if listed a moment earlier.
-  if (!rows->ok()) return rows->status();
-  if (forgotten_left_out != nullptr) *forgotten_left_out = (*rows)->forgotten_left_out;
-  for (auto& r : (*rows)->rows) {
+  for (auto& r : rows.rows) {
     auto it = workers_.find(r.id);
     out.push_back(it != workers_.end() ? tracked(it->second) : WorkerInfo{std::move(r), 0, "forgotten"});
   }
