@@ -1,11 +1,10 @@
 # The `tells` CLI: talks to a coordinator over gRPC; `tells local` runs a whole stack.
 add_library(tells_client connection.cc commands.cc results.cc process.cc local.cc report.cc)
 target_include_directories(tells_client PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(tells_client PUBLIC tells_proto tells_channel nlohmann_json::nlohmann_json yaml-cpp tells_train
-                      PRIVATE tells_warnings)
+target_link_libraries(tells_client PUBLIC tells_proto tells_net tells_game nlohmann_json::nlohmann_json yaml-cpp
+                      PRIVATE tells_options)
 set_source_files_properties(commands.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)
 
 add_executable(tells main.cc)
-target_link_libraries(tells PRIVATE tells_client tells_runtime CLI11::CLI11 tells_warnings)
-tells_program(tells)
+target_link_libraries(tells PRIVATE tells_client CLI11::CLI11 tells_options)
 install(TARGETS tells RUNTIME DESTINATION bin)

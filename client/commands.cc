@@ -13,10 +13,17 @@
 #include <sstream>
 
 #include "client/results.h"
+#include "common/base/files.h"
+#include "common/base/strings.h"
 #include "nlohmann/json.hpp"
-#include "worker/train/strings.h"
 
 namespace tells {
+namespace {
+// Files are read no further than the coordinator would take them.
+constexpr size_t kMaxSweepFileBytes = size_t{1} << 20;
+constexpr size_t kMaxMapFileBytes = size_t{1} << 20;
+}  // namespace
+
 namespace {
 
 using json = nlohmann::json;
@@ -183,11 +190,12 @@ std::vector<std::string> SplitDocuments(const std::string& text) {
 }
 
 int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids) {
-  std::string text;
-  if (!ReadWholeFile(o.file, &text)) {
-    std::cerr << "tells: " << o.file << ": cannot read the sweep file\n";
+  auto read = ReadFile(o.file, kMaxSweepFileBytes);
+  if (!read.ok()) {
+    std::cerr << "tells: " << read.status().message() << "\n";
     return 2;
   }
+  const std::string text = *std::move(read);
   std::vector<int64_t> ids;
   for (const std::string& doc : SplitDocuments(text)) {
     v1::SubmitRequest req;
@@ -202,8 +210,8 @@ int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_id
         if (game != "nav5x5" && game != "keydoor") {
           std::filesystem::path p(game);
           if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
-          std::string map;
-          if (ReadWholeFile(p.string(), &map)) (*req.mutable_files())[game] = map;
+          auto map = ReadFile(p, kMaxMapFileBytes);
+          if (map.ok()) (*req.mutable_files())[game] = *std::move(map);
         }
       }
     } catch (const YAML::Exception&) {
@@ -354,7 +362,7 @@ int PrintCurves(Connection& c, int64_t job, const std::string& format) {
   for (size_t i = 0; i < n; ++i) {
     for (size_t k = 0; k < names.size(); ++k) {
       const auto& v = curves[names[k]];
-      std::cout << (k ? "," : "") << (i < v.size() ? Cat(v[i].get<double>()) : "");
+      std::cout << (k ? "," : "") << (i < v.size() ? FormatNumber(v[i].get<double>(), kCsvDigits) : "");
     }
     std::cout << "\n";
   }

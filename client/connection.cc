@@ -1,6 +1,6 @@
 #include "client/connection.h"
 
-#include "worker/train/strings.h"
+#include "common/base/strings.h"
 
 #include <fstream>
 #include <iostream>

@@ -7,7 +7,7 @@
 #include <memory>
 #include <string>
 
-#include "common/channel.h"
+#include "common/net/channel.h"
 #include "tells/v1/tells.grpc.pb.h"
 
 namespace tells {

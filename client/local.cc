@@ -22,7 +22,7 @@
 #include "client/commands.h"
 #include "client/process.h"
 #include "client/report.h"
-#include "worker/train/strings.h"
+#include "common/base/strings.h"
 
 namespace tells {
 namespace {

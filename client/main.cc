@@ -7,12 +7,12 @@
 #include "CLI/CLI.hpp"
 #include "client/commands.h"
 #include "client/report.h"
-#include "common/runtime.h"
-#include "worker/train/strings.h"
+#include "common/base/process.h"
+#include "common/base/strings.h"
 
 int main(int argc, char** argv) {
   using namespace tells;
-  SetUpProcess(size_t{4} << 20);
+  SetUpProcess();
   CLI::App app{"tells: submit, watch and query information-regularisation sweeps"};
   app.require_subcommand(1);
   ConnectionOptions co;

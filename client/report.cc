@@ -13,10 +13,10 @@
 
 #include "client/commands.h"
 #include "client/results.h"
+#include "common/base/strings.h"
+#include "common/game/exact.h"
+#include "common/game/game.h"
 #include "nlohmann/json.hpp"
-#include "worker/train/exact.h"
-#include "worker/train/game.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -37,7 +37,7 @@ struct GroupKey {
   bool operator==(const GroupKey& o) const = default;
 };
 
-std::string BetaLabel(double b) { return b == 0.0 ? "0" : Cat(b > 0 ? "+" : "", b); }
+std::string BetaLabel(double b) { return b == 0.0 ? "0" : Cat(b > 0 ? "+" : "", FormatNumber(b)); }
 std::string Label(const GroupKey& k, bool with_iir) {
   return Cat(k.regularizer, " β=", BetaLabel(k.beta),
              with_iir ? (k.info_in_return ? " (info in return)" : " (local)") : "");
@@ -541,11 +541,11 @@ class Reporter {
           << r.key.beta << "," << r.n;
       for (const auto& m : metrics) {
         auto it = r.stats.find(m);
-        csv << "," << (it == r.stats.end() ? "" : Cat(it->second.first)) << ","
-            << (it == r.stats.end() ? "" : Cat(it->second.second));
+        csv << "," << (it == r.stats.end() ? "" : FormatNumber(it->second.first)) << ","
+            << (it == r.stats.end() ? "" : FormatNumber(it->second.second));
       }
-      csv << "," << (std::isnan(r.master_share) ? "" : Cat(r.master_share)) << ","
-          << (std::isnan(r.first_move_bits) ? "" : Cat(r.first_move_bits)) << "\n";
+      csv << "," << (std::isnan(r.master_share) ? "" : FormatNumber(r.master_share)) << ","
+          << (std::isnan(r.first_move_bits) ? "" : FormatNumber(r.first_move_bits)) << "\n";
     }
 
     std::ofstream md(fs::path(out_) / "summary.md");

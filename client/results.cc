@@ -6,8 +6,8 @@
 #include <set>
 #include <utility>
 
+#include "common/base/strings.h"
 #include "nlohmann/json.hpp"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -91,14 +91,6 @@ void PrintCsvOrTable(const std::vector<std::string>& header,
     for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
     out << "\n";
   }
-}
-
-std::string FormatNumber(double v, int digits) {
-  // to_chars' general format with a precision is printf's %.*g (without the locale), at a
-  // fraction of its cost: a results table is thousands of numbers.
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, digits);
-  return std::string(buf, r.ptr);
 }
 
 namespace {

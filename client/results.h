@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "common/base/strings.h"
 #include "tells/v1/tells.pb.h"
 
 namespace tells {
@@ -62,10 +63,9 @@ void PrintTable(const std::vector<std::string>& header, const std::vector<std::v
 void PrintCsvOrTable(const std::vector<std::string>& header,
                      const std::vector<std::vector<std::string>>& rows, const std::string& format,
                      std::ostream& out);
-// A number as printed: %g with `digits` significant digits. CSV keeps 6 (what a C++
-// stream writes by default), the table 4.
+// Numbers are printed with FormatNumber (common/base/strings.h): CSV keeps 6 significant
+// digits (what a C++ stream writes by default), the table 4.
 inline constexpr int kCsvDigits = 6;
 inline constexpr int kTableDigits = 4;
-std::string FormatNumber(double v, int digits);
 
 }  // namespace tells

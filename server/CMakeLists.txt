@@ -1,15 +1,13 @@
 # The coordinator: sweep expansion, scheduler, store, RPC layer.
-add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc wal_vfs.cc memory_store.cc auth.cc)
+add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc memory_store.cc auth.cc)
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
-# tells_job parses and keys job documents; the server never trains.
-target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_runtime tells_warnings)
+target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_options)
 
 add_library(tells_rpc rpc.cc log_sink.cc)
-target_link_libraries(tells_rpc PUBLIC tells_server tells_proto tells_spdlog PRIVATE tells_runtime tells_warnings)
+target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_options)
 
 add_executable(tells-coordinator main.cc)
-target_link_libraries(tells-coordinator PRIVATE tells_rpc tells_runtime CLI11::CLI11 tells_warnings)
-tells_program(tells-coordinator)
+target_link_libraries(tells-coordinator PRIVATE tells_rpc CLI11::CLI11 tells_options)
 install(TARGETS tells-coordinator RUNTIME DESTINATION bin)
 # yaml-cpp 0.7's node/impl.h trips GCC 12's -Wdangling-pointer when instantiated.
 set_source_files_properties(sweep.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)

@@ -3,7 +3,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "worker/train/strings.h"
+#include "common/base/strings.h"
 
 namespace tells {
 

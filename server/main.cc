@@ -21,19 +21,19 @@
 #include <sstream>
 
 #include "CLI/CLI.hpp"
-#include "common/runtime.h"
+#include "common/base/files.h"
+#include "common/base/process.h"
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
 #include "server/auth.h"
 #include "server/log_sink.h"
 #include "server/rpc.h"
 #include "server/scheduler.h"
 #include "server/store.h"
-#include "server/wal_vfs.h"
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
 
 int main(int argc, char** argv) {
   // ~13 MB in use during a 1,000-job run; the first 4 MB are what its start needs.
-  tells::SetUpProcess(size_t{16} << 20, size_t{4} << 20);
+  tells::SetUpProcess();
   // SIGTERM and SIGINT are held from the start, in every thread (threads inherit the
   // mask), and taken by sigwait below: a stop asked for while starting up is not lost,
   // and the main thread sleeps until then instead of polling a flag.
@@ -142,17 +142,22 @@ int main(int argc, char** argv) {
   if (!tls_cert.empty()) {
     grpc::SslServerCredentialsOptions ssl;
     grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-    if (!tells::ReadWholeFile(tls_key, &pair.private_key) ||
-        !tells::ReadWholeFile(tls_cert, &pair.cert_chain)) {
-      std::cerr << "tells-coordinator: cannot read " << tls_cert << " or " << tls_key << "\n";
+    auto key = tells::ReadFile(tls_key, 1 << 20);
+    auto cert = tells::ReadFile(tls_cert, 1 << 20);
+    if (!key.ok() || !cert.ok()) {
+      std::cerr << "tells-coordinator: " << (key.ok() ? cert : key).status().message() << "\n";
       return 1;
     }
+    pair.private_key = *std::move(key);
+    pair.cert_chain = *std::move(cert);
     ssl.pem_key_cert_pairs.push_back(pair);
     if (!tls_client_ca.empty()) {
-      if (!tells::ReadWholeFile(tls_client_ca, &ssl.pem_root_certs)) {
-        std::cerr << "tells-coordinator: cannot read " << tls_client_ca << "\n";
+      auto ca = tells::ReadFile(tls_client_ca, 1 << 20);
+      if (!ca.ok()) {
+        std::cerr << "tells-coordinator: " << ca.status().message() << "\n";
         return 1;
       }
+      ssl.pem_root_certs = *std::move(ca);
       ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
     }
     creds = grpc::SslServerCredentials(ssl);
@@ -182,7 +187,6 @@ int main(int argc, char** argv) {
   // clients connect: OpenSSL sets its providers up at the first digest (~1 ms; a submit
   // hashes every job's key), and the rest of the heap is mapped in.
   (void)tells::Sha256Hex("");
-  tells::MapInRestOfHeap();
 
   int sig = 0;
   while (sigwait(&stop_signals, &sig) != 0) {
@@ -207,12 +211,9 @@ int main(int argc, char** argv) {
   getrusage(RUSAGE_SELF, &usage);
   // What the run cost, for benchmarks (tests/bench/sched_bench reads the first figure).
   auto ms = [](const timeval& t) { return 1000 * static_cast<int64_t>(t.tv_sec) + t.tv_usec / 1000; };
-  const tells::WalVfsStats vfs = tells::GetWalVfsStats();
-  spdlog::info(
-      "stopped ({} ms of CPU used: {} user, {} system; {} page faults; WAL: {} writes (two a frame) in "
-      "{} calls; database file: {} page writes in {} calls)",
-      ms(usage.ru_utime) + ms(usage.ru_stime), ms(usage.ru_utime), ms(usage.ru_stime), usage.ru_minflt,
-      vfs.wal_writes, vfs.wal_write_calls, vfs.db_writes, vfs.db_write_calls);
+  spdlog::info("stopped ({} ms of CPU used: {} user, {} system; {} page faults)",
+               ms(usage.ru_utime) + ms(usage.ru_stime), ms(usage.ru_utime), ms(usage.ru_stime),
+               usage.ru_minflt);
   spdlog::shutdown();
   std::fflush(nullptr);
   std::_Exit(0);

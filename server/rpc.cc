@@ -7,10 +7,10 @@
 #include <filesystem>
 #include <fstream>
 
-#include "common/runtime.h"
+#include "common/base/process.h"
+#include "common/base/strings.h"
 #include "server/log_sink.h"
 #include "worker/job/job.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {

@@ -4,11 +4,11 @@
 #include <chrono>
 #include <random>
 
-#include "common/runtime.h"
+#include "common/base/process.h"
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -89,7 +89,6 @@ absl::Status Scheduler::Load() {
   }
   if (auto st = ApplyLocked(unblock); !st.ok()) return st;
   for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
-  ReleaseFreeHeap();  // the snapshot's memory
   return absl::OkStatus();
 }
 
@@ -280,7 +279,6 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
     for (const auto& r : unblock.jobs) SetJobLocked(jobs_.at(r.id), r);
     sweep_id = sweep.id;
   }
-  ReleaseFreeHeap();  // the plan and its batch were transient
   Notify();
   std::lock_guard lock(mu_);
   return InfoLocked(sweeps_.at(sweep_id));

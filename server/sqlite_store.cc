@@ -12,10 +12,9 @@
 #include <mutex>
 #include <thread>
 
-#include "common/runtime.h"
+#include "common/base/process.h"
+#include "common/base/strings.h"
 #include "server/store.h"
-#include "server/wal_vfs.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -219,7 +218,7 @@ class SqliteStore final : public Store {
     const bool fresh = !std::filesystem::exists(path, ec) || std::filesystem::file_size(path, ec) == 0;
     if (sqlite3_open_v2(path.c_str(), &db_,
                         SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                        WalVfsName()) != SQLITE_OK) {
+                        nullptr) != SQLITE_OK) {
       return absl::UnavailableError(
           Cat(path, ": cannot open database: ", db_ ? sqlite3_errmsg(db_) : "out of memory"));
     }
@@ -266,7 +265,11 @@ class SqliteStore final : public Store {
     // waits for the disk, so that it survives the machine too.
     if (auto st = Exec("PRAGMA synchronous=NORMAL"); !st.ok()) return st;
     if (auto st = Prepare(); !st.ok()) return st;
-    StartCheckpointer(path);
+    if (options.checkpoints) {
+      StartCheckpointer(path);
+    } else {
+      sqlite3_wal_autocheckpoint(db_, 0);
+    }
     return absl::OkStatus();
   }
 
@@ -286,6 +289,13 @@ class SqliteStore final : public Store {
     }
     checkpoint_cv_.notify_one();
     return st;
+  }
+
+  int64_t CacheSpills() override {
+    std::lock_guard lock(mu_);
+    int current = 0, highwater = 0;
+    sqlite3_db_status(db_, SQLITE_DBSTATUS_CACHE_SPILL, &current, &highwater, 0);
+    return current;
   }
 
   void CheckpointSoon(bool idle) override {
@@ -705,7 +715,7 @@ class SqliteStore final : public Store {
   // opened, the writer keeps SQLite's automatic checkpoints.
   void StartCheckpointer(const std::string& path) {
     if (sqlite3_open_v2(path.c_str(), &checkpoint_db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX,
-                        WalVfsName()) != SQLITE_OK) {
+                        nullptr) != SQLITE_OK) {
       sqlite3_close_v2(checkpoint_db_);
       checkpoint_db_ = nullptr;
       return;

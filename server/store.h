@@ -156,6 +156,9 @@ class Store {
   // `idle`: no work is left at all, and the journal's file is cut back to nothing too (so
   // that closing the database, which deletes it, has no blocks left to free).
   virtual void CheckpointSoon(bool /*idle*/) {}
+  // Pages written out before their transaction committed because the page cache was full
+  // (SQLite's SQLITE_DBSTATUS_CACHE_SPILL), for the coordinator's log; 0 for the fake.
+  virtual int64_t CacheSpills() { return 0; }
 
  protected:
   // One read per item, in order; the first failure is the answer (the many-item reads).
@@ -177,6 +180,9 @@ struct SqliteOptions {
   // that dirties more pages than it holds (a big submit into a big file) spills them to the
   // WAL before it commits and writes them again at the commit.
   int cache_mb = 0;
+  // False: the WAL is never folded into the database file, so that it only grows (tests
+  // count the frames a write adds from its size).
+  bool checkpoints = true;
 };
 
 // Opens (creating or migrating) the SQLite database at `path`.

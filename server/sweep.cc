@@ -8,10 +8,11 @@
 #include <optional>
 #include <set>
 
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
+#include "common/base/utf8.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {

@@ -25,11 +25,12 @@
 #include <thread>
 #include <vector>
 
-#include "common/runtime.h"
+#include "common/base/files.h"
+#include "common/base/process.h"
+#include "common/base/strings.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "worker/job/job.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -671,8 +672,9 @@ class Daemon {
   // Reads a spooled result back. Returns false when there is nothing to deliver (gone,
   // or unreadable and dropped).
   bool ReadSpooled(const fs::path& file, Outgoing* o) {
-    std::string text;
-    if (!ReadWholeFile(file.string(), &text)) return false;
+    auto read = ReadFile(file);
+    if (!read.ok()) return false;
+    const std::string text = *std::move(read);
     const auto nl = text.find('\n');
     const json meta = nl == std::string::npos ? json() : json::parse(text.substr(0, nl), nullptr, false);
     if (!meta.is_object()) {

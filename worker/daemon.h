@@ -22,7 +22,7 @@ namespace tells {
 struct DaemonOptions {
   std::string coordinator;  // host:port
   std::string token;        // bearer token, may be empty
-  // From MakeChannelCredentials (common/channel.h), built and checked once by the caller;
+  // From MakeChannelCredentials (common/net/channel.h), built and checked once by the caller;
   // null means plaintext.
   std::shared_ptr<grpc::ChannelCredentials> credentials;
   std::string name;

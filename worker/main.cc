@@ -19,8 +19,8 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
-#include "common/channel.h"
-#include "common/runtime.h"
+#include "common/base/process.h"
+#include "common/net/channel.h"
 #include "worker/daemon.h"
 #include "worker/job/job.h"
 
@@ -95,7 +95,7 @@ bool ReadToken(const std::string& auth_file, std::string* token) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  tells::SetUpProcess(0);
+  tells::SetUpProcess();
   CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
   tells::DaemonOptions d;
   std::string auth_file;

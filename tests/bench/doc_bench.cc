@@ -6,10 +6,10 @@
 #include <cstdlib>
 #include <iostream>
 
+#include "common/base/sha256.h"
 #include "nlohmann/json.hpp"
 #include "server/result_doc.h"
 #include "worker/job/job.h"
-#include "worker/train/sha256.h"
 
 namespace {
 

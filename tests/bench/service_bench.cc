@@ -23,9 +23,9 @@
 #include <vector>
 
 #include "client/process.h"
+#include "common/base/sha256.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
-#include "worker/train/sha256.h"
 
 namespace {
 

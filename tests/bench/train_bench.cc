@@ -2,11 +2,11 @@
 //   build/tests/bench/train_bench --benchmark_min_time=2
 #include <benchmark/benchmark.h>
 
+#include "common/game/exact.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
 #include "worker/train/alice.h"
 #include "worker/train/bob.h"
-#include "worker/train/exact.h"
 
 namespace tells {
 namespace {

@@ -1,5 +1,5 @@
 add_executable(k8s_test k8s_test.cc)
-target_link_libraries(k8s_test PRIVATE GTest::gtest_main yaml-cpp tells_warnings)
+target_link_libraries(k8s_test PRIVATE GTest::gtest_main yaml-cpp tells_options)
 target_compile_definitions(k8s_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_source_files_properties(k8s_test.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)
 gtest_discover_tests(k8s_test DISCOVERY_TIMEOUT 60)

@@ -3,7 +3,7 @@
 function(tells_integration_test name timeout)
   add_executable(${name} ${name}.cc harness.cc)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
-  target_link_libraries(${name} PRIVATE GTest::gtest_main SQLite::SQLite3 tells_warnings)
+  target_link_libraries(${name} PRIVATE GTest::gtest_main SQLite::SQLite3 tells_options)
   target_compile_definitions(${name} PRIVATE
     TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>"
     TELLS_WORKER_BIN="$<TARGET_FILE:tells-worker>"

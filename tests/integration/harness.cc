@@ -11,16 +11,16 @@
 #include <thread>
 
 #include "client/process.h"
-#include "worker/train/strings.h"
+#include "common/base/files.h"
+#include "common/base/strings.h"
 
 namespace tells::testing {
 
 namespace fs = std::filesystem;
 
 std::string Slurp(const std::string& path) {
-  std::string text;
-  ReadWholeFile(path, &text);
-  return text;
+  auto text = ReadFile(path);
+  return text.ok() ? *std::move(text) : std::string();
 }
 
 Stack::Stack(const std::string& name) {

@@ -12,7 +12,7 @@
 
 namespace tells::testing {
 
-// A file's whole text (ReadWholeFile), or "" if it cannot be read.
+// A file's whole text (ReadFile), or "" if it cannot be read.
 std::string Slurp(const std::string& path);
 
 struct CliResult {

@@ -237,10 +237,11 @@ TEST(Service, BadTokensAndBadInputAreRefusedAndTheCoordinatorStaysUp) {
       env);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("expands to 160 jobs, more than the limit of 50"), std::string::npos) << r.err;
-  // An oversized request (2 MB against a 1 MB limit) is refused by the transport.
+  // A sweep file past the coordinator's 1 MB limit is refused before it is sent.
   r = s.Tells({"submit", s.Write("huge.yaml", "name: huge\n# " + std::string(2 << 20, 'x') + "\n")}, env);
-  EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("tells: submit:"), std::string::npos) << r.err;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("huge.yaml: file is larger than the limit of 1048576 bytes"), std::string::npos)
+      << r.err;
   r = s.Tells({"status", "no-such-sweep"}, env);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("no sweep named 'no-such-sweep'"), std::string::npos) << r.err;
@@ -307,7 +308,7 @@ TEST(Service, TlsWithClientCertificates) {
   const auto missing =
       s.Tells(with(trust, {"--tls-cert", d + "nope.pem", "--tls-key", d + "client.key", "list"}));
   EXPECT_EQ(missing.code, 2);
-  EXPECT_NE(missing.err.find("nope.pem: cannot read"), std::string::npos) << missing.err;
+  EXPECT_NE(missing.err.find("nope.pem: cannot open file"), std::string::npos) << missing.err;
   // With the CA's client certificate, the worker and the CLI get through.
   const std::vector<std::string> client = {"--tls-ca",       d + "ca.pem", "--tls-cert",
                                            d + "client.pem", "--tls-key",  d + "client.key"};

@@ -5,7 +5,7 @@
 
 #include <map>
 
-#include "worker/train/exact.h"
+#include "common/game/exact.h"
 
 namespace tells {
 namespace {

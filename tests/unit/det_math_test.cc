@@ -1,5 +1,5 @@
 // The deterministic elementary functions against the C library, in units in the last place.
-#include "worker/train/det_math.h"
+#include "common/game/det_math.h"
 
 #include <gtest/gtest.h>
 

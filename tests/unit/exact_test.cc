@@ -1,6 +1,6 @@
 // Exact evaluation against hand-computable cases, Monte Carlo, and the training-time
 // information estimates on a fixed policy.
-#include "worker/train/exact.h"
+#include "common/game/exact.h"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
 // The conformance suite runs over every game: both built-ins and a custom map file.
-#include "worker/train/game.h"
+#include "common/game/game.h"
 
 #include <gtest/gtest.h>
 

@@ -10,8 +10,9 @@
 #include <sstream>
 #include <thread>
 
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
+#include "common/base/files.h"
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
 
 namespace tells {
 namespace {
@@ -186,11 +187,11 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
   const std::string out1 = dir + "/once_r1.json", out2 = dir + "/once_r2.json";
   ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out1).c_str()), 0);
   ASSERT_EQ(std::system((std::string(TELLS_WORKER_BIN) + " once " + job + " --out " + out2).c_str()), 0);
-  std::string r1, r2, err;
-  ASSERT_TRUE(ReadWholeFile(out1, &r1));
-  ASSERT_TRUE(ReadWholeFile(out2, &r2));
-  EXPECT_EQ(r1, r2);
-  EXPECT_EQ(r1, *RunJob(*ParseJob(SmallAlice(), "a", ".")));
+  const auto r1 = ReadFile(out1);
+  const auto r2 = ReadFile(out2);
+  ASSERT_TRUE(r1.ok() && r2.ok());
+  EXPECT_EQ(*r1, *r2);
+  EXPECT_EQ(*r1, *RunJob(*ParseJob(SmallAlice(), "a", ".")));
 
   // Bad input: exit code 2 and a message naming the field; nothing written.
   const std::string bad = dir + "/once_bad.json";
@@ -200,8 +201,9 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
       (std::string(TELLS_WORKER_BIN) + " once " + bad + " --out " + out3 + " 2>" + dir + "/once_err.txt")
           .c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 2);
-  ASSERT_TRUE(ReadWholeFile(dir + "/once_err.txt", &err));
-  EXPECT_NE(err.find("steps: must be in"), std::string::npos);
+  const auto err = ReadFile(dir + "/once_err.txt");
+  ASSERT_TRUE(err.ok());
+  EXPECT_NE(err->find("steps: must be in"), std::string::npos);
   EXPECT_FALSE(std::ifstream(out3).good());
 }
 

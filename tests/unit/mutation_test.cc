@@ -19,12 +19,12 @@
 #include <string_view>
 #include <vector>
 
+#include "common/game/game.h"
 #include "nlohmann/json.hpp"
 #include "server/result_doc.h"
 #include "server/sweep.h"
 #include "tests/mutator.h"
 #include "worker/job/job.h"
-#include "worker/train/game.h"
 
 namespace tells {
 namespace {

@@ -14,7 +14,8 @@
 #include <string>
 #include <thread>
 
-#include "worker/train/strings.h"
+#include "common/base/files.h"
+#include "common/base/strings.h"
 
 namespace tells {
 namespace {
@@ -36,9 +37,9 @@ TEST(Spawn, WritesTheChildsOutputToItsLogAndReportsItsExit) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 3);  // its stdin is /dev/null
-  std::string text;
-  ASSERT_TRUE(ReadWholeFile(log, &text));
-  EXPECT_EQ(text, "out\nerr\n");
+  const auto text = ReadFile(log);
+  ASSERT_TRUE(text.ok());
+  EXPECT_EQ(*text, "out\nerr\n");
   fs::remove(log);
 }
 

@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "common/base/sha256.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
-#include "worker/train/sha256.h"
 
 namespace tells {
 namespace {

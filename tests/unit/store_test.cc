@@ -9,9 +9,8 @@
 #include <filesystem>
 #include <thread>
 
-#include "server/wal_vfs.h"
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
 
 namespace tells {
 namespace {
@@ -22,6 +21,14 @@ std::string FreshDbPath(const std::string& name) {
   std::string path = ::testing::TempDir() + "/store_" + name + ".db";
   for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path + suffix);
   return path;
+}
+
+// Frames in a database's WAL file, from its size (a 32-byte header, then frames of a
+// 24-byte header and a 4096-byte page): with checkpoints off it only grows.
+uint64_t WalFrames(const std::string& db_path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(db_path + "-wal", ec);
+  return ec || size < 32 ? 0 : (size - 32) / (24 + 4096);
 }
 
 class StoreContract : public ::testing::TestWithParam<std::string> {
@@ -362,7 +369,7 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
   // (keys are hashes), even when the key is the same: ~30 more WAL frames for these 32
   // jobs, whose rows themselves fill ~3 pages.
   const std::string path = FreshDbPath("key_index");
-  auto s = *OpenSqliteStore(path);
+  auto s = *OpenSqliteStore(path, SqliteOptions{.checkpoints = false});
   Batch sweep = SweepWithJobs(1, 1, 4000);
   for (auto& j : sweep.jobs) j.key = Sha256Hex(j.key);  // spread over the index, like real keys
   ASSERT_TRUE(s->Apply(sweep).ok());
@@ -374,9 +381,9 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
     j.worker = "w-1";
     leases.jobs.push_back(j);
   }
-  const uint64_t before = GetWalVfsStats().wal_writes;
+  const uint64_t before = WalFrames(path);
   ASSERT_TRUE(s->Apply(leases).ok());
-  const uint64_t frames = (GetWalVfsStats().wal_writes - before) / 2;  // two writes a frame
+  const uint64_t frames = WalFrames(path) - before;
   EXPECT_LE(frames, 8u);
   EXPECT_EQ(s->Load()->jobs[131].state, JobState::kLeased);
 }
@@ -385,25 +392,23 @@ TEST(SqliteStore, AJobsStateChangeLeavesTheKeyIndexAlone) {
 // before it commits, and writes them again at the commit: a bigger cache
 // (`--db-cache-mb`) writes each page once.
 TEST(SqliteStore, ABiggerPageCacheKeepsABigSubmitFromSpilling) {
-  auto frames_for = [](int cache_mb) -> uint64_t {
-    auto s = OpenSqliteStore(FreshDbPath(Cat("cache_", cache_mb)), SqliteOptions{cache_mb});
+  auto spills_for = [](int cache_mb) -> int64_t {
+    auto s = OpenSqliteStore(FreshDbPath(Cat("cache_", cache_mb)), SqliteOptions{.cache_mb = cache_mb});
     EXPECT_TRUE(s.ok()) << s.status();
     if (!s.ok()) return 0;
     for (int64_t sweep = 1; sweep <= 2; ++sweep) {
       Batch b = SweepWithJobs(sweep, 1 + (sweep - 1) * 20000, 20000);
       for (auto& j : b.jobs) j.key = Sha256Hex(j.key);  // spread over the index, like real keys
-      const uint64_t before = GetWalVfsStats().wal_writes;
       EXPECT_TRUE((*s)->Apply(b).ok());
-      if (sweep == 2) return (GetWalVfsStats().wal_writes - before) / 2;  // two writes a frame
     }
-    return 0;
+    return (*s)->CacheSpills();
   };
-  const uint64_t spilled = frames_for(0);
-  const uint64_t once = frames_for(64);
-  std::printf(
-      "WAL frames for a 20,000-job submit into 20,000 jobs: %llu with the default cache, %llu with 64 MB\n",
-      static_cast<unsigned long long>(spilled), static_cast<unsigned long long>(once));
-  EXPECT_LT(once, spilled);
+  const int64_t spilled = spills_for(0);
+  const int64_t once = spills_for(64);
+  std::printf("pages spilled by two 20,000-job submits: %lld with the default cache, %lld with 64 MB\n",
+              static_cast<long long>(spilled), static_cast<long long>(once));
+  EXPECT_GT(spilled, 0);
+  EXPECT_EQ(once, 0);
 }
 
 TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {

@@ -8,9 +8,11 @@
 #include <string>
 
 #include "client/commands.h"
+#include "common/base/files.h"
+#include "common/base/strings.h"
+#include "common/base/utf8.h"
 #include "nlohmann/json.hpp"
 #include "worker/job/job.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {
@@ -111,9 +113,9 @@ TEST(Sweep, TheShippedSweepFilesExpand) {
   for (const auto& e : std::filesystem::directory_iterator(TELLS_SOURCE_DIR "/deploy/sweeps")) {
     if (e.path().extension() != ".yaml") continue;
     ++files;
-    std::string text;
-    ASSERT_TRUE(ReadWholeFile(e.path().string(), &text)) << e.path();
-    for (const auto& d : SplitDocuments(text)) {
+    const auto text = ReadFile(e.path());
+    ASSERT_TRUE(text.ok()) << e.path();
+    for (const auto& d : SplitDocuments(*text)) {
       auto plan = Expand(d);
       ASSERT_TRUE(plan.ok()) << e.path() << ": " << plan.status();
       EXPECT_FALSE(plan->alices.empty()) << e.path();

@@ -5,8 +5,9 @@
 #include <set>
 #include <sstream>
 
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
+#include "common/base/files.h"
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
 
 namespace tells {
 namespace {
@@ -18,19 +19,6 @@ std::string TypeName(const json& v) {
   if (v.is_number_integer() || v.is_number_unsigned()) return "integer";
   if (v.is_number_float()) return "number";
   return v.type_name();
-}
-
-absl::StatusOr<std::string> ReadFile(const std::filesystem::path& path, size_t limit) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::NotFoundError(Cat(path.string(), ": cannot open file"));
-  std::ostringstream os;
-  os << in.rdbuf();
-  std::string text = os.str();
-  if (text.size() > limit) {
-    return absl::InvalidArgumentError(
-        Cat(path.string(), ": file is ", text.size(), " bytes, limit is ", limit));
-  }
-  return text;
 }
 
 // Reads typed, range-checked fields from a job object; remembers the first error.
@@ -55,7 +43,8 @@ class FieldReader {
     if (!std::isfinite(v)) {
       Fail(name, "must be a finite number");
     } else if (v < lo || v > hi || (lo_open && v == lo)) {
-      Fail(name, Cat("must be in ", lo_open ? "(" : "[", lo, ", ", hi, "], got ", v));
+      Fail(name, Cat("must be in ", lo_open ? "(" : "[", FormatNumber(lo), ", ", FormatNumber(hi), "], got ",
+                     FormatNumber(v)));
     }
     return v;
   }
@@ -202,7 +191,7 @@ absl::Status ParsePolicy(const json& policy, const Game& game, std::string_view 
         sum += p;
       }
       if (std::fabs(sum - 1.0) > 1e-6) {
-        return fail(Cat("pi[", g, "][", s, "] sums to ", sum, ", not 1"));
+        return fail(Cat("pi[", g, "][", s, "] sums to ", FormatNumber(sum), ", not 1"));
       }
     }
   }

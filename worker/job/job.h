@@ -19,17 +19,14 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/base/version.h"
+#include "common/game/game.h"
 #include "nlohmann/json.hpp"
 #include "worker/train/alice.h"
 #include "worker/train/bob.h"
 #include "worker/train/control.h"
-#include "worker/train/game.h"
 
 namespace tells {
-
-// Version of the training code; part of every job key. Bump it whenever a change to the
-// training library can change a result for the same job.
-inline constexpr std::string_view kTrainingVersion = "tells-train/3";
 
 // Upper bound on a job document, in bytes (a keydoor policy is ~20 kB).
 inline constexpr size_t kMaxJobBytes = 8 << 20;

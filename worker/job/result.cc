@@ -2,10 +2,10 @@
 #include <charconv>
 #include <cmath>
 
+#include "common/base/sha256.h"
+#include "common/base/strings.h"
+#include "common/game/exact.h"
 #include "worker/job/job.h"
-#include "worker/train/exact.h"
-#include "worker/train/sha256.h"
-#include "worker/train/strings.h"
 
 namespace tells {
 namespace {

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <numbers>
 
+#include "common/game/det_math.h"
 #include "worker/train/adam.h"
 #include "worker/train/alice_loss.h"
-#include "worker/train/det_math.h"
 #include "worker/train/info_estimate.h"
 #include "worker/train/rng.h"
 

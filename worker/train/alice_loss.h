@@ -17,7 +17,8 @@
 
 #include <span>
 
-#include "worker/train/game.h"
+#include "common/game/distributions.h"
+#include "common/game/game.h"
 
 namespace tells {
 
@@ -38,11 +39,5 @@ struct TransitionTerms {
 // logits); if dvalue is non-null it receives d loss / d V.
 double AliceTransitionLoss(std::span<const double> logits, double value, const TransitionTerms& t,
                            double* dlogits, double* dvalue);
-
-// Numerically stable softmax of n logits; writes probabilities and their logs.
-void Softmax(const double* logits, int n, double* p, double* logp);
-
-// KL[p || q] in bits over kNumActions entries.
-double KlBits(const double* p, const double* q);
 
 }  // namespace tells

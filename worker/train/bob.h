@@ -16,9 +16,9 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/game/game.h"
 #include "worker/train/control.h"
 #include "worker/train/curves.h"
-#include "worker/train/game.h"
 
 namespace tells {
 

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "worker/train/det_math.h"
+#include "common/game/det_math.h"
 
 namespace tells {
 namespace {

@@ -20,7 +20,7 @@
 #include <span>
 #include <vector>
 
-#include "worker/train/game.h"
+#include "common/game/game.h"
 #include "worker/train/rng.h"
 
 namespace tells {

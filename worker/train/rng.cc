@@ -1,7 +1,7 @@
 #include "worker/train/rng.h"
 
 #include <cmath>
-#include "worker/train/det_math.h"
+#include "common/game/det_math.h"
 
 namespace tells {
 namespace {

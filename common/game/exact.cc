@@ -1,11 +1,11 @@
-#include "worker/train/exact.h"
+#include "common/game/exact.h"
 
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 
-#include "worker/train/alice_loss.h"
-#include "worker/train/det_math.h"
+#include "common/game/det_math.h"
+#include "common/game/distributions.h"
 
 namespace tells {
 

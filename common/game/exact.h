@@ -17,7 +17,7 @@
 #include <span>
 #include <vector>
 
-#include "worker/train/game.h"
+#include "common/game/game.h"
 
 namespace tells {
 

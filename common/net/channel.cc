@@ -1,6 +1,7 @@
-#include "common/channel.h"
+#include "common/net/channel.h"
 
-#include "worker/train/strings.h"
+#include "common/base/files.h"
+#include "common/base/strings.h"
 
 namespace tells {
 
@@ -19,9 +20,10 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeChannelCredentials
   const std::pair<const std::string*, std::string*> files[] = {
       {&tls.ca, &ssl.pem_root_certs}, {&tls.cert, &ssl.pem_cert_chain}, {&tls.key, &ssl.pem_private_key}};
   for (const auto& [path, out] : files) {
-    if (!path->empty() && !ReadWholeFile(*path, out)) {
-      return absl::InvalidArgumentError(Cat(*path, ": cannot read"));
-    }
+    if (path->empty()) continue;
+    auto text = ReadFile(*path, 1 << 20);
+    if (!text.ok()) return absl::InvalidArgumentError(text.status().message());
+    *out = *std::move(text);
   }
   return grpc::SslCredentials(ssl);
 }

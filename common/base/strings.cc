@@ -1,9 +1,17 @@
-#include "worker/train/strings.h"
+#include "common/base/strings.h"
 
-#include <algorithm>
-#include <fstream>
+#include <charconv>
 
 namespace tells {
+
+std::string FormatNumber(double v, int digits) {
+  // to_chars' general format with a precision is printf's %.*g without the locale.
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, digits);
+  return std::string(buf, r.ptr);
+}
+
+std::string ShortestNumber(double v) { return fmt::format("{}", v); }
 
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty) {
   std::vector<std::string_view> out;
@@ -34,35 +42,6 @@ std::string Join(const std::vector<std::string>& parts, std::string_view sep) {
     out += parts[i];
   }
   return out;
-}
-
-size_t Utf8ValidPrefix(std::string_view text) {
-  const char* p = text.data();
-  const char* end = p + text.size();
-  while (p < end) {
-    const auto c = static_cast<unsigned char>(*p);
-    const char* next = c < 0x80 ? p + 1 : Utf8Tail(c, p + 1, end);
-    if (next == nullptr) break;
-    p = next;
-  }
-  return static_cast<size_t>(p - text.data());
-}
-
-std::string LineColumn(std::string_view text, size_t offset) {
-  const std::string_view before = text.substr(0, offset);
-  const size_t line_start = before.rfind('\n');
-  const size_t line = static_cast<size_t>(std::count(before.begin(), before.end(), '\n')) + 1;
-  const size_t col = line_start == std::string_view::npos ? offset + 1 : offset - line_start;
-  return Cat(line, ":", col);
-}
-
-bool ReadWholeFile(const std::string& path, std::string* out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  *out = ss.str();
-  return true;
 }
 
 }  // namespace tells

@@ -1,6 +1,6 @@
 // The paper's two games as built-in maps (SPEC.md, "Game 1" and "Game 2").
-#include "worker/train/game.h"
-#include "worker/train/strings.h"
+#include "common/base/strings.h"
+#include "common/game/game.h"
 
 namespace tells {
 namespace {

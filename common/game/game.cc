@@ -1,5 +1,5 @@
-#include "worker/train/game.h"
-#include "worker/train/strings.h"
+#include "common/game/game.h"
+#include "common/base/strings.h"
 
 #include <charconv>
 #include <cmath>

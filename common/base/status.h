@@ -1,0 +1,35 @@
+// Error propagation for functions that return absl::Status or absl::StatusOr.
+//
+//   RETURN_IF_ERROR(store->Apply(batch));          // returns the error, if any
+//   ASSIGN_OR_RETURN(auto plan, ExpandSweep(...));  // declares plan from the value
+#pragma once
+
+#include <utility>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace tells::internal {
+
+inline absl::Status StatusOf(absl::Status s) { return s; }
+template <class T>
+absl::Status StatusOf(const absl::StatusOr<T>& s) {
+  return s.status();
+}
+
+}  // namespace tells::internal
+
+#define RETURN_IF_ERROR(expr)                                                                \
+  do {                                                                                       \
+    if (absl::Status tells_status_ = ::tells::internal::StatusOf(expr); !tells_status_.ok()) \
+      return tells_status_;                                                                  \
+  } while (false)
+
+#define TELLS_STATUS_CONCAT_INNER(a, b) a##b
+#define TELLS_STATUS_CONCAT(a, b) TELLS_STATUS_CONCAT_INNER(a, b)
+#define TELLS_ASSIGN_OR_RETURN_IMPL(tmp, lhs, expr) \
+  auto tmp = (expr);                                \
+  if (!tmp.ok()) return tmp.status();               \
+  lhs = *std::move(tmp)
+#define ASSIGN_OR_RETURN(lhs, expr) \
+  TELLS_ASSIGN_OR_RETURN_IMPL(TELLS_STATUS_CONCAT(tells_statusor_, __LINE__), lhs, expr)
