@@ -209,3 +209,52 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
 
 }  // namespace
 }  // namespace tells
+
+namespace tells {
+namespace {
+
+// Job keys are what resubmitting a sweep reuses results by: these are the keys earlier
+// releases gave (the paper's jobs among them), and must never change by accident.
+TEST(Job, KeysAreThoseOfEarlierReleases) {
+  auto key = [](const json& j) {
+    auto spec = ParseJob(j, "pinned", TELLS_TEST_DATA);
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    return spec.ok() ? spec->key : std::string();
+  };
+  json nav = json::parse(
+      R"({"adam_beta1":0.9,"adam_beta2":0.999,"adam_eps":1e-08,"beta":0.025,"entropy_end":0.005,"entropy_start":0.5,)"
+      R"("game":"nav5x5","gamma":0.8,"info_in_return":true,"init_std":0.1,"iw_clip":10.0,"lr":0.025,)"
+      R"("max_episode_steps":100,"regularizer":"action","role":"alice","seed":1,"steps":100000,"value_weight":0.5})");
+  EXPECT_EQ(key(nav), "d787a51b89cb9f3514cbb8e531c7af59387d1217513191f894ac32903f634bb6");
+  EXPECT_EQ(key(json{{"role", "alice"}, {"game", "nav5x5"}, {"beta", 0.025}, {"seed", 1}}),
+            "d787a51b89cb9f3514cbb8e531c7af59387d1217513191f894ac32903f634bb6");
+  EXPECT_EQ(key(json{{"role", "alice"},
+                     {"game", "keydoor"},
+                     {"regularizer", "action"},
+                     {"beta", -0.25},
+                     {"info_in_return", false},
+                     {"seed", 3},
+                     {"steps", 250000}}),
+            "574304c551b67d30e86e41749d7b00d9ba7033a75a71a6c8f6a76e6dde2251af");
+  EXPECT_EQ(key(json{{"role", "alice"}, {"game", "nav5x5"}, {"base_policy", "posterior"}, {"seed", 2}}),
+            "2d5b9d47964cb8afe63605d13ffa81a48fbf76844bf45e8f36e4a78f39bc5d53");
+  EXPECT_EQ(key(json{{"role", "alice"}, {"game", "test_map.txt"}, {"regularizer", "state"}, {"seed", 4}}),
+            "292dfb1da7b3a88f9d550eb90587ac53f87ee2f36b559a54f018e3addeb218de");
+  json pi = json::array();
+  for (int g = 0; g < 2; ++g) {
+    pi.push_back(json::array());
+    for (int s = 0; s < 80; ++s) pi[g].push_back({0.2, 0.2, 0.2, 0.2, 0.2});
+  }
+  EXPECT_EQ(key(json{{"role", "bob"}, {"game", "keydoor"}, {"seed", 10}, {"alice_policy", {{"pi", pi}}}}),
+            "c03178b46489e887adc4df0eb22d293ceea32c7b9b4758545017fc227c00d1c0");
+  EXPECT_EQ(key(json{{"role", "bob"},
+                     {"game", "keydoor"},
+                     {"seed", 1},
+                     {"hidden", 64},
+                     {"entropy_start", 0.05},
+                     {"alice_policy", {{"pi", pi}}}}),
+            "cded28bcf2dc0eb1fff87e7ac43fe06d6b8b9585c84b5023592d04db4f58aa00");
+}
+
+}  // namespace
+}  // namespace tells
