@@ -6,15 +6,18 @@
 
 #include "CLI/CLI.hpp"
 #include "client/commands.h"
+#include "client/fields.h"
 #include "client/report.h"
 #include "common/base/process.h"
 #include "common/base/strings.h"
+#include "common/base/version.h"
 
 int main(int argc, char** argv) {
   using namespace tells;
   SetUpProcess();
   CLI::App app{"tells: submit, watch and query information-regularisation sweeps"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", VersionText("tells"));
   ConnectionOptions co;
   if (const char* env = std::getenv("TELLS_COORDINATOR")) co.coordinator = env;
   if (const char* env = std::getenv("TELLS_TOKEN")) co.token = env;
@@ -74,6 +77,11 @@ int main(int argc, char** argv) {
   auto* c_export = app.add_subcommand("export", "online backup of the coordinator's database");
   c_export->add_option("--out", out, "SQLite file to write")->required();
 
+  std::string fields_format = "table";
+  auto* c_fields = app.add_subcommand("fields", "every field a job or sweep can set: type, default, range");
+  c_fields->add_option("--format", fields_format, "table or markdown")
+      ->check(CLI::IsMember({"table", "markdown"}));
+
   LocalOptions local;
   std::string local_group_by = "role,regularizer,beta";
   auto* c_local =
@@ -103,6 +111,7 @@ int main(int argc, char** argv) {
     for (auto p : Split(s, ",", true)) v.emplace_back(StripWhitespace(p));
     return v;
   };
+  if (c_fields->parsed()) return PrintFields(fields_format, std::cout);
   if (c_local->parsed()) {
     local.group_by = split(local_group_by);
     local.group_by_given = local_group_by_option->count() > 0;

@@ -1,5 +1,5 @@
 # The coordinator: sweep expansion, scheduler, store, RPC layer.
-add_library(tells_server sweep.cc result_doc.cc scheduler.cc sqlite_store.cc memory_store.cc auth.cc)
+add_library(tells_server sweep.cc yaml_values.cc seed_splice.cc result_doc.cc scheduler.cc sqlite_store.cc memory_store.cc auth.cc)
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_options)
 
@@ -10,4 +10,4 @@ add_executable(tells-coordinator main.cc)
 target_link_libraries(tells-coordinator PRIVATE tells_rpc CLI11::CLI11 tells_options)
 install(TARGETS tells-coordinator RUNTIME DESTINATION bin)
 # yaml-cpp 0.7's node/impl.h trips GCC 12's -Wdangling-pointer when instantiated.
-set_source_files_properties(sweep.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)
+set_source_files_properties(sweep.cc yaml_values.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)

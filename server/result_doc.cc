@@ -11,8 +11,9 @@
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
 #include "common/base/utf8.h"
+#include "common/job/job.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
 
 namespace tells {
 namespace {

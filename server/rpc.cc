@@ -9,8 +9,9 @@
 
 #include "common/base/process.h"
 #include "common/base/strings.h"
+#include "common/base/version.h"
+#include "common/job/job.h"
 #include "server/log_sink.h"
-#include "worker/job/job.h"
 
 namespace tells {
 namespace {

@@ -7,8 +7,8 @@
 #include "common/base/process.h"
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
+#include "common/job/job.h"
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
 
 namespace tells {
 namespace {

@@ -15,13 +15,13 @@ target_link_libraries(tells_train
 target_compile_options(tells_train PRIVATE -O3)
 target_compile_definitions(tells_train PUBLIC EIGEN_MPL2_ONLY EIGEN_DONT_PARALLELIZE)
 
-# Jobs as JSON documents: parse, validate, run, serialise.
-add_library(tells_job job/job.cc job/result.cc)
-target_link_libraries(tells_job PUBLIC tells_train tells_base nlohmann_json::nlohmann_json PRIVATE tells_options)
+# A parsed job run by the trainer: its configs and its result document.
+add_library(tells_job_run job/configs.cc job/run.cc)
+target_link_libraries(tells_job_run PUBLIC tells_job tells_train PRIVATE tells_options)
 
 # The daemon: leases jobs over gRPC and runs them with the training library.
 add_library(tells_daemon daemon.cc)
-target_link_libraries(tells_daemon PUBLIC tells_job tells_proto tells_net PRIVATE tells_options)
+target_link_libraries(tells_daemon PUBLIC tells_job_run tells_proto tells_net PRIVATE tells_options)
 
 add_executable(tells-worker main.cc)
 target_link_libraries(tells-worker PRIVATE tells_daemon CLI11::CLI11 tells_options)

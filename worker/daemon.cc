@@ -28,9 +28,10 @@
 #include "common/base/files.h"
 #include "common/base/process.h"
 #include "common/base/strings.h"
+#include "common/base/version.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells {
 namespace {

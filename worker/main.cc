@@ -22,7 +22,7 @@
 #include "common/base/process.h"
 #include "common/net/channel.h"
 #include "worker/daemon.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace {
 

@@ -4,10 +4,18 @@
 //   ASSIGN_OR_RETURN(auto plan, ExpandSweep(...));  // declares plan from the value
 #pragma once
 
+#include <string_view>
 #include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+
+namespace tells {
+
+// A status's message as a std::string_view (Debian's abseil has a string_view of its own).
+inline std::string_view MessageOf(const absl::Status& s) { return {s.message().data(), s.message().size()}; }
+
+}  // namespace tells
 
 namespace tells::internal {
 

@@ -42,6 +42,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "common/game/role.h"
 
 namespace tells {
 
@@ -49,8 +50,6 @@ inline constexpr int kNumActions = 5;
 inline constexpr int kMaxGoals = 8;
 enum Action : int { kUp = 0, kRight = 1, kDown = 2, kLeft = 3, kStay = 4 };
 inline constexpr std::array<const char*, kNumActions> kActionNames = {"up", "right", "down", "left", "stay"};
-
-enum class Role : int { kAlice = 0, kBob = 1 };
 
 // The outcome of one action in one state for one role. Games are deterministic.
 struct Transition {

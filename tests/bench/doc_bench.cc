@@ -9,7 +9,7 @@
 #include "common/base/sha256.h"
 #include "nlohmann/json.hpp"
 #include "server/result_doc.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace {
 

@@ -9,7 +9,7 @@
 
 #include "server/scheduler.h"
 #include "server/store.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace {
 

@@ -27,7 +27,7 @@
 #include <vector>
 
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace {
 

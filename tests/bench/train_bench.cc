@@ -4,7 +4,8 @@
 
 #include "common/game/exact.h"
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
+#include "worker/job/configs.h"
+#include "worker/job/run.h"
 #include "worker/train/alice.h"
 #include "worker/train/bob.h"
 
@@ -13,7 +14,7 @@ namespace {
 
 void RunAlice(benchmark::State& state, const char* game_name, Regularizer reg, int64_t steps) {
   const GamePtr g = *Game::Builtin(game_name);
-  AliceConfig c;
+  AliceConfig c = DefaultAliceConfig();
   c.regularizer = reg;
   c.beta = reg == Regularizer::kNone ? 0.0 : -0.025;
   c.steps = steps;
@@ -61,12 +62,12 @@ BENCHMARK(BM_ParseAliceJob)->Unit(benchmark::kMicrosecond);
 
 void RunBob(benchmark::State& state, const char* game_name, int eval_episodes) {
   const GamePtr g = *Game::Builtin(game_name);
-  AliceConfig ac;
+  AliceConfig ac = DefaultAliceConfig();
   ac.beta = 0.025;
   ac.seed = 1;
   ac.steps = std::string(game_name) == "keydoor" ? 250000 : 100000;
   const std::vector<double> alice = TrainAlice(*g, ac)->policy;
-  BobConfig c;
+  BobConfig c = DefaultBobConfig();
   c.eval_episodes = eval_episodes;
   uint64_t seed = 1;
   for (auto _ : state) {

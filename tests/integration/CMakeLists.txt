@@ -13,14 +13,14 @@ function(tells_integration_test name timeout)
 endfunction()
 
 tells_integration_test(service_test 180)
-target_link_libraries(service_test PRIVATE nlohmann_json::nlohmann_json tells_client tells_proto tells_job tells_train)
+target_link_libraries(service_test PRIVATE nlohmann_json::nlohmann_json tells_client tells_proto tells_job_run)
 
 # These two take the harness's process helpers from client/process.cc, not tells_client.
 tells_integration_test(report_test 300)
 target_sources(report_test PRIVATE ${PROJECT_SOURCE_DIR}/client/process.cc)
-target_link_libraries(report_test PRIVATE tells_train)
+target_link_libraries(report_test PRIVATE tells_base)
 target_compile_definitions(report_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 tells_integration_test(rpc_mutation_test 300)
 target_sources(rpc_mutation_test PRIVATE ${PROJECT_SOURCE_DIR}/client/process.cc)
-target_link_libraries(rpc_mutation_test PRIVATE nlohmann_json::nlohmann_json tells_proto tells_job tells_train)
+target_link_libraries(rpc_mutation_test PRIVATE nlohmann_json::nlohmann_json tells_proto tells_job_run)

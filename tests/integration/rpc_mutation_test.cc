@@ -23,11 +23,13 @@
 #include <thread>
 #include <vector>
 
+#include "common/base/version.h"
+#include "common/job/result.h"
 #include "harness.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "tests/mutator.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells::testing {
 namespace {

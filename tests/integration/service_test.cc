@@ -21,7 +21,7 @@
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 #include "tests/integration/harness.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells::testing {
 namespace {

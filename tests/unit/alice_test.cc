@@ -1,5 +1,6 @@
 // Alice trained with the paper's settings (SPEC.md) on nav5x5 over fixed seeds.
 #include "worker/train/alice.h"
+#include "worker/job/configs.h"
 
 #include <gtest/gtest.h>
 
@@ -20,7 +21,8 @@ Summary TrainSeeds(Regularizer reg, double beta, int seeds) {
   const GamePtr g = *Game::Builtin("nav5x5");
   Summary out;
   for (int seed = 1; seed <= seeds; ++seed) {
-    AliceConfig c;  // SPEC.md defaults: 100k steps, lr 2.5e-2, gamma 0.8, eta 0.5 -> 0.005
+    AliceConfig c =
+        DefaultAliceConfig();  // SPEC.md defaults: 100k steps, lr 2.5e-2, gamma 0.8, eta 0.5 -> 0.005
     c.regularizer = reg;
     c.beta = beta;
     c.seed = static_cast<uint64_t>(seed);
@@ -64,7 +66,7 @@ INSTANTIATE_TEST_SUITE_P(Regularizers, PaperNav, ::testing::Values(Regularizer::
 TEST(Alice, PosteriorBasePolicyOrdersWithBetaAndTheEstimateFollowsIt) {
   const GamePtr g = *Game::Builtin("nav5x5");
   auto train = [&](double beta, BasePolicy base, uint64_t seed) {
-    AliceConfig c;
+    AliceConfig c = DefaultAliceConfig();
     c.regularizer = Regularizer::kAction;
     c.beta = beta;
     c.seed = seed;
@@ -99,7 +101,7 @@ TEST(Alice, PosteriorBasePolicyOrdersWithBetaAndTheEstimateFollowsIt) {
 
 TEST(Alice, BetaZeroIsTheSameForBothRegularizers) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  AliceConfig a;
+  AliceConfig a = DefaultAliceConfig();
   a.regularizer = Regularizer::kAction;
   a.beta = 0.0;
   a.seed = 3;
@@ -122,7 +124,7 @@ TEST(Alice, EntropyAnnealsLogLinearly) {
 
 TEST(Alice, StopsAfterTheFirstEpisodeThatReachesTheBudget) {
   const GamePtr g = *Game::Builtin("keydoor");
-  AliceConfig c;
+  AliceConfig c = DefaultAliceConfig();
   c.steps = 3000;
   c.seed = 2;
   const AliceResult r = *TrainAlice(*g, c);
@@ -137,7 +139,7 @@ TEST(Alice, StopsAfterTheFirstEpisodeThatReachesTheBudget) {
 
 TEST(Alice, ProgressIsReportedAndCancellationStops) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  AliceConfig c;
+  AliceConfig c = DefaultAliceConfig();
   c.steps = 20000;
   int calls = 0;
   double last = 0.0;
@@ -156,7 +158,7 @@ TEST(Alice, ProgressIsReportedAndCancellationStops) {
 
 TEST(Alice, InfoOutsideTheReturnChangesTraining) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  AliceConfig c;
+  AliceConfig c = DefaultAliceConfig();
   c.beta = 0.25;
   c.steps = 20000;
   AliceConfig local = c;

@@ -1,5 +1,6 @@
 // Bob trained against frozen Alices: the information an Alice shares is worth steps to Bob.
 #include "worker/train/bob.h"
+#include "worker/job/configs.h"
 
 #include <gtest/gtest.h>
 
@@ -26,7 +27,7 @@ namespace {
 
 std::vector<double> TrainedAlice(double beta, uint64_t seed) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  AliceConfig c;
+  AliceConfig c = DefaultAliceConfig();
   c.beta = beta;
   c.seed = seed;
   return TrainAlice(*g, c)->policy;
@@ -36,7 +37,7 @@ TEST(Bob, HidingAliceMakesBobSlower) {
   const GamePtr g = *Game::Builtin("nav5x5");
   double share = 0.0, hide = 0.0, share_wins = 0.0, hide_wins = 0.0;
   for (uint64_t seed = 1; seed <= 2; ++seed) {
-    BobConfig c;  // SPEC.md defaults: 200k steps, lr 5e-5, eta 0.5 -> 0.01
+    BobConfig c = DefaultBobConfig();  // SPEC.md defaults: 200k steps, lr 5e-5, eta 0.5 -> 0.01
     c.seed = seed;
     c.eval_episodes = 4000;
     const BobResult s = *TrainBob(*g, TrainedAlice(0.025, seed), c);
@@ -57,7 +58,7 @@ TEST(Bob, HidingAliceMakesBobSlower) {
 
 TEST(Bob, CurvesUseThePapersWindowsAndAreThinned) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  BobConfig c;
+  BobConfig c = DefaultBobConfig();
   c.steps = 30000;
   c.eval_episodes = 100;
   const BobResult r = *TrainBob(*g, TrainedAlice(0.025, 1), c);
@@ -76,7 +77,7 @@ TEST(Bob, InnerLoopsAllocateNothing) {
   const GamePtr g = *Game::Builtin("nav5x5");
   const auto alice = TrainedAlice(0.025, 1);
   auto count = [&](int64_t steps) {
-    BobConfig c;
+    BobConfig c = DefaultBobConfig();
     c.steps = steps;
     c.eval_episodes = 10;
     const int64_t before = g_allocations.load();

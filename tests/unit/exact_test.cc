@@ -7,6 +7,7 @@
 #include <cmath>
 #include <vector>
 
+#include "worker/job/configs.h"
 #include "worker/train/alice.h"
 #include "worker/train/alice_loss.h"
 #include "worker/train/info_estimate.h"
@@ -84,7 +85,7 @@ TEST(Exact, AgreesWithMonteCarlo) {
 // The estimators that training uses, fed episodes of a fixed policy, converge to the exact values.
 TEST(Exact, TrainingEstimatesAgreeOnFixedPolicy) {
   const GamePtr g = *Game::Builtin("nav5x5");
-  AliceConfig config;
+  AliceConfig config = DefaultAliceConfig();
   config.regularizer = Regularizer::kAction;
   config.beta = 0.0;
   config.seed = 21;

@@ -1,5 +1,6 @@
 // Jobs as JSON: validation before training, byte-identical results, the worker binary.
-#include "worker/job/job.h"
+#include "worker/job/configs.h"
+#include "worker/job/run.h"
 
 #include <gtest/gtest.h>
 
@@ -13,6 +14,7 @@
 #include "common/base/files.h"
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
+#include "common/base/version.h"
 
 namespace tells {
 namespace {
@@ -57,7 +59,9 @@ TEST(Job, InvalidValuesAreRejectedWithTheField) {
   EXPECT_NE(Error(with("game", "no/such/map.txt")).find("cannot open file"), std::string::npos);
   EXPECT_NE(Error(with("map", "map:\nG0 Q G1\n")).find("job.json: map:2: column 2: unknown cell 'Q'"),
             std::string::npos);
-  EXPECT_EQ(Error(json{{"game", "nav5x5"}}), "job.json: role: expected \"alice\" or \"bob\", got \"\"");
+  EXPECT_EQ(Error(json{{"game", "nav5x5"}}), "job.json: role: required");
+  EXPECT_EQ(Error(json{{"role", "carol"}, {"game", "nav5x5"}}),
+            "job.json: role: expected alice or bob, got \"carol\"");
   EXPECT_EQ(Error(json::array()), "job.json: a job must be a JSON object");
 }
 
@@ -104,7 +108,7 @@ TEST(Job, DefaultsAreFilledAndKeyDependsOnConfig) {
   const JobSpec p = *ParseJob(posterior, "e", ".");
   EXPECT_NE(p.key, a.key);
   EXPECT_EQ(p.normalized["base_policy"], "posterior");
-  EXPECT_EQ(p.alice.base_policy, BasePolicy::kPosterior);
+  EXPECT_EQ(AliceConfigOf(p).base_policy, BasePolicy::kPosterior);
 }
 
 TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {

@@ -20,11 +20,12 @@
 #include <vector>
 
 #include "common/game/game.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
 #include "server/result_doc.h"
 #include "server/sweep.h"
 #include "tests/mutator.h"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells {
 namespace {
@@ -183,12 +184,13 @@ TEST(Mutation, AJobIsRefusedByNameOrParsesToItsOwnNormalForm) {
       continue;
     }
     ++parsed;
-    if (spec->role == JobRole::kBob) {
+    if (spec->role == Role::kBob) {
       // A Bob's normal form names his Alice's policy by digest: the policy must be whole.
       const Game& g = *spec->game;
-      EXPECT_EQ(spec->alice_pi.size(), static_cast<size_t>(g.num_goals()) * g.num_states() * kNumActions)
+      EXPECT_EQ(spec->alice_policy.pi.size(),
+                static_cast<size_t>(g.num_goals()) * g.num_states() * kNumActions)
           << "round " << i;
-      EXPECT_EQ(spec->normalized.value("alice_policy_digest", ""), spec->alice_policy_digest)
+      EXPECT_EQ(spec->normalized.value("alice_policy_digest", ""), spec->alice_policy.digest)
           << "round " << i;
       continue;
     }

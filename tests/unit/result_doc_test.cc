@@ -9,8 +9,9 @@
 #include <vector>
 
 #include "common/base/sha256.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells {
 namespace {

@@ -4,7 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells {
 namespace {

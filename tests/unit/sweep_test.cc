@@ -12,7 +12,7 @@
 #include "common/base/strings.h"
 #include "common/base/utf8.h"
 #include "nlohmann/json.hpp"
-#include "worker/job/job.h"
+#include "worker/job/run.h"
 
 namespace tells {
 namespace {

@@ -31,23 +31,25 @@ const char* RegularizerName(Regularizer r);
 // when the episode is rolled out; the same weights enter the rollout's KL and its updates.
 enum class BasePolicy { kPrior, kPosterior };
 
+// Every hyper-parameter of a training; the job schema (common/job/fields.h) holds their
+// defaults, ranges and meanings, and worker/job/configs.h fills this in from a job.
 struct AliceConfig {
-  Regularizer regularizer = Regularizer::kAction;
+  Regularizer regularizer = Regularizer::kNone;
   double beta = 0.0;  // information weight, per bit
   uint64_t seed = 0;
-  int64_t steps = 100000;       // step budget N
-  int max_episode_steps = 100;  // episode cap (no bootstrap)
-  double lr = 2.5e-2;
-  double adam_beta1 = 0.9;
-  double adam_beta2 = 0.999;
-  double adam_eps = 1e-8;
-  double gamma = 0.8;
-  double value_weight = 0.5;   // loss term value_weight * (V - R)^2
-  double entropy_start = 0.5;  // eta annealed log-linearly start -> end over the budget
-  double entropy_end = 0.005;
-  double init_std = 0.1;       // logits and values ~ N(0, init_std^2)
-  bool info_in_return = true;  // add the information bonus to the reward (Algorithm 1/2)
-  double iw_clip = 10.0;       // bound on the counterfactual importance-weight product
+  int64_t steps = 0;          // step budget N
+  int max_episode_steps = 0;  // episode cap (no bootstrap)
+  double lr = 0.0;
+  double adam_beta1 = 0.0;
+  double adam_beta2 = 0.0;
+  double adam_eps = 0.0;
+  double gamma = 0.0;
+  double value_weight = 0.0;   // loss term value_weight * (V - R)^2
+  double entropy_start = 0.0;  // eta annealed log-linearly start -> end over the budget
+  double entropy_end = 0.0;
+  double init_std = 0.0;        // logits and values ~ N(0, init_std^2)
+  bool info_in_return = false;  // add the information bonus to the reward (Algorithm 1/2)
+  double iw_clip = 0.0;         // bound on the counterfactual importance-weight product
   BasePolicy base_policy = BasePolicy::kPrior;
 };
 

@@ -22,20 +22,22 @@
 
 namespace tells {
 
+// Every hyper-parameter of a training; the job schema (common/job/fields.h) holds their
+// defaults, ranges and meanings, and worker/job/configs.h fills this in from a job.
 struct BobConfig {
   uint64_t seed = 0;
-  int64_t steps = 200000;
-  int max_episode_steps = 100;
-  double lr = 5e-5;
-  double adam_beta1 = 0.9;
-  double adam_beta2 = 0.999;
-  double adam_eps = 1e-8;
-  double gamma = 0.8;
-  double value_weight = 0.5;
-  double entropy_start = 0.5;  // the paper's table; the authors' code used 0.05
-  double entropy_end = 0.01;
-  int hidden = 128;
-  int eval_episodes = 10000;
+  int64_t steps = 0;
+  int max_episode_steps = 0;
+  double lr = 0.0;
+  double adam_beta1 = 0.0;
+  double adam_beta2 = 0.0;
+  double adam_eps = 0.0;
+  double gamma = 0.0;
+  double value_weight = 0.0;
+  double entropy_start = 0.0;
+  double entropy_end = 0.0;
+  int hidden = 0;
+  int eval_episodes = 0;
   int length_window = 500;  // running-mean windows of the curves (the paper's)
   int win_window = 1000;
 };

@@ -1,11 +1,12 @@
-// Runs a parsed job and writes its result document.
+#include "worker/job/run.h"
+
 #include <charconv>
 #include <cmath>
 
-#include "common/base/sha256.h"
 #include "common/base/strings.h"
 #include "common/game/exact.h"
-#include "worker/job/job.h"
+#include "common/job/result.h"
+#include "worker/job/configs.h"
 
 namespace tells {
 namespace {
@@ -37,16 +38,17 @@ ojson CurvesJson(const Curves& curves) {
 
 absl::StatusOr<ojson> RunAlice(const JobSpec& job, const RunControl* control) {
   const Game& game = *job.game;
-  auto trained = TrainAlice(game, job.alice, control);
+  const AliceConfig config = AliceConfigOf(job);
+  auto trained = TrainAlice(game, config, control);
   if (!trained.ok()) return trained.status();
   const AliceResult& a = *trained;
-  const ExactEval exact = EvaluateExact(game, a.policy, job.alice.max_episode_steps);
+  const ExactEval exact = EvaluateExact(game, a.policy, config.max_episode_steps);
   ojson m = ojson::object();
   m["mean_reward"] = a.mean_reward;
   m["mean_length"] = a.mean_length;
   m["i_action_bits"] = exact.i_action_bits;
   m["i_state_bits"] = exact.i_state_bits;
-  if (job.alice.base_policy == BasePolicy::kPosterior) {
+  if (config.base_policy == BasePolicy::kPosterior) {
     m["i_action_bits_posterior"] = exact.i_action_bits_posterior;  // what the estimate estimates then
   }
   m["i_action_bits_est"] = a.i_action_bits_est;
@@ -59,7 +61,7 @@ absl::StatusOr<ojson> RunAlice(const JobSpec& job, const RunControl* control) {
     m["exact_master_key_rate"] = exact.master_key_rate;
   }
   if (game.has_keys()) m["own_key_rate"] = a.own_key_rate;
-  if (job.alice.regularizer == Regularizer::kState) m["clip_rate"] = a.clip_rate;
+  if (config.regularizer == Regularizer::kState) m["clip_rate"] = a.clip_rate;
   m["steps"] = a.steps_taken;
   m["episodes"] = a.episodes;
   ojson out;
@@ -71,7 +73,7 @@ absl::StatusOr<ojson> RunAlice(const JobSpec& job, const RunControl* control) {
 
 absl::StatusOr<ojson> RunBob(const JobSpec& job, const RunControl* control) {
   const Game& game = *job.game;
-  auto trained = TrainBob(game, job.alice_pi, job.bob, control);
+  auto trained = TrainBob(game, job.alice_policy.pi, BobConfigOf(job), control);
   if (!trained.ok()) return trained.status();
   const BobResult& b = *trained;
   ojson m = ojson::object();
@@ -94,7 +96,7 @@ absl::StatusOr<ojson> RunBob(const JobSpec& job, const RunControl* control) {
 }  // namespace
 
 absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control) {
-  auto body = job.role == JobRole::kAlice ? RunAlice(job, control) : RunBob(job, control);
+  auto body = job.role == Role::kAlice ? RunAlice(job, control) : RunBob(job, control);
   if (!body.ok()) return body.status();
   for (const auto& [name, value] : (*body)["metrics"].items()) {
     if (!value.is_number() || (value.is_number_float() && !std::isfinite(value.get<double>()))) {
@@ -112,10 +114,6 @@ absl::StatusOr<std::string> RunJob(const JobSpec& job, const RunControl* control
   std::string text = result.dump();
   text.pop_back();
   return SignedResult(text) + "\n";
-}
-
-std::string SignedResult(std::string_view body) {
-  return Cat(body, kDigestMember, Sha256Hex(body, "}"), "\"}");
 }
 
 }  // namespace tells
