@@ -168,15 +168,23 @@ TEST(Job, ThisTrainingVersionWritesTheseBytes) {
   }
 }
 
-// What the jobs compute, whatever carries it: the metrics (as JSON numbers, every digit)
-// and the policy's digest of a small Alice and her Bob stay those of earlier releases.
+// The metrics of a result as text: "name=value" lines in name order, each value in its
+// shortest round-trip form.
+std::string MetricsText(const json& metrics) {
+  std::string out;
+  for (const auto& [name, value] : metrics.items()) out += Cat(name, "=", ShortestNumber(value.get<double>()), "\n");
+  return out;
+}
+
+// What the jobs compute, whatever carries it: the metrics (every digit) and the policy's
+// digest of a small Alice and her Bob stay those of earlier releases.
 TEST(Job, MetricsAndPoliciesAreThoseOfEarlierReleases) {
   const json alice = json::parse(*RunJob(*ParseJob(SmallAlice(), "a", ".")));
   EXPECT_EQ(alice["policy"]["digest"], "ae3be802f67dfc101154f57204201ffab7cf40e84b4a040c6adbf8fecdb68ec5");
-  EXPECT_EQ(Sha256Hex(alice["metrics"].dump()), "c58d45a2b84365c25fb85ede87eeac43f3b14743872d23b602c213da1e3fc68d");
+  EXPECT_EQ(Sha256Hex(MetricsText(alice["metrics"])), "4c39cf5761bad03166273e0e4c313c84c461d1851329d0ac50672625bd248198");
   const json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
                     {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", alice["policy"]}};
-  EXPECT_EQ(Sha256Hex(json::parse(*RunJob(*ParseJob(bob, "b", ".")))["metrics"].dump()), "7dde8d2997e6919d683d0ca115bd4cc5345841261cdf028c554eb13ac73d88b9");
+  EXPECT_EQ(Sha256Hex(MetricsText(json::parse(*RunJob(*ParseJob(bob, "b", ".")))["metrics"])), "06fe38b0b68551a4eb8b00c5d9b3c387655d0df061c8585bfe76fac0a4d8e28c");
 }
 
 TEST(Job, CustomMapFileIsEmbedded) {
