@@ -15,6 +15,7 @@
 #include "client/results.h"
 #include "common/base/files.h"
 #include "common/base/strings.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
 
 namespace tells {
@@ -343,15 +344,15 @@ int Results(Connection& c, const std::string& sweep, const std::vector<std::stri
 int PrintCurves(Connection& c, int64_t job, const std::string& format) {
   v1::JobRef ref;
   ref.set_job_id(job);
-  v1::DocumentReply reply;
+  v1::CurvesReply reply;
   auto ctx = c.Context(60);
   const grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
   if (!st.ok()) return ReportError("curves", st);
+  const nlohmann::ordered_json curves = CurvesJson(reply.curves());
   if (format == "json") {
-    std::cout << reply.json() << "\n";
+    std::cout << curves.dump() << "\n";
     return 0;
   }
-  const nlohmann::ordered_json curves = nlohmann::ordered_json::parse(reply.json());
   std::vector<std::string> names;
   size_t n = 0;
   for (const auto& [k, v] : curves.items()) {
@@ -372,16 +373,17 @@ int PrintCurves(Connection& c, int64_t job, const std::string& format) {
 int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
   v1::JobRef ref;
   ref.set_job_id(job);
-  v1::DocumentReply reply;
+  v1::PolicyReply reply;
   auto ctx = c.Context(60);
   const grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply);
   if (!st.ok()) return ReportError("policy", st);
+  nlohmann::ordered_json p = PolicyJson(reply.policy());
   if (format == "json") {
-    std::cout << reply.json() << "\n";
+    p["job"] = reply.job_id();
+    std::cout << p.dump() << "\n";
     return 0;
   }
   // Text: the most likely action per cell, one grid per goal (and holding).
-  const json p = json::parse(reply.json());
   const int w = p["width"], h = p["height"], holdings = p["holdings"];
   static const char* arrows[] = {"^", ">", "v", "<", "o"};
   const auto& pi = p["pi"];

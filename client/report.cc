@@ -16,6 +16,7 @@
 #include "common/base/strings.h"
 #include "common/game/exact.h"
 #include "common/game/game.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
 
 namespace tells {
@@ -185,15 +186,16 @@ class Reporter {
   bool Fetch(bool curves, int64_t job, json* out) {
     v1::JobRef ref;
     ref.set_job_id(job);
-    v1::DocumentReply reply;
+    v1::CurvesReply curves_reply;
+    v1::PolicyReply policy_reply;
     auto ctx = c_.Context(60);
-    const grpc::Status st =
-        curves ? c_.stub().Curves(ctx.get(), ref, &reply) : c_.stub().Policy(ctx.get(), ref, &reply);
+    const grpc::Status st = curves ? c_.stub().Curves(ctx.get(), ref, &curves_reply)
+                                   : c_.stub().Policy(ctx.get(), ref, &policy_reply);
     if (!st.ok()) {
       std::cerr << "tells: report: job " << job << ": " << st.error_message() << "\n";
       return false;
     }
-    *out = json::parse(reply.json());
+    *out = curves ? json(CurvesJson(curves_reply.curves())) : json(PolicyJson(policy_reply.policy()));
     return true;
   }
 

@@ -41,7 +41,7 @@ target_compile_options(tells_game PRIVATE -O3)
 # The job schema: parse, validate, normalise and key jobs (no training), and the result
 # document's canonical form.
 add_library(tells_job job/fields.cc job/policy.cc job/job.cc job/result.cc)
-target_link_libraries(tells_job PUBLIC tells_game nlohmann_json::nlohmann_json PRIVATE tells_options)
+target_link_libraries(tells_job PUBLIC tells_game tells_result_proto nlohmann_json::nlohmann_json PRIVATE tells_options)
 
 # How the CLI and the workers connect to the coordinator: plaintext or TLS credentials.
 add_library(tells_net net/channel.cc)

@@ -85,7 +85,7 @@ void Fill(const SweepInfo& in, v1::SweepSummary* out) {
 void Fill(JobInfo&& in, v1::JobSummary* out) {
   out->set_id(in.row.id);
   out->set_sweep_id(in.row.sweep_id);
-  out->set_role(std::move(in.row.role));
+  out->set_role(std::string(RoleName(in.row.role)));
   out->set_state(ToProto(in.row.state));
   out->set_key(std::move(in.row.key));
   out->set_config_json(std::move(in.row.config_json));
@@ -207,6 +207,9 @@ void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
     j->set_lease_id(l.lease_id);
     j->set_job_json(l.job_json);
     j->set_key(l.key);
+    if (!l.alice_policy.empty() && !j->mutable_alice_policy()->ParseFromString(l.alice_policy)) {
+      spdlog::error("job {}: its Alice's stored policy cannot be read", l.job_id);
+    }
     spdlog::info("job {} leased to {} (lease {})", l.job_id, worker_id, l.lease_id);
   }
 }
@@ -736,23 +739,30 @@ grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx
 }
 
 grpc::ServerUnaryReactor* TellsService::Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
-                                               v1::DocumentReply* reply) {
+                                               v1::CurvesReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
-    auto doc = scheduler_->Curves(req->job_id());
-    if (!doc.ok()) return ToGrpc(doc.status());
-    reply->set_json(*doc);
+    auto stored = scheduler_->Curves(req->job_id());
+    if (!stored.ok()) return ToGrpc(stored.status());
+    v1::Curves curves;
+    if (!curves.ParseFromString(*stored))
+      return grpc::Status(grpc::StatusCode::DATA_LOSS, "stored curves unreadable");
+    reply->set_job_id(req->job_id());
+    reply->mutable_curves()->Swap(curves.mutable_curves());
     return grpc::Status::OK;
   });
 }
 
 grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
-                                               v1::DocumentReply* reply) {
+                                               v1::PolicyReply* reply) {
   return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
-    auto doc = scheduler_->Policy(req->job_id());
-    if (!doc.ok()) return ToGrpc(doc.status());
-    reply->set_json(*doc);
+    auto stored = scheduler_->Policy(req->job_id());
+    if (!stored.ok()) return ToGrpc(stored.status());
+    if (!reply->mutable_policy()->ParseFromString(*stored)) {
+      return grpc::Status(grpc::StatusCode::DATA_LOSS, "stored policy unreadable");
+    }
+    reply->set_job_id(req->job_id());
     return grpc::Status::OK;
   });
 }
@@ -871,7 +881,7 @@ grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* c
   if (st.ok() && req->job_id() <= 0) st = Invalid("job_id", "must be positive");
   if (st.ok()) {
     auto c = Scheduler::ReadCompletion(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
-                                       req->result_json());
+                                       req->result());
     if (c.ok()) {
       writer_->Add(reactor, *std::move(c), reply);
       return reactor;
@@ -909,7 +919,7 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
     outcome->set_job_id(r.job_id());
     absl::StatusOr<Completion> c = absl::InvalidArgumentError("job_id: must be positive");
     if (r.job_id() > 0)
-      c = Scheduler::ReadCompletion(req->worker_id(), r.job_id(), r.lease_id(), r.key(), r.result_json());
+      c = Scheduler::ReadCompletion(req->worker_id(), r.job_id(), r.lease_id(), r.key(), r.result());
     if (!c.ok()) {
       spdlog::warn("completion of job {} from {} refused: {}", r.job_id(), req->worker_id(),
                    std::string(c.status().message()));

@@ -119,9 +119,9 @@ class TellsService final : public tells::v1::Tells::CallbackService {
   grpc::ServerUnaryReactor* Results(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
                                     v1::ResultsReply* reply) override;
   grpc::ServerUnaryReactor* Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
-                                   v1::DocumentReply* reply) override;
+                                   v1::CurvesReply* reply) override;
   grpc::ServerUnaryReactor* Policy(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
-                                   v1::DocumentReply* reply) override;
+                                   v1::PolicyReply* reply) override;
   grpc::ServerUnaryReactor* Workers(grpc::CallbackServerContext* ctx, const v1::WorkersRequest* req,
                                     v1::WorkersReply* reply) override;
   grpc::ServerWriteReactor<v1::ExportChunk>* Export(grpc::CallbackServerContext* ctx,

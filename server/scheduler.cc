@@ -6,8 +6,10 @@
 
 #include "common/base/process.h"
 #include "common/base/sha256.h"
+#include "common/base/status.h"
 #include "common/base/strings.h"
 #include "common/job/job.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
 
 namespace tells {
@@ -226,7 +228,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       JobRow r;
       r.id = next++;
       r.sweep_id = sweep.id;
-      r.role = "alice";
+      r.role = Role::kAlice;
       r.config_json = std::move(a.config_json);
       r.key = a.key;
       r.updated_ms = now;
@@ -242,7 +244,7 @@ absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::
       JobRow r;
       r.id = next++;
       r.sweep_id = sweep.id;
-      r.role = "bob";
+      r.role = Role::kBob;
       r.alice_job = alice_ids[b.alice];
       r.config_json = std::move(b.config_json);
       r.state = JobState::kBlocked;
@@ -393,7 +395,7 @@ absl::StatusOr<std::string> Scheduler::Curves(int64_t job_id) {
   auto r = store_->GetResult(it->second.row.key);
   if (!r.ok()) return r.status();
   if (!r->has_value()) return absl::DataLossError(Cat("job ", job_id, ": result missing"));
-  return (*r)->curves_json;
+  return (*r)->curves;
 }
 
 absl::StatusOr<std::string> Scheduler::AlicePolicyDigestLocked(const Job& alice) {
@@ -410,7 +412,7 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return NotFound("job", job_id);
   const Job& j = it->second;
-  if (j.row.role != "alice")
+  if (j.row.role != Role::kAlice)
     return absl::InvalidArgumentError(Cat("job ", job_id, " is a bob; policies are Alice's"));
   if (j.row.state != JobState::kDone) {
     return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(j.row.state)));
@@ -420,9 +422,7 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   auto p = store_->GetPolicy(*digest);
   if (!p.ok()) return p.status();
   if (!p->has_value()) return absl::DataLossError(Cat("policy ", *digest, " missing"));
-  ojson out = ojson::parse(**p);
-  out["job"] = job_id;
-  return out.dump();
+  return **p;
 }
 
 absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forgotten_limit,
@@ -517,24 +517,22 @@ absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_
   return out;
 }
 
-absl::StatusOr<std::pair<std::string, std::string>> Scheduler::BobDocumentLocked(const Job& bob) {
+absl::StatusOr<std::pair<std::string, std::string>> Scheduler::BobPolicyAndKeyLocked(const Job& bob) {
   const Job& alice = jobs_.at(bob.row.alice_job);
-  auto digest = AlicePolicyDigestLocked(alice);
-  if (!digest.ok()) return digest.status();
-  auto policy = store_->GetPolicy(*digest);
-  if (!policy.ok()) return policy.status();
-  if (!policy->has_value()) return absl::DataLossError(Cat("policy ", *digest, " missing"));
-  auto config = store_->GetJobConfig(bob.row.id);
-  if (!config.ok()) return config.status();
-  json doc = json::parse(*config);
-  doc["alice_policy"] = json::parse(**policy);
-  auto spec = ParseJob(doc, Cat("job ", bob.row.id), ".");
-  if (!spec.ok()) return spec.status();
-  return std::make_pair(doc.dump(), spec->key);
+  ASSIGN_OR_RETURN(const std::string digest, AlicePolicyDigestLocked(alice));
+  ASSIGN_OR_RETURN(std::optional<std::string> stored, store_->GetPolicy(digest));
+  v1::Policy policy;
+  if (!stored.has_value() || !policy.ParseFromString(*stored)) {
+    return absl::DataLossError(Cat("policy ", digest, " missing or unreadable"));
+  }
+  ASSIGN_OR_RETURN(const std::string config, store_->GetJobConfig(bob.row.id));
+  const AlicePolicy given = PolicyOf(policy);
+  ASSIGN_OR_RETURN(const JobSpec spec, ParseJobText(config, Cat("job ", bob.row.id), ".", &given));
+  return std::make_pair(*std::move(stored), spec.key);
 }
 
 absl::StatusOr<JobRow> Scheduler::ResolveBobLocked(const Job& bob, int64_t now) {
-  auto doc = BobDocumentLocked(bob);
+  auto doc = BobPolicyAndKeyLocked(bob);
   if (!doc.ok()) return doc.status();
   JobRow r = bob.row;
   r.key = doc->second;
@@ -582,7 +580,6 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   Batch batch;
   std::vector<int64_t> taken;
   std::map<int64_t, int64_t> extra_leased;  // sweep -> leases taken in this call
-  std::vector<size_t> alices;               // indexes into out of the Alice jobs
   while (static_cast<int>(out.size()) < max_jobs) {
     // Highest priority first; among equals, the sweep with the fewest running jobs, then the oldest.
     Sweep* best = nullptr;
@@ -618,12 +615,10 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     lease.job_id = job_id;
     lease.lease_id = next_lease_id_++;
     lease.key = job.row.key;
-    if (job.row.role == "bob") {
-      auto doc = BobDocumentLocked(job);
-      if (!doc.ok()) return doc.status();
-      lease.job_json = doc->first;
-    } else {
-      alices.push_back(out.size());  // its document is read below, with the others
+    if (job.row.role == Role::kBob) {
+      auto policy = BobPolicyAndKeyLocked(job);
+      if (!policy.ok()) return policy.status();
+      lease.alice_policy = std::move(policy->first);
     }
     JobRow r = job.row;
     r.state = JobState::kLeased;
@@ -634,13 +629,10 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     batch.jobs.push_back(std::move(r));
     out.push_back(std::move(lease));
   }
-  if (!alices.empty()) {
-    std::vector<int64_t> ids;
-    ids.reserve(alices.size());
-    for (size_t i : alices) ids.push_back(out[i].job_id);
-    auto configs = store_->GetJobConfigs(ids);
+  if (!out.empty()) {
+    auto configs = store_->GetJobConfigs(taken);
     if (!configs.ok()) return configs.status();
-    for (size_t k = 0; k < alices.size(); ++k) out[alices[k]].job_json = std::move((*configs)[k]);
+    for (size_t k = 0; k < out.size(); ++k) out[k].job_json = std::move((*configs)[k]);
   }
   for (const auto& r : batch.jobs) {
     SetJobLocked(jobs_.at(r.id), r);
@@ -753,8 +745,8 @@ void Scheduler::RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob
 }
 
 absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
-                                         const std::string& key, const std::string& result_json) {
-  auto c = ReadCompletion(worker_id, job_id, lease_id, key, result_json);
+                                         const std::string& key, v1::Result result) {
+  auto c = ReadCompletion(worker_id, job_id, lease_id, key, std::move(result));
   if (!c.ok()) return c.status();
   std::vector<Completion> group;
   group.push_back(*std::move(c));
@@ -763,14 +755,12 @@ absl::StatusOr<bool> Scheduler::Complete(const std::string& worker_id, int64_t j
 
 absl::StatusOr<Completion> Scheduler::ReadCompletion(const std::string& worker_id, int64_t job_id,
                                                      int64_t lease_id, const std::string& key,
-                                                     std::string_view result_json) {
-  auto parts = ReadResultDocument(result_json);
-  if (!parts.ok())
-    return absl::Status(parts.status().code(), Cat("job ", job_id, ": ", parts.status().message()));
-  if (parts->key != key) {
-    return absl::InvalidArgumentError(Cat("job ", job_id, ": result document is for another key"));
+                                                     v1::Result result) {
+  auto checked = CheckCompletedResult(std::move(result), key);
+  if (!checked.ok()) {
+    return absl::Status(checked.status().code(), Cat("job ", job_id, ": ", checked.status().message()));
   }
-  return Completion{worker_id, job_id, lease_id, *std::move(parts)};
+  return Completion{worker_id, job_id, lease_id, *std::move(checked)};
 }
 
 std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completion> group) {
@@ -804,15 +794,22 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
             Cat("job ", c.job_id, ": result key ", c.result.key, " is not the job's key ", job.row.key));
         continue;
       }
+      if (c.result.policy.empty() != (job.row.role == Role::kBob)) {
+        out[i] = absl::InvalidArgumentError(Cat("job ", c.job_id, ": ",
+                                                job.row.role == Role::kBob
+                                                    ? "a Bob's result carries no policy"
+                                                    : "an Alice's result carries her policy"));
+        continue;
+      }
       ResultRow result;
       result.key = c.result.key;
       result.digest = c.result.digest;
       result.metrics = std::move(c.result.metrics);
-      result.curves_json = std::move(c.result.curves_json);
+      result.curves = std::move(c.result.curves);
       result.created_ms = now;
-      if (!c.result.policy_json.empty()) {
+      if (!c.result.policy.empty()) {
         result.policy_digest = c.result.policy_digest;
-        batch.policies.emplace_back(result.policy_digest, std::move(c.result.policy_json));
+        batch.policies.emplace_back(result.policy_digest, std::move(c.result.policy));
       }
       batch.results.push_back(std::move(result));
       JobRow done = job.row;

@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "server/result_doc.h"
+#include "server/checked_result.h"
 #include "server/store.h"
 #include "server/sweep.h"
 
@@ -73,6 +73,7 @@ struct Lease {
   int64_t lease_id = 0;
   std::string job_json;
   std::string key;
+  std::string alice_policy;  // a Bob's: his Alice's, a serialized tells.v1.Policy
 };
 
 struct Registration {
@@ -88,12 +89,12 @@ struct RunningJob {
   double fraction = 0.0;
 };
 
-// A completion whose result document has been read and checked (outside the lock).
+// A completion whose result has been checked (outside the lock).
 struct Completion {
   std::string worker_id;
   int64_t job_id = 0;
   int64_t lease_id = 0;
-  ResultParts result;  // result.key is the key the worker claims (checked against the job's)
+  CheckedResult result;  // result.key is the key the worker claims (checked against the job's)
 };
 
 struct HeartbeatResult {
@@ -116,6 +117,8 @@ class Scheduler {
   absl::StatusOr<std::vector<JobInfo>> Jobs(int64_t sweep_id, bool with_metrics, int64_t after_job = 0,
                                             size_t max_jobs = SIZE_MAX, bool* more = nullptr);
   absl::StatusOr<int64_t> Cancel(int64_t sweep_id);
+  // A done job's curves, a serialized tells.v1.Curves; an Alice's policy, a serialized
+  // tells.v1.Policy.
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);
   // The workers tracked; with `all`, the `forgotten_limit` most recently registered
@@ -142,13 +145,13 @@ class Scheduler {
   bool Leaving(const std::string& worker_id);
   // Returns true if this completion was recorded, false for a duplicate or late one.
   absl::StatusOr<bool> Complete(const std::string& worker_id, int64_t job_id, int64_t lease_id,
-                                const std::string& key, const std::string& result_json);
-  // Complete in two steps, for group commit: reading the document needs no lock, and a
+                                const std::string& key, v1::Result result);
+  // Complete in two steps, for group commit: checking the result needs no lock, and a
   // group of completions is recorded with one write. One outcome per completion, in order;
   // a failed write fails every completion of the group and changes nothing.
   static absl::StatusOr<Completion> ReadCompletion(const std::string& worker_id, int64_t job_id,
                                                    int64_t lease_id, const std::string& key,
-                                                   std::string_view result_json);
+                                                   v1::Result result);
   std::vector<absl::StatusOr<bool>> CompleteGroup(std::vector<Completion> group);
   // A failed (or, with hand_back, returned) lease: true if the job was changed, false
   // for a stale one (the job moved on without this lease), which is ignored.
@@ -194,8 +197,8 @@ class Scheduler {
   Sweep* FindSweepLocked(int64_t id, const std::string& name);
   // Moves a job (in memory) to a new row, keeping the sweep's indexes in step.
   void SetJobLocked(Job& job, JobRow row);
-  // For a Bob whose Alice is done: the job document with the policy, and its key.
-  absl::StatusOr<std::pair<std::string, std::string>> BobDocumentLocked(const Job& bob);
+  // For a Bob whose Alice is done: his Alice's policy (serialized) and his key.
+  absl::StatusOr<std::pair<std::string, std::string>> BobPolicyAndKeyLocked(const Job& bob);
   absl::StatusOr<std::string> AlicePolicyDigestLocked(const Job& alice);
   // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
   absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);

@@ -22,6 +22,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/game/role.h"
 
 namespace tells {
 
@@ -44,7 +45,7 @@ struct SweepRow {
 struct JobRow {
   int64_t id = 0;
   int64_t sweep_id = 0;
-  std::string role;         // alice | bob
+  Role role = Role::kAlice;
   int64_t alice_job = 0;    // Bob only
   std::string config_json;  // job document without the Alice policy
   std::string key;          // empty for a Bob until its Alice is done
@@ -60,9 +61,9 @@ struct JobRow {
 
 struct ResultRow {
   std::string key;
-  std::string digest;  // the result document's digest
+  std::string digest;  // the result's digest (common/job/result.h)
   std::map<std::string, double> metrics;
-  std::string curves_json;
+  std::string curves;         // a serialized tells.v1.Curves
   std::string policy_digest;  // Alice only
   int64_t created_ms = 0;
 };
@@ -79,11 +80,12 @@ struct WorkerRow {
 
 // One atomic change.
 struct Batch {
-  std::vector<SweepRow> sweeps;                               // upserted by id
-  std::vector<JobRow> jobs;                                   // upserted by id
-  std::vector<ResultRow> results;                             // inserted unless the key exists
-  std::vector<std::pair<std::string, std::string>> policies;  // digest, json; inserted unless present
-  std::vector<WorkerRow> workers;                             // upserted by id
+  std::vector<SweepRow> sweeps;    // upserted by id
+  std::vector<JobRow> jobs;        // upserted by id
+  std::vector<ResultRow> results;  // inserted unless the key exists
+  std::vector<std::pair<std::string, std::string>>
+      policies;                    // digest, serialized tells.v1.Policy; inserted unless present
+  std::vector<WorkerRow> workers;  // upserted by id
   bool empty() const {
     return sweeps.empty() && jobs.empty() && results.empty() && policies.empty() && workers.empty();
   }
@@ -144,6 +146,7 @@ class Store {
   // by result key, without reading the results' curves (what `tells results` needs).
   virtual absl::StatusOr<std::map<std::string, std::map<std::string, double>>> GetSweepMetrics(
       int64_t sweep_id, int64_t first_id, int64_t last_id) = 0;
+  // A serialized tells.v1.Policy.
   virtual absl::StatusOr<std::optional<std::string>> GetPolicy(const std::string& digest) = 0;
   // Every tracked worker and the `forgotten_limit` most recently registered forgotten
   // ones, in registration order (those of the same millisecond by id).
@@ -185,12 +188,9 @@ struct SqliteOptions {
   bool checkpoints = true;
 };
 
-// Opens (creating or migrating) the SQLite database at `path`.
+// Opens (creating or migrating) the SQLite database at `path` (sqlite_store.h).
 absl::StatusOr<std::unique_ptr<Store>> OpenSqliteStore(const std::string& path,
                                                        const SqliteOptions& options = {});
-// Tests only: the SQL that takes a database from schema version `version - 1` to
-// `version` (1: the first schema), to make files as earlier coordinators wrote them.
-std::string SqliteMigrationForTest(int version);
 std::unique_ptr<Store> NewMemoryStore();
 
 }  // namespace tells

@@ -62,9 +62,9 @@ void WriteLog(const std::string& lines) {
 
 void Log(const std::string& msg) { WriteLog(LogLine(msg)); }
 
-// A spooled result's file name, job-ID-LEASE.json, and the (job, lease) read back from
+// A spooled result's file name, job-ID-LEASE.pb, and the (job, lease) read back from
 // one (nullopt if the name is not of that form).
-std::string SpoolFileName(int64_t job, int64_t lease) { return Cat("job-", job, "-", lease, ".json"); }
+std::string SpoolFileName(int64_t job, int64_t lease) { return Cat("job-", job, "-", lease, ".pb"); }
 std::optional<std::pair<int64_t, int64_t>> SpoolFileIds(std::string_view name) {
   if (!name.starts_with("job-")) return std::nullopt;
   const char* end = name.data() + name.size();
@@ -426,8 +426,10 @@ class Daemon {
       if (!running) running = running_[leased.job_id()] = std::make_shared<Running>();
       running->lease_id = leased.lease_id();
     }
-    auto spec = ParseJobText(leased.job_json(), Cat("job ", leased.job_id()), ".");
-    absl::StatusOr<std::string> result = absl::UnknownError("not run");
+    const AlicePolicy policy = PolicyOf(leased.alice_policy());
+    auto spec = ParseJobText(leased.job_json(), Cat("job ", leased.job_id()), ".",
+                             leased.has_alice_policy() ? &policy : nullptr);
+    absl::StatusOr<v1::Result> result = absl::UnknownError("not run");
     if (!spec.ok()) {
       result = spec.status();
     } else if (spec->key != leased.key()) {
@@ -490,7 +492,7 @@ class Daemon {
     int64_t job_id = 0;
     int64_t lease_id = 0;
     std::string key;
-    std::string result;
+    v1::Result result;
     fs::path file;  // its spool file, once it has one
     Clock::time_point finished;
   };
@@ -531,7 +533,7 @@ class Daemon {
                              [&] { return done_.load() || outbox_.size() >= kBatch || Idle(); });
           size_t bytes = 0;
           while (!outbox_.empty() && batch.size() < kBatch && bytes < kBatchBytes) {
-            bytes += outbox_.front().result.size();
+            bytes += outbox_.front().result.ByteSizeLong();
             batch.push_back(std::move(outbox_.front()));
             outbox_.pop_front();
           }
@@ -574,7 +576,7 @@ class Daemon {
       r->set_job_id(o.job_id);
       r->set_lease_id(o.lease_id);
       r->set_key(o.key);
-      r->mutable_result_json()->swap(o.result);  // lent to the request, taken back below
+      r->mutable_result()->Swap(&o.result);  // lent to the request, taken back below
     }
     v1::CompleteBatchReply reply;
     auto ctx = Context(20000);
@@ -592,7 +594,7 @@ class Daemon {
     if (low) low_cv_.notify_one();
     for (const auto& j : refused) Release(j, absl::CancelledError("worker stopping"), true);
     for (int i = 0; i < req.results_size(); ++i)
-      (*batch)[i].result.swap(*req.mutable_results(i)->mutable_result_json());
+      (*batch)[i].result.Swap(req.mutable_results(i)->mutable_result());
     if (!st.ok() || reply.outcomes_size() != req.results_size()) {
       const grpc::StatusCode code = st.ok() ? grpc::StatusCode::UNKNOWN : st.error_code();
       if (KeepFor(code)) {
@@ -636,19 +638,13 @@ class Daemon {
   void Keep(Outgoing o) {
     if (o.file.empty()) {
       const fs::path file = fs::path(o_.spool_dir) / SpoolFileName(o.job_id, o.lease_id);
-      const json meta = {{"job_id", o.job_id}, {"lease_id", o.lease_id}, {"key", o.key}};
-      bool written = false;
-      {
-        std::ofstream out(file.string() + ".tmp", std::ios::binary | std::ios::trunc);
-        out << meta.dump() << "\n" << o.result;
-        out.flush();
-        written = static_cast<bool>(out);
-      }
-      std::error_code ec;
-      if (written) fs::rename(file.string() + ".tmp", file, ec);
-      if (!written || ec) {
+      v1::CompletedJob spooled;
+      spooled.set_job_id(o.job_id);
+      spooled.set_lease_id(o.lease_id);
+      spooled.set_key(o.key);
+      *spooled.mutable_result() = o.result;
+      if (!WriteFileAtomically(file, spooled.SerializeAsString()).ok()) {
         Log(Cat("cannot write ", file.string(), " (disk full?); keeping the result in memory"));
-        fs::remove(file.string() + ".tmp", ec);
         std::lock_guard lock(out_mu_);
         stranded_.push_back(std::move(o));
         spool_dirty_ = true;
@@ -675,10 +671,8 @@ class Daemon {
   bool ReadSpooled(const fs::path& file, Outgoing* o) {
     auto read = ReadFile(file);
     if (!read.ok()) return false;
-    const std::string text = *std::move(read);
-    const auto nl = text.find('\n');
-    const json meta = nl == std::string::npos ? json() : json::parse(text.substr(0, nl), nullptr, false);
-    if (!meta.is_object()) {
+    v1::CompletedJob spooled;
+    if (file.extension() != ".pb" || !spooled.ParseFromString(*read)) {
       Log(Cat("dropping unreadable spool file ", file.string()));
       std::error_code ec;
       fs::remove(file, ec);
@@ -690,10 +684,10 @@ class Daemon {
       }
       return false;
     }
-    o->job_id = meta.value("job_id", int64_t{0});
-    o->lease_id = meta.value("lease_id", int64_t{0});
-    o->key = meta.value("key", "");
-    o->result = text.substr(nl + 1);
+    o->job_id = spooled.job_id();
+    o->lease_id = spooled.lease_id();
+    o->key = spooled.key();
+    o->result = std::move(*spooled.mutable_result());
     o->file = file;
     return true;
   }
@@ -711,21 +705,23 @@ class Daemon {
     std::error_code ec;
     std::vector<fs::path> files;
     for (const auto& e : fs::directory_iterator(o_.spool_dir, ec)) {
-      if (e.path().extension() == ".json") files.push_back(e.path());
+      // .json: a result an older worker spooled, which cannot be read now; it is dropped
+      // and its job runs again.
+      if (e.path().extension() == ".pb" || e.path().extension() == ".json") files.push_back(e.path());
     }
     size_t next_file = 0;
     while (!pending.empty() || next_file < files.size()) {
       std::vector<Outgoing> batch;
       size_t bytes = 0;
       while (batch.size() < kBatch && bytes < kBatchBytes && !pending.empty()) {
-        bytes += pending.back().result.size();
+        bytes += pending.back().result.ByteSizeLong();
         batch.push_back(std::move(pending.back()));
         pending.pop_back();
       }
       while (batch.size() < kBatch && bytes < kBatchBytes && next_file < files.size()) {
         Outgoing o;
         if (ReadSpooled(files[next_file++], &o)) {
-          bytes += o.result.size();
+          bytes += o.result.ByteSizeLong();
           batch.push_back(std::move(o));
         }
       }

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "CLI/CLI.hpp"
+#include "common/base/files.h"
 #include "common/base/process.h"
 #include "common/net/channel.h"
 #include "worker/daemon.h"
@@ -47,26 +48,14 @@ int RunOnce(const std::string& job_path, const std::string& out_path) {
     std::cerr << "tells-worker: job " << job_path << " failed: " << result.status().message() << "\n";
     return 1;
   }
+  const std::string text = tells::ResultJson(*result).dump() + "\n";
   if (out_path.empty() || out_path == "-") {
-    std::cout << *result;
+    std::cout << text;
     return std::cout.good() ? 0 : 1;
   }
-  // Write to a temporary name and rename, so a crash never leaves half a result.
-  const std::string tmp = out_path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << *result;
-    out.flush();
-    if (!out) {
-      std::cerr << "tells-worker: cannot write " << tmp << "\n";
-      std::filesystem::remove(tmp);
-      return 1;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, out_path, ec);
-  if (ec) {
-    std::cerr << "tells-worker: cannot rename " << tmp << " to " << out_path << ": " << ec.message() << "\n";
+  // A crash never leaves half a result.
+  if (auto st = tells::WriteFileAtomically(out_path, text); !st.ok()) {
+    std::cerr << "tells-worker: " << st.message() << "\n";
     return 1;
   }
   return 0;

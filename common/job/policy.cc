@@ -102,20 +102,4 @@ std::string PolicyDigest(const std::vector<double>& pi, int num_goals, int num_s
   return Sha256Hex(PiArray(pi, num_goals, num_states).dump());
 }
 
-ojson PolicyJson(const Game& game, const std::vector<double>& pi) {
-  ojson p = PiArray(pi, game.num_goals(), game.num_states());
-  ojson goals = ojson::array();
-  for (int g = 0; g < game.num_goals(); ++g) goals.push_back(game.goal_cell(g));
-  ojson out;
-  out["game"] = game.name();
-  out["width"] = game.width();
-  out["height"] = game.height();
-  out["holdings"] = game.num_holdings();
-  out["goals"] = goals;
-  out["actions"] = ojson::array({"up", "right", "down", "left", "stay"});
-  out["digest"] = Sha256Hex(p.dump());
-  out["pi"] = std::move(p);
-  return out;
-}
-
 }  // namespace tells

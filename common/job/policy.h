@@ -29,11 +29,7 @@ absl::StatusOr<AlicePolicy> ParsePolicyJson(const nlohmann::json& policy, const 
 // The same checks for a policy given as numbers.
 absl::Status CheckPolicyShape(const std::vector<double>& pi, const Game& game);
 
-// The digest of pi as PolicyJson writes it.
+// The digest of pi written as JSON: nested arrays [goal][state][action] of numbers.
 std::string PolicyDigest(const std::vector<double>& pi, int num_goals, int num_states);
-
-// The policy object of an Alice result and of `tells policy --format json`:
-// {"game", "width", "height", "holdings", "goals", "actions", "digest", "pi"}.
-nlohmann::ordered_json PolicyJson(const Game& game, const std::vector<double>& pi);
 
 }  // namespace tells

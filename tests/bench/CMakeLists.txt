@@ -8,8 +8,6 @@ target_compile_definitions(service_bench PRIVATE TELLS_COORDINATOR_BIN="$<TARGET
 add_executable(sched_bench sched_bench.cc)
 target_link_libraries(sched_bench PRIVATE tells_job_run tells_options)
 target_compile_definitions(sched_bench PRIVATE TELLS_CLI_BIN="$<TARGET_FILE:tells>")
-add_executable(doc_bench doc_bench.cc)
-target_link_libraries(doc_bench PRIVATE tells_server tells_job_run benchmark::benchmark nlohmann_json::nlohmann_json tells_options)
 add_executable(machine_bench machine_bench.cc)
 target_link_libraries(machine_bench PRIVATE tells_options)
 add_executable(sweep_bench sweep_bench.cc)

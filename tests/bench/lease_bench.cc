@@ -22,7 +22,7 @@ void BM_LeaseBesideFinishedSweeps(benchmark::State& st) {
   if (!scheduler->Submit("name: first\n" + one, "first.yaml", 0, {}).ok()) st.SkipWithError("submit");
   const auto first = *scheduler->TryLease(worker, 1);
   auto spec = tells::ParseJobText(first[0].job_json, "bench", ".");
-  auto result = spec.ok() ? tells::RunJob(*spec) : absl::StatusOr<std::string>(spec.status());
+  auto result = spec.ok() ? tells::RunJob(*spec) : absl::StatusOr<tells::v1::Result>(spec.status());
   if (!result.ok() ||
       !scheduler->Complete(worker, first[0].job_id, first[0].lease_id, first[0].key, *result).ok()) {
     st.SkipWithError("first job");

@@ -1,5 +1,5 @@
-// Coordinator throughput (README "Speed"): 64 simulated workers lease and complete empty
-// jobs against a real tells-coordinator on loopback with a real SQLite file; every
+// Coordinator throughput (docs/performance.md): 64 simulated workers lease and complete
+// jobs with small results against a real tells-coordinator on loopback with a real SQLite file; every
 // completion is persisted before it is acknowledged. Prints completions per second and
 // lease latency percentiles, then the coordinator's peak memory with the jobs stored.
 //
@@ -24,6 +24,8 @@
 
 #include "client/process.h"
 #include "common/base/sha256.h"
+#include "common/job/job.h"
+#include "common/job/result.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.grpc.pb.h"
 
@@ -91,19 +93,31 @@ int64_t Submit(const std::shared_ptr<grpc::Channel>& ch, int jobs) {
   return reply.sweep().id();
 }
 
-// An empty but valid result document for a job key.
-std::string EmptyResult(const std::string& key) {
-  ojson r;
-  r["job"] = ojson::object();
-  r["key"] = key;
-  // The eleven metrics of a real nav5x5 Alice (SPEC.md), so that `results` is realistic.
-  r["metrics"] = {{"mean_reward", 1.0},   {"mean_length", 4.2},       {"i_action_bits", 0.97},
-                  {"i_state_bits", 0.45}, {"i_action_bits_est", 0.9}, {"i_state_bits_est", 0.4},
-                  {"exact_reward", 0.99}, {"exact_length", 4.3},      {"exact_success", 1.0},
-                  {"steps", 20000.0},     {"episodes", 3300.0}};
-  r["curves"] = ojson::object();
-  r["digest"] = tells::Sha256Hex(r.dump());
-  return r.dump();
+// A valid result for a leased Alice: her normalised job, the eleven metrics of a real
+// nav5x5 Alice, no curves, and a uniform policy (what a real one weighs).
+tells::v1::Result FakeResult(const tells::v1::LeasedJob& leased) {
+  static const tells::v1::Policy uniform = [] {
+    const tells::GamePtr game = *tells::Game::Builtin("nav5x5");
+    return tells::PolicyMessage(
+        *game, std::vector<double>(
+                   static_cast<size_t>(game->num_goals()) * game->num_states() * tells::kNumActions, 0.2));
+  }();
+  tells::v1::Result r;
+  auto spec = tells::ParseJobText(leased.job_json(), "leased", ".");
+  if (spec.ok()) r.set_job_json(spec->normalized.dump());
+  r.set_key(leased.key());
+  const std::pair<const char*, double> metrics[] = {
+      {"mean_reward", 1.0},       {"mean_length", 4.2},      {"i_action_bits", 0.97}, {"i_state_bits", 0.45},
+      {"i_action_bits_est", 0.9}, {"i_state_bits_est", 0.4}, {"exact_reward", 0.99},  {"exact_length", 4.3},
+      {"exact_success", 1.0},     {"steps", 20000.0},        {"episodes", 3300.0}};
+  for (const auto& [name, value] : metrics) {
+    auto* m = r.add_metrics();
+    m->set_name(name);
+    m->set_value(value);
+  }
+  *r.mutable_policy() = uniform;
+  tells::SignResult(&r);
+  return r;
 }
 
 double Percentile(std::vector<double> v, double p) {
@@ -182,7 +196,7 @@ int main(int argc, char** argv) {
           cr.set_job_id(j.job_id());
           cr.set_lease_id(j.lease_id());
           cr.set_key(j.key());
-          cr.set_result_json(EmptyResult(j.key()));
+          *cr.mutable_result() = FakeResult(j);
           tells::v1::CompleteReply reply;
           auto cctx = Ctx(30);
           if (stub->Complete(cctx.get(), cr, &reply).ok() && reply.accepted()) completed++;

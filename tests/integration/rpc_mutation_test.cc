@@ -56,7 +56,7 @@ bob:
 struct Pools {
   std::vector<std::string> strings;
   std::vector<int64_t> ids;
-  std::vector<std::string> results;  // real result documents of leased jobs
+  std::vector<v1::Result> results;  // real results of leased jobs
 };
 
 class Filler {
@@ -81,13 +81,17 @@ class Filler {
     }
   }
 
-  // A damaged copy of a real result document: the signed document damaged (the digest
-  // catches it), or its body damaged and signed again as a worker would (so that the
+  // A damaged copy of a real result: its signed bytes damaged (the digest catches what
+  // still parses), or its content damaged and signed again as a worker would (so that the
   // checks after the digest are reached).
-  std::string DamagedResult() {
-    const std::string& doc = pools_->results[Below(pools_->results.size())];
-    if (Chance(0.5)) return mutator_.Mutate(doc);
-    return SignedResult(mutator_.Mutate(doc.substr(0, doc.rfind(kDigestMember))));
+  v1::Result DamagedResult() {
+    v1::Result r = pools_->results[Below(pools_->results.size())];
+    const bool resign = Chance(0.5);
+    if (resign) r.clear_digest();
+    v1::Result damaged;
+    if (!damaged.ParseFromString(mutator_.Mutate(r.SerializeAsString()))) return r;
+    if (resign) SignResult(&damaged);
+    return damaged;
   }
 
  private:
@@ -111,7 +115,6 @@ class Filler {
 
   std::string String(const FieldDescriptor* f) {
     const std::string& name = f->name();
-    if (name == "result_json" && !pools_->results.empty()) return DamagedResult();
     if (name == "sweep_yaml" && Chance(0.7)) {
       std::string yaml = kSweep;
       if (Chance(0.7)) yaml[Below(yaml.size())] = "0123456789:[]-, \n"[Below(17)];
@@ -167,7 +170,11 @@ class Filler {
         r->SetString(m, f, String(f));
         break;
       case FieldDescriptor::CPPTYPE_MESSAGE:
-        if (depth < 4) Fill(r->MutableMessage(m, f), depth + 1);
+        if (f->message_type() == v1::Result::descriptor() && !pools_->results.empty()) {
+          r->MutableMessage(m, f)->CopyFrom(DamagedResult());
+        } else if (depth < 4) {
+          Fill(r->MutableMessage(m, f), depth + 1);
+        }
         break;
     }
   }
@@ -282,7 +289,8 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
   ASSERT_TRUE(workers->Lease(Context(kWorkerToken, 5000).get(), lease, &leased).ok());
   ASSERT_EQ(leased.jobs_size(), 2);
   for (const auto& j : leased.jobs()) {
-    auto spec = ParseJobText(j.job_json(), "leased", ".");
+    const AlicePolicy policy = PolicyOf(j.alice_policy());
+    auto spec = ParseJobText(j.job_json(), "leased", ".", j.has_alice_policy() ? &policy : nullptr);
     ASSERT_TRUE(spec.ok()) << spec.status();
     auto result = RunJob(*spec);
     ASSERT_TRUE(result.ok()) << result.status();

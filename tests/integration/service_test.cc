@@ -489,13 +489,13 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   good->set_job_id(a.job_id());
   good->set_lease_id(a.lease_id());
   good->set_key(a.key());
-  good->set_result_json(*result);
+  *good->mutable_result() = *result;
   auto* damaged = req.add_results();
   damaged->set_job_id(b.job_id());
   damaged->set_lease_id(b.lease_id());
   damaged->set_key(b.key());
-  // Cut short, and ending in a byte that is not UTF-8: still refused alone.
-  damaged->set_result_json(result->substr(0, result->size() / 2) + "\xff");
+  // Another job's result under this one's key: refused alone.
+  *damaged->mutable_result() = *result;
   v1::CompleteBatchReply reply;
   ASSERT_TRUE(stub->CompleteBatch(ctx().get(), req, &reply).ok());
   ASSERT_EQ(reply.outcomes_size(), 2);
@@ -503,7 +503,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   EXPECT_EQ(reply.outcomes(0).code(), 0) << reply.outcomes(0).error();
   EXPECT_TRUE(reply.outcomes(0).accepted());
   EXPECT_EQ(reply.outcomes(1).code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
-  EXPECT_NE(reply.outcomes(1).error().find("not a result document"), std::string::npos)
+  EXPECT_NE(reply.outcomes(1).error().find("result is for another key"), std::string::npos)
       << reply.outcomes(1).error();
   ASSERT_EQ(reply.jobs_size(), 1);  // the third job; the damaged one is still leased to us
   EXPECT_NE(reply.jobs(0).job_id(), a.job_id());
@@ -572,7 +572,7 @@ std::vector<std::filesystem::path> SpooledFiles(const std::string& spool) {
   std::vector<std::filesystem::path> files;
   std::error_code ec;
   for (const auto& e : std::filesystem::directory_iterator(spool, ec)) {
-    if (e.path().extension() == ".json") files.push_back(e.path());
+    if (e.path().extension() == ".pb") files.push_back(e.path());
   }
   return files;
 }

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -111,11 +112,15 @@ TEST(Job, DefaultsAreFilledAndKeyDependsOnConfig) {
   EXPECT_EQ(AliceConfigOf(p).base_policy, BasePolicy::kPosterior);
 }
 
+// A result's canonical bytes (its digest is over them with the digest left out).
+std::string Bytes(const v1::Result& r) { return r.SerializeAsString(); }
+json AsJson(const v1::Result& r) { return json::parse(ResultJson(r).dump()); }
+
 TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
   const JobSpec alice = *ParseJob(SmallAlice(), "a", ".");
-  const std::string first = *RunJob(alice);
-  EXPECT_EQ(*RunJob(alice), first);
-  const json result = json::parse(first);
+  const std::string first = Bytes(*RunJob(alice));
+  EXPECT_EQ(Bytes(*RunJob(alice)), first);
+  const json result = AsJson(*RunJob(alice));
   EXPECT_EQ(result["key"], alice.key);
   EXPECT_TRUE(result.contains("policy"));
   EXPECT_TRUE(result["metrics"].contains("i_action_bits"));
@@ -123,47 +128,45 @@ TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
   json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
               {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
   const JobSpec bob_spec = *ParseJob(bob, "b", ".");
-  const std::string bob_first = *RunJob(bob_spec);
+  const std::string bob_first = Bytes(*RunJob(bob_spec));
   std::string t1, t2, t3;
-  std::thread a([&] { t1 = *RunJob(alice); });
-  std::thread b([&] { t2 = *RunJob(bob_spec); });
-  std::thread c([&] { t3 = *RunJob(bob_spec); });
+  std::thread a([&] { t1 = Bytes(*RunJob(alice)); });
+  std::thread b([&] { t2 = Bytes(*RunJob(bob_spec)); });
+  std::thread c([&] { t3 = Bytes(*RunJob(bob_spec)); });
   a.join();
   b.join();
   c.join();
   EXPECT_EQ(t1, first);
   EXPECT_EQ(t2, bob_first);
   EXPECT_EQ(t3, bob_first);
-  EXPECT_EQ(json::parse(bob_first)["job"]["alice_policy_digest"], result["policy"]["digest"]);
+  EXPECT_EQ(AsJson(*RunJob(bob_spec))["job"]["alice_policy_digest"], result["policy"]["digest"]);
 }
 
-// Results are bytes that stay put: a change to what a job of this training version writes
-// (its numbers, their formatting, the members' order) changes these digests. If the
-// change is meant, it comes with a new kTrainingVersion (job keys, and so the result
-// cache, depend on it) and the new digests here.
+// Results are bytes that stay put: a change to what a job of this training version gives
+// (its numbers, their order, the message's layout) changes these digests. If the change
+// is meant, it comes with a new kTrainingVersion (job keys, and so the result cache,
+// depend on it) and the new digests here.
 TEST(Job, ThisTrainingVersionWritesTheseBytes) {
   ASSERT_EQ(kTrainingVersion, "tells-train/3");
-  const std::string alice = *RunJob(*ParseJob(SmallAlice(), "a", "."));
-  EXPECT_EQ(Sha256Hex(alice), "027d31cf1e57eb5e51e8a2e682fd57d21f8b680bea55a40877051ac8f3e1a9b2");
-  const json result = json::parse(alice);
+  const v1::Result alice = *RunJob(*ParseJob(SmallAlice(), "a", "."));
+  EXPECT_EQ(alice.digest(), "888a1fcf306bd941b61d2421c140a2e7916e6b4e23e2be92030f260eb282e533");
   const json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
-                    {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
-  EXPECT_EQ(Sha256Hex(*RunJob(*ParseJob(bob, "b", "."))),
-            "a6a510d1cb343b907dd04590de13d3b584f50add4b4587f834e190171a1d3a62");
-  // The digest member is the last, and is that of the document without it.
-  nlohmann::ordered_json without = nlohmann::ordered_json::parse(alice);
-  const std::string digest = without["digest"];
-  without.erase("digest");
-  EXPECT_EQ(Sha256Hex(without.dump()), digest);
-  const std::string tail = Cat(R"(,"digest":")", digest, "\"}\n");
-  EXPECT_EQ(alice.substr(alice.size() - tail.size()), tail);
-  EXPECT_TRUE(without.dump() + "\n" == alice.substr(0, alice.size() - tail.size()) + "}\n");
-  // Curve values carry 7 significant digits.
-  for (const auto& [name, series] : result["curves"].items()) {
+                    {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", AsJson(alice)["policy"]}};
+  EXPECT_EQ(RunJob(*ParseJob(bob, "b", "."))->digest(),
+            "0a41bf1f4d58f42104f009f211163ce7cad93bf20a72b86598d25023718005bc");
+  // The digest is that of the message without it, and the message checks.
+  v1::Result without = alice;
+  without.clear_digest();
+  EXPECT_EQ(Sha256Hex(without.SerializeAsString()), alice.digest());
+  EXPECT_TRUE(CheckResult(alice).ok()) << CheckResult(alice);
+  // A curve's points are floats: its JSON form shows each in its shortest form.
+  const json curves = AsJson(alice)["curves"];
+  ASSERT_TRUE(curves.contains("step"));
+  for (const auto& [name, series] : curves.items()) {
     for (const auto& v : series) {
       char buf[32];
-      std::snprintf(buf, sizeof buf, "%.7g", v.get<double>());
-      ASSERT_EQ(std::strtod(buf, nullptr), v.get<double>()) << name;
+      const auto end = std::to_chars(buf, buf + sizeof buf, static_cast<float>(v.get<double>())).ptr;
+      ASSERT_EQ(std::strtod(std::string(buf, end).c_str(), nullptr), v.get<double>()) << name;
     }
   }
 }
@@ -172,19 +175,22 @@ TEST(Job, ThisTrainingVersionWritesTheseBytes) {
 // shortest round-trip form.
 std::string MetricsText(const json& metrics) {
   std::string out;
-  for (const auto& [name, value] : metrics.items()) out += Cat(name, "=", ShortestNumber(value.get<double>()), "\n");
+  for (const auto& [name, value] : metrics.items())
+    out += Cat(name, "=", ShortestNumber(value.get<double>()), "\n");
   return out;
 }
 
 // What the jobs compute, whatever carries it: the metrics (every digit) and the policy's
 // digest of a small Alice and her Bob stay those of earlier releases.
 TEST(Job, MetricsAndPoliciesAreThoseOfEarlierReleases) {
-  const json alice = json::parse(*RunJob(*ParseJob(SmallAlice(), "a", ".")));
+  const json alice = AsJson(*RunJob(*ParseJob(SmallAlice(), "a", ".")));
   EXPECT_EQ(alice["policy"]["digest"], "ae3be802f67dfc101154f57204201ffab7cf40e84b4a040c6adbf8fecdb68ec5");
-  EXPECT_EQ(Sha256Hex(MetricsText(alice["metrics"])), "4c39cf5761bad03166273e0e4c313c84c461d1851329d0ac50672625bd248198");
+  EXPECT_EQ(Sha256Hex(MetricsText(alice["metrics"])),
+            "4c39cf5761bad03166273e0e4c313c84c461d1851329d0ac50672625bd248198");
   const json bob = {{"role", "bob"}, {"game", "nav5x5"},     {"seed", 4},
                     {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", alice["policy"]}};
-  EXPECT_EQ(Sha256Hex(MetricsText(json::parse(*RunJob(*ParseJob(bob, "b", ".")))["metrics"])), "06fe38b0b68551a4eb8b00c5d9b3c387655d0df061c8585bfe76fac0a4d8e28c");
+  EXPECT_EQ(Sha256Hex(MetricsText(AsJson(*RunJob(*ParseJob(bob, "b", ".")))["metrics"])),
+            "06fe38b0b68551a4eb8b00c5d9b3c387655d0df061c8585bfe76fac0a4d8e28c");
 }
 
 TEST(Job, CustomMapFileIsEmbedded) {
@@ -214,7 +220,7 @@ TEST(WorkerOnce, BinaryWritesTheSameBytes) {
   const auto r2 = ReadFile(out2);
   ASSERT_TRUE(r1.ok() && r2.ok());
   EXPECT_EQ(*r1, *r2);
-  EXPECT_EQ(*r1, *RunJob(*ParseJob(SmallAlice(), "a", ".")));
+  EXPECT_EQ(*r1, ResultJson(*RunJob(*ParseJob(SmallAlice(), "a", "."))).dump() + "\n");
 
   // Bad input: exit code 2 and a message naming the field; nothing written.
   const std::string bad = dir + "/once_bad.json";

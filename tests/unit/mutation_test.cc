@@ -1,6 +1,5 @@
-// Mutation tests of everything that reads untrusted text: result documents (and the
-// grammar pass the coordinator trusts instead of a parser), sweep files, job documents
-// and map files. Each starts from valid inputs, damages them in many seeded ways, and
+// Mutation tests of everything that reads untrusted input: results, sweep files, job
+// documents and map files. Each starts from valid inputs, damages them in many seeded ways, and
 // checks what must hold for every input, valid or not: no crash and no escaping
 // exception, an error that names its source, and for what is accepted, that every later
 // reader accepts it too (the coordinator must not store what a worker or a client then
@@ -11,6 +10,7 @@
 // example under a sanitizer build: see the README's "Testing").
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <map>
@@ -22,7 +22,7 @@
 #include "common/game/game.h"
 #include "common/job/result.h"
 #include "nlohmann/json.hpp"
-#include "server/result_doc.h"
+#include "server/checked_result.h"
 #include "server/sweep.h"
 #include "tests/mutator.h"
 #include "worker/job/run.h"
@@ -35,82 +35,65 @@ using testing::MutationRounds;
 using testing::Mutator;
 
 // A real Alice result, small enough to damage many times.
-const std::string& AliceResult() {
-  static const std::string doc = [] {
+const v1::Result& AliceResult() {
+  static const v1::Result result = [] {
     const json j = {{"role", "alice"}, {"game", "nav5x5"}, {"regularizer", "action"},
                     {"beta", 0.025},   {"seed", 3},        {"steps", 300}};
     auto spec = ParseJob(j, "test", ".");
     EXPECT_TRUE(spec.ok()) << spec.status();
-    auto r = spec.ok() ? RunJob(*spec) : absl::StatusOr<std::string>(spec.status());
+    auto r = spec.ok() ? RunJob(*spec) : absl::StatusOr<v1::Result>(spec.status());
     EXPECT_TRUE(r.ok()) << r.status();
-    return r.ok() ? *r : std::string();
+    return r.ok() ? *r : v1::Result();
   }();
-  return doc;
+  return result;
 }
 
-TEST(Mutation, TheCoordinatorsGrammarAcceptsExactlyWhatTheJsonParserAccepts) {
-  // Below 64 levels (the grammar's limit, which the mutations cannot reach), the
-  // coordinator's grammar pass and nlohmann's parser (what workers and clients read the
-  // stored text with) must agree on every input.
-  std::vector<std::string> seeds = {
-      AliceResult(), R"({"a":[1,-2.5e-3,0,"x\u00e9\n"],"b":{"c":null,"d":true}})",
-      "[\"\xc3\xa9\xe2\x82\xac\xf0\x9f\x98\x80\",\"\\ud83d\\ude00\"]", "  -0.0e+0  "};
-  Mutator m(1);
-  int accepted = 0;
-  const int rounds = MutationRounds(4000);
-  for (int i = 0; i < rounds; ++i) {
-    const std::string text = m.Mutate(seeds[i % seeds.size()]);
-    // The parser takes a NUL byte for the end of its input (and so accepts "1\0x");
-    // JSON has no place for one outside a string nor, unescaped, inside one.
-    const bool parser = text.find('\0') == std::string::npos && json::accept(text);
-    ASSERT_EQ(IsJson(text), parser) << "round " << i << ": " << json(text).dump();
-    accepted += parser;
-  }
-  // Both outcomes are reached often enough for the agreement to mean something.
-  EXPECT_GT(accepted, rounds / 20);
-  EXPECT_LT(accepted, rounds * 19 / 20);
-}
-
-TEST(Mutation, AResultDocumentIsEitherRefusedOrReadAsTheParserReadsIt) {
-  const std::string doc = AliceResult();
-  const size_t cut = doc.rfind(kDigestMember);
-  ASSERT_NE(cut, std::string::npos);
-  const std::string body = doc.substr(0, cut);
+TEST(Mutation, AResultIsEitherRefusedOrStoredAsItSays) {
+  const v1::Result& original = AliceResult();
+  v1::Result unsigned_result = original;
+  unsigned_result.clear_digest();
+  const std::string signed_bytes = original.SerializeAsString();
+  const std::string body = unsigned_result.SerializeAsString();
   Mutator m(2);
-  int read = 0;
+  int parsed = 0, checked = 0;
   const int rounds = MutationRounds(3000);
   for (int i = 0; i < rounds; ++i) {
-    // Half the rounds damage the signed document (the digest catches it), half damage
-    // the body and sign it again as a worker would (the grammar and the member checks
-    // must catch it).
-    const std::string text = i % 2 == 0 ? m.Mutate(doc) : SignedResult(m.Mutate(body));
-    auto parts = ReadResultDocument(text);
-    if (!parts.ok()) {
-      const auto code = parts.status().code();
+    // Half the rounds damage the signed bytes (the digest catches what still parses),
+    // half damage the body and sign it again as a worker would (the checks of the
+    // fields must catch it).
+    v1::Result r;
+    if (!r.ParseFromString(m.Mutate(i % 2 == 0 ? signed_bytes : body))) continue;
+    ++parsed;
+    if (i % 2 == 1) SignResult(&r);
+    auto c = CheckCompletedResult(r, original.key());
+    if (!c.ok()) {
+      const auto code = c.status().code();
       ASSERT_TRUE(code == absl::StatusCode::kInvalidArgument || code == absl::StatusCode::kDataLoss)
-          << "round " << i << ": " << parts.status();
+          << "round " << i << ": " << c.status();
       continue;
     }
-    ++read;
-    // What the coordinator stores, the parser reads, and as the document says.
-    const json j = json::parse(text, nullptr, false);
-    ASSERT_FALSE(j.is_discarded()) << "round " << i
-                                   << ": stored a document that is not JSON: " << json(text).dump();
-    ASSERT_TRUE(j.contains("metrics")) << "round " << i;
-    const json curves = json::parse(parts->curves_json, nullptr, false);
-    ASSERT_FALSE(curves.is_discarded()) << "round " << i;
-    EXPECT_EQ(curves, j.value("curves", json::object())) << "round " << i;
-    if (j.contains("policy")) {
-      const json policy = json::parse(parts->policy_json, nullptr, false);
-      ASSERT_FALSE(policy.is_discarded()) << "round " << i;
-      EXPECT_EQ(policy, j["policy"]) << "round " << i;
+    ++checked;
+    // What the coordinator stores reads back as the result said.
+    v1::Curves curves;
+    ASSERT_TRUE(curves.ParseFromString(c->curves)) << "round " << i;
+    ASSERT_EQ(curves.curves_size(), r.curves_size()) << "round " << i;
+    for (int k = 0; k < r.curves_size(); ++k)
+      EXPECT_EQ(curves.curves(k).name(), r.curves(k).name()) << "round " << i;
+    if (r.has_policy()) {
+      v1::Policy policy;
+      ASSERT_TRUE(policy.ParseFromString(c->policy)) << "round " << i;
+      EXPECT_EQ(policy.digest(), c->policy_digest) << "round " << i;
+      EXPECT_TRUE(CheckPolicyShape(PolicyOf(policy).pi, **Game::Builtin("nav5x5")).ok() ||
+                  policy.width() != 5 || policy.height() != 5)
+          << "round " << i;
     }
-    for (const auto& [name, value] : parts->metrics) {
-      ASSERT_TRUE(j["metrics"].contains(name)) << "round " << i << ": " << name;
-      EXPECT_EQ(value, j["metrics"][name].get<double>()) << "round " << i << ": " << name;
-    }
+    for (const auto& [name, value] : c->metrics)
+      EXPECT_TRUE(std::isfinite(value)) << "round " << i << ": " << name;
   }
-  EXPECT_GT(read, 0);  // some damage leaves a valid result (a digit changed and signed)
+  // Both outcomes are reached often enough for the checks to mean something.
+  EXPECT_GT(parsed, rounds / 10);
+  EXPECT_GT(checked, 0);  // some damage leaves a valid result (a value changed and signed)
+  EXPECT_LT(checked, parsed);
 }
 
 TEST(Mutation, ASweepIsRefusedByNameOrExpandsIntoJobsAWorkerRuns) {
@@ -160,7 +143,7 @@ TEST(Mutation, ASweepIsRefusedByNameOrExpandsIntoJobsAWorkerRuns) {
 }
 
 TEST(Mutation, AJobIsRefusedByNameOrParsesToItsOwnNormalForm) {
-  const json policy = json::parse(AliceResult())["policy"];
+  const json policy = json::parse(ResultJson(AliceResult()).dump())["policy"];
   const std::vector<std::string> seeds = {
       R"({"role":"alice","game":"nav5x5","regularizer":"action","beta":0.025,"seed":1,"steps":100})",
       R"({"role":"alice","game":"keydoor","regularizer":"state","beta":-0.5,"seed":7,"steps":50,"base_policy":"posterior"})",
@@ -238,10 +221,6 @@ TEST(Mutation, AMapIsRefusedByLineOrGivesAPlayableGame) {
 TEST(Mutation, DeepNestingIsRefusedWithoutExhaustingTheStack) {
   constexpr size_t kDepth = 1000000;
   const std::string deep = std::string(kDepth, '[') + std::string(kDepth, ']');
-  EXPECT_FALSE(IsJson(deep));
-  const std::string body = R"({"key":"k","metrics":{},"curves":{"a":)" + deep + "}";
-  EXPECT_FALSE(ReadResultDocument(SignedResult(body)).ok());           // canonical form
-  EXPECT_FALSE(ReadResultDocument(body + R"(,"digest": "0"})").ok());  // any other form
   EXPECT_FALSE(ParseJobText(R"({"role":"alice","x":)" + deep + "}", "job.json", ".").ok());
   EXPECT_FALSE(ExpandSweep("name: " + deep, "s.yaml", {}, SweepLimits{}).ok());
   EXPECT_FALSE(

@@ -76,8 +76,11 @@ class SchedulerTest : public ::testing::Test {
     scheduler_ = *Scheduler::Create(&flaky_, o);
   }
   std::string Worker(const std::string& name = "w") { return scheduler_->Register(name, 1)->worker_id; }
-  static std::string Run(const Lease& l) {
-    auto spec = ParseJobText(l.job_json, "lease", ".");
+  static v1::Result Run(const Lease& l) {
+    v1::Policy policy;
+    EXPECT_TRUE(policy.ParseFromString(l.alice_policy));
+    const AlicePolicy given = PolicyOf(policy);
+    auto spec = ParseJobText(l.job_json, "lease", ".", l.alice_policy.empty() ? nullptr : &given);
     EXPECT_TRUE(spec.ok()) << spec.status();
     EXPECT_EQ(spec->key, l.key);
     return *RunJob(*spec);
@@ -119,7 +122,7 @@ TEST_F(SchedulerTest, BobsWaitForTheirAliceThenTheSweepFinishes) {
   EXPECT_EQ(Count(s.row.id, JobState::kPending), 2);  // her two Bobs
   auto bob = *scheduler_->TryLease(w, 1);
   ASSERT_EQ(bob.size(), 1u);
-  EXPECT_NE(bob[0].job_json.find("alice_policy"), std::string::npos);
+  EXPECT_FALSE(bob[0].alice_policy.empty());  // his Alice's, with his lease
   EXPECT_TRUE(*scheduler_->Complete(w, bob[0].job_id, bob[0].lease_id, bob[0].key, Run(bob[0])));
   EXPECT_TRUE(*scheduler_->Complete(w, first[1].job_id, first[1].lease_id, first[1].key, Run(first[1])));
   Drain(w);
@@ -145,7 +148,7 @@ TEST_F(SchedulerTest, ExpiredLeaseIsRequeuedWithoutCountingAFailureAndDuplicates
   EXPECT_EQ(jobs[0].row.attempts, 0);
   auto l2 = (*scheduler_->TryLease(other, 1))[0];
   EXPECT_NE(l2.lease_id, l1.lease_id);
-  const std::string result = Run(l2);
+  const v1::Result result = Run(l2);
   EXPECT_TRUE(*scheduler_->Complete(other, l2.job_id, l2.lease_id, l2.key, result));
   // The lost worker comes back with the same (deterministic) result: acknowledged, dropped.
   EXPECT_FALSE(*scheduler_->Complete(lost, l1.job_id, l1.lease_id, l1.key, result));
@@ -526,7 +529,7 @@ TEST_F(SchedulerTest, AFailedWriteChangesNothingAndTheRetrySucceeds) {
       *scheduler_->Submit("name: one\ngame: nav5x5\nalice:\n  steps: 200\n", "one.yaml", 0, {});
   const std::string w = Worker();
   auto l = (*scheduler_->TryLease(w, 1))[0];
-  const std::string result = Run(l);
+  const v1::Result result = Run(l);
   flaky_.fail_next = 1;
   auto r = scheduler_->Complete(w, l.job_id, l.lease_id, l.key, result);
   EXPECT_EQ(r.status().code(), absl::StatusCode::kResourceExhausted);
@@ -543,15 +546,18 @@ TEST_F(SchedulerTest, BadCompletionsAreRefused) {
       *scheduler_->Submit("name: two\ngame: nav5x5\nalice:\n  seeds: 2\n  steps: 200\n", "t", 0, {});
   const std::string w = Worker();
   auto leases = *scheduler_->TryLease(w, 2);
-  const std::string r0 = Run(leases[0]);
+  const v1::Result r0 = Run(leases[0]);
   EXPECT_EQ(scheduler_->Complete(w, leases[1].job_id, leases[1].lease_id, leases[0].key, r0).status().code(),
             absl::StatusCode::kInvalidArgument);  // another job's key
-  std::string tampered = r0;
-  tampered[tampered.find("\"mean_reward\":") + 14] = '7';
+  v1::Result tampered = r0;
+  tampered.mutable_metrics(0)->set_value(tampered.metrics(0).value() + 1);
   EXPECT_EQ(
       scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, tampered).status().code(),
       absl::StatusCode::kDataLoss);
-  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, "not json")
+  v1::Result policy_less = r0;  // an Alice's result without her policy
+  policy_less.clear_policy();
+  SignResult(&policy_less);
+  EXPECT_EQ(scheduler_->Complete(w, leases[0].job_id, leases[0].lease_id, leases[0].key, policy_less)
                 .status()
                 .code(),
             absl::StatusCode::kInvalidArgument);
@@ -564,12 +570,12 @@ TEST_F(SchedulerTest, AGroupOfCompletionsIsOneWriteWithAnOutcomeEach) {
   const std::string w = Worker();
   auto leases = *scheduler_->TryLease(w, 3);
   ASSERT_EQ(leases.size(), 3u);
-  auto read = [&](const Lease& l, const std::string& doc) {
+  auto read = [&](const Lease& l, const v1::Result& doc) {
     auto c = Scheduler::ReadCompletion(w, l.job_id, l.lease_id, l.key, doc);
     EXPECT_TRUE(c.ok()) << c.status();
     return *c;
   };
-  std::vector<std::string> docs;
+  std::vector<v1::Result> docs;
   for (const auto& l : leases) docs.push_back(Run(l));
 
   // A failed write fails the whole group and changes nothing.

@@ -11,6 +11,8 @@
 
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
+#include "common/job/result.h"
+#include "server/sqlite_schema.h"
 
 namespace tells {
 namespace {
@@ -60,7 +62,7 @@ Batch SweepWithJobs(int64_t sweep, int64_t first_job, int n) {
     JobRow& j = b.jobs[i];
     j.id = first_job + i;
     j.sweep_id = sweep;
-    j.role = "alice";
+    j.role = Role::kAlice;
     j.config_json = "{}";
     j.key = Cat("k", first_job + i);
     j.state = JobState::kPending;
@@ -310,7 +312,7 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"3"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"4"});
   EXPECT_EQ(Column(db, "PRAGMA journal_mode"), std::vector<std::string>{"wal"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   // A file from a newer coordinator is refused rather than damaged.
@@ -422,13 +424,22 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
     EXPECT_EQ(rc, SQLITE_OK) << (err ? err : "") << "\n" << sql;
     sqlite3_free(err);
   };
+  // A policy as version 3 stored it: PolicyJson's text.
+  const GamePtr nav = *Game::Builtin("nav5x5");
+  std::vector<double> pi(static_cast<size_t>(nav->num_goals()) * nav->num_states() * kNumActions, 0.2);
+  pi[0] = 0.6;
+  pi[1] = 0.0;
+  const v1::Policy policy = PolicyMessage(*nav, pi);
   exec(SqliteMigrationForTest(1));
   exec(
       "INSERT INTO sweeps VALUES (1, 's', 's.yaml', 'name: s', 0, 0, 1000);"
       "INSERT INTO jobs VALUES (1, 1, 'alice', NULL, '{}', 'k1', 4, 1, 0, '', 0, 0, '', 1000),"
       " (2, 1, 'alice', NULL, '{}', 'k2', 4, 1, 0, '', 0, 0, '', 1000);"
-      "INSERT INTO policies VALUES ('p1', '{\"pi\": []}');"
-      "INSERT INTO results VALUES ('k2', 'd2', '{}', NULL, 6), ('k1', 'd1', '{\"c\": [1]}', 'p1', 5);"
+      "INSERT INTO policies VALUES ('p1', '" +
+      PolicyJson(policy).dump() +
+      "');"
+      "INSERT INTO results VALUES ('k2', 'd2', '{}', NULL, 6), ('k1', 'd1', '{\"step\": [10, 20], \"c\": [1, "
+      "0.1234567]}', 'p1', 5);"
       "INSERT INTO metrics VALUES ('k1', 'm', 1.5), ('k1', 'n', 0.1), ('k2', 'm', 2.5);"
       "INSERT INTO workers VALUES ('w-1', 'w', 2, 10, 20, 1);"
       "PRAGMA user_version=1;");
@@ -439,7 +450,18 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   auto k1 = (*s)->GetResult("k1");
   ASSERT_TRUE(k1.ok() && k1->has_value());
   EXPECT_EQ((*k1)->digest, "d1");
-  EXPECT_EQ((*k1)->curves_json, "{\"c\": [1]}");
+  // Curves and policies are messages now, with every value.
+  v1::Curves curves;
+  ASSERT_TRUE(curves.ParseFromString((*k1)->curves));
+  ASSERT_EQ(curves.curves_size(), 2);
+  EXPECT_EQ(curves.curves(0).name(), "step");
+  EXPECT_EQ(curves.curves(1).name(), "c");
+  EXPECT_EQ(curves.curves(1).values(1), 0.1234567f);
+  const auto stored = (*s)->GetPolicy("p1");
+  ASSERT_TRUE(stored.ok() && stored->has_value());
+  v1::Policy migrated;
+  ASSERT_TRUE(migrated.ParseFromString(**stored));
+  EXPECT_EQ(migrated.SerializeAsString(), policy.SerializeAsString());
   EXPECT_EQ((*k1)->policy_digest, "p1");
   EXPECT_EQ((*k1)->metrics, (std::map<std::string, double>{{"m", 1.5}, {"n", 0.1}}));  // exact
   auto metrics = (*s)->GetSweepMetrics(1, 1, 2);
@@ -463,7 +485,7 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"3"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"4"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   EXPECT_TRUE(Column(db, "PRAGMA foreign_key_check").empty());
   EXPECT_EQ(Column(db, "SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),
