@@ -9,21 +9,6 @@ namespace tells {
 namespace {
 
 using json = nlohmann::json;
-using ojson = nlohmann::ordered_json;
-
-ojson PiArray(const std::vector<double>& pi, int num_goals, int num_states) {
-  ojson p = ojson::array();
-  for (int g = 0; g < num_goals; ++g) {
-    ojson rows = ojson::array();
-    for (int s = 0; s < num_states; ++s) {
-      ojson row = ojson::array();
-      for (int a = 0; a < kNumActions; ++a) row.push_back(pi[(g * num_states + s) * kNumActions + a]);
-      rows.push_back(std::move(row));
-    }
-    p.push_back(std::move(rows));
-  }
-  return p;
-}
 
 absl::Status CheckRow(const double* row, int g, int s) {
   double sum = 0.0;
@@ -99,7 +84,24 @@ absl::Status CheckPolicyShape(const std::vector<double>& pi, const Game& game) {
 }
 
 std::string PolicyDigest(const std::vector<double>& pi, int num_goals, int num_states) {
-  return Sha256Hex(PiArray(pi, num_goals, num_states).dump());
+  // The text nlohmann writes for the nested arrays, number by number, without building them.
+  std::string text;
+  text.reserve(pi.size() * 8 + static_cast<size_t>(num_goals) * num_states * 3);
+  text += '[';
+  for (int g = 0; g < num_goals; ++g) {
+    text += g ? ",[" : "[";
+    for (int s = 0; s < num_states; ++s) {
+      text += s ? ",[" : "[";
+      for (int a = 0; a < kNumActions; ++a) {
+        if (a) text += ',';
+        text += json(pi[(g * num_states + s) * kNumActions + a]).dump();
+      }
+      text += ']';
+    }
+    text += ']';
+  }
+  text += ']';
+  return Sha256Hex(text);
 }
 
 }  // namespace tells

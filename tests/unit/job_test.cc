@@ -193,6 +193,25 @@ TEST(Job, MetricsAndPoliciesAreThoseOfEarlierReleases) {
             "06fe38b0b68551a4eb8b00c5d9b3c387655d0df061c8585bfe76fac0a4d8e28c");
 }
 
+// A policy's digest is that of its pi as JSON text: nested arrays, numbers as the JSON
+// writer writes them (integral ones as 1.0, tiny ones with an exponent).
+TEST(Job, APolicyDigestIsThatOfItsPiAsJson) {
+  std::vector<double> pi = {1.0, 0.0, 0.5, 0.25, 0.25, 1e-300, 0.1, 0.2, 0.3, 0.4 - 1e-300,
+                            0.2, 0.2, 0.2, 0.2, 0.2,   1.0 / 3, 2.0 / 3, 0.0, 0.0, 0.0};
+  nlohmann::ordered_json nested = nlohmann::ordered_json::array();
+  for (int g = 0; g < 2; ++g) {
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+    for (int s = 0; s < 2; ++s) {
+      nlohmann::ordered_json row = nlohmann::ordered_json::array();
+      for (int a = 0; a < kNumActions; ++a) row.push_back(pi[(g * 2 + s) * kNumActions + a]);
+      rows.push_back(row);
+    }
+    nested.push_back(rows);
+  }
+  EXPECT_EQ(PolicyDigest(pi, 2, 2), Sha256Hex(nested.dump()));
+  EXPECT_NE(nested.dump().find("[[[1.0,0.0,0.5"), std::string::npos);
+}
+
 TEST(Job, CustomMapFileIsEmbedded) {
   json j = SmallAlice();
   j["game"] = "test_map.txt";
