@@ -12,7 +12,9 @@
 #include <set>
 #include <sstream>
 
-#include "client/results.h"
+#include "client/names.h"
+#include "client/results_print.h"
+#include "client/tables.h"
 #include "common/base/files.h"
 #include "common/base/strings.h"
 #include "common/job/result.h"
@@ -39,11 +41,12 @@ std::string Duration(double s) {
 
 std::string ProgressLine(const v1::SweepSummary& s) {
   const auto& c = s.counts();
-  return Cat(
-      "sweep ", s.id(), " ", s.name(), ": ", s.state(), "  done ", c.done(), "/", c.total(), "  running ",
-      c.leased(), "  pending ", c.pending() + c.blocked(), c.failed() ? Cat("  failed ", c.failed()) : "",
-      c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "", s.reused() ? Cat("  reused ", s.reused()) : "",
-      "  ETA ", s.state() == "running" ? Duration(s.eta_seconds()) : "0s");
+  return Cat("sweep ", s.id(), " ", s.name(), ": ", Name(s.state()), "  done ", c.done(), "/", c.total(),
+             "  running ", c.leased(), "  pending ", c.pending() + c.blocked(),
+             c.failed() ? Cat("  failed ", c.failed()) : "",
+             c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "",
+             s.reused() ? Cat("  reused ", s.reused()) : "", "  ETA ",
+             s.state() == v1::SWEEP_STATE_RUNNING ? Duration(s.eta_seconds()) : "0s");
 }
 
 std::string Bar(double fraction, int width) {
@@ -157,7 +160,7 @@ grpc::Status ResultsFollower::CatchUp(int max_pages) {
   return grpc::Status::OK;
 }
 
-grpc::Status ResultsFollower::Finish(std::vector<ResultRow2>* rows) {
+grpc::Status ResultsFollower::Finish(std::vector<JobResult>* rows) {
   v1::SweepPage page;
   page.set_sweep_id(sweep_id_);
   page.set_after_job(after_);
@@ -248,8 +251,9 @@ int List(Connection& c) {
   if (!st.ok()) return ReportError("list", st);
   std::vector<std::vector<std::string>> rows;
   for (const auto& s : reply.sweeps()) {
-    rows.push_back({std::to_string(s.id()), s.name(), s.state(), std::to_string(s.counts().done()),
-                    std::to_string(s.counts().total()), std::to_string(s.priority()),
+    rows.push_back({std::to_string(s.id()), s.name(), std::string(Name(s.state())),
+                    std::to_string(s.counts().done()), std::to_string(s.counts().total()),
+                    std::to_string(s.priority()),
                     Cat(static_cast<int>(std::lround(100 * s.progress())), "%")});
   }
   PrintTable({"id", "name", "state", "done", "jobs", "priority", "progress"}, rows, std::cout);
@@ -265,7 +269,7 @@ int Status(Connection& c, const std::string& sweep) {
   for (const auto& j : reply.jobs()) {
     if (j.state() == v1::JOB_STATE_DONE || j.state() == v1::JOB_STATE_BLOCKED)
       continue;  // the interesting ones
-    rows.push_back({std::to_string(j.id()), j.role(), v1::JobState_Name(j.state()).substr(10),
+    rows.push_back({std::to_string(j.id()), std::string(Name(j.role())), std::string(Name(j.state())),
                     std::to_string(j.attempts()), j.worker(),
                     Cat(static_cast<int>(std::lround(100 * j.progress())), "%"), j.error()});
   }
@@ -297,7 +301,7 @@ int Watch(Connection& c, const std::string& sweep) {
   if (tty && any) std::cout << "\n";
   const grpc::Status st = reader->Finish();
   if (!st.ok()) return ReportError("watch", st);
-  return s.state() == "done" ? 0 : 1;
+  return s.state() == v1::SWEEP_STATE_DONE ? 0 : 1;
 }
 
 int Cancel(Connection& c, const std::string& sweep) {
@@ -309,35 +313,13 @@ int Cancel(Connection& c, const std::string& sweep) {
   return 0;
 }
 
-bool CheckGroupBy(const std::vector<std::string>& group_by) {
-  static const std::vector<std::string> known = {
-      "role", "game", "regularizer", "beta", "seed", "info_in_return", "base_policy", "alice_job", "state"};
-  for (const auto& f : group_by) {
-    if (std::find(known.begin(), known.end(), f) == known.end()) {
-      std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ")
-                << ")\n";
-      return false;
-    }
-  }
-  return true;
-}
-
-void PrintResults(const std::vector<ResultRow2>& rows, const std::vector<std::string>& group_by,
-                  const std::string& format) {
-  if (group_by.empty()) {
-    PrintRows(rows, format, std::cout);
-  } else {
-    PrintGroups(GroupRows(rows, group_by), group_by, format, std::cout);
-  }
-}
-
 int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
             const std::string& format) {
   if (!CheckGroupBy(group_by)) return 2;
   v1::ResultsReply reply;
   const grpc::Status st = FetchResults(c, sweep, &reply);
   if (!st.ok()) return ReportError("results", st);
-  PrintResults(BuildRows(reply), group_by, format);
+  PrintResults(BuildRows(reply), group_by, format, std::cout);
   return 0;
 }
 
@@ -418,8 +400,8 @@ int Workers(Connection& c, bool all, int limit) {
   if (!st.ok()) return ReportError("workers", st);
   std::vector<std::vector<std::string>> rows;
   for (const auto& w : reply.workers()) {
-    rows.push_back({w.id(), w.state(), std::to_string(w.slots()), std::to_string(w.running()),
-                    std::to_string(w.completed())});
+    rows.push_back({w.id(), std::string(Name(w.state())), std::to_string(w.slots()),
+                    std::to_string(w.running()), std::to_string(w.completed())});
   }
   PrintTable({"worker", "state", "slots", "running", "completed"}, rows, std::cout);
   if (reply.forgotten_left_out() > 0) {

@@ -24,11 +24,6 @@ int Watch(Connection& c, const std::string& sweep);
 int Cancel(Connection& c, const std::string& sweep);
 int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
             const std::string& format);
-// The parts of Results: the --group-by check (false: an unknown field, named on stderr),
-// and the printing of fetched results.
-bool CheckGroupBy(const std::vector<std::string>& group_by);
-void PrintResults(const std::vector<ResultRow2>& rows, const std::vector<std::string>& group_by,
-                  const std::string& format);
 int PrintCurves(Connection& c, int64_t job, const std::string& format);
 int PrintPolicy(Connection& c, int64_t job, const std::string& format);
 // all: also the `limit` most recently registered forgotten ones (0: the coordinator's 1,000).
@@ -68,7 +63,7 @@ class ResultsFollower {
  public:
   ResultsFollower(Connection& c, int64_t sweep_id) : c_(c), sweep_id_(sweep_id) {}
   grpc::Status CatchUp(int max_pages = 4);
-  grpc::Status Finish(std::vector<ResultRow2>* rows);
+  grpc::Status Finish(std::vector<JobResult>* rows);
   size_t held() const { return held_.size(); }
 
  private:

@@ -1,6 +1,6 @@
 #include "client/fields.h"
 
-#include "client/results.h"
+#include "client/tables.h"
 #include "common/base/strings.h"
 #include "common/job/fields.h"
 

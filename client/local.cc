@@ -22,6 +22,7 @@
 #include "client/commands.h"
 #include "client/process.h"
 #include "client/report.h"
+#include "client/results_print.h"
 #include "common/base/strings.h"
 
 namespace tells {
@@ -200,7 +201,7 @@ int Local(const LocalOptions& o) {
         for (pid_t w : workers) kill(w, SIGTERM);
       }
       if (!g_interrupted) {
-        std::vector<ResultRow2> rows;
+        std::vector<JobResult> rows;
         const grpc::Status st = follower.Finish(&rows);
         if (!st.ok()) {
           rc = ReportError("results", st);
@@ -214,7 +215,8 @@ int Local(const LocalOptions& o) {
           kill(coord, SIGTERM);
           closer = std::jthread([&session] { session.reset(); });
         }
-        PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format);
+        PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format,
+                     std::cout);
       }
     }
     if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {

@@ -153,7 +153,7 @@ class Reporter {
   void Collect() {
     std::map<int64_t, size_t> index;
     for (const auto& j : results_.jobs()) {
-      if (j.role() != "alice" || j.state() != v1::JOB_STATE_DONE) continue;
+      if (j.role() != v1::ROLE_ALICE || j.state() != v1::JOB_STATE_DONE) continue;
       Alice a;
       a.id = j.id();
       a.config = json::parse(j.config_json());
@@ -170,7 +170,8 @@ class Reporter {
       alices_.push_back(std::move(a));
     }
     for (const auto& j : results_.jobs()) {
-      if (j.role() != "bob" || j.state() != v1::JOB_STATE_DONE || !index.contains(j.alice_job())) continue;
+      if (j.role() != v1::ROLE_BOB || j.state() != v1::JOB_STATE_DONE || !index.contains(j.alice_job()))
+        continue;
       Alice& a = alices_[index[j.alice_job()]];
       a.bobs.push_back(&j);
       if (a.best == nullptr ||

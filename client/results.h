@@ -1,42 +1,57 @@
-// Turning a sweep's jobs into result rows, aggregates and printed tables.
+// A sweep's jobs as result rows, and their aggregates by group.
 //
-// Every Alice row also carries her Bobs' summary (SPEC.md, "Best-of-N Bob per Alice"):
-// bob_best_<metric> from the Bob with the lowest final normalized_length, and
-// bob_mean_<metric> over all her finished Bobs.
+// A row holds the job's fields as text: job, role, state, alice_job (a Bob's), game and
+// every field of the job schema its role has (defaults filled in where the stored job
+// leaves them out), and its metrics. A Bob's row also shows the fields only Alices have
+// (regularizer, beta, info_in_return, base_policy, ...) as his Alice's. Every Alice row
+// carries her Bobs' summary: bob_best_<metric> from the Bob with the lowest final
+// normalized_length, bob_mean_<metric> over all her finished Bobs.
 #pragma once
 
 #include <map>
-#include <ostream>
 #include <string>
 #include <vector>
 
-#include "common/base/strings.h"
+#include "nlohmann/json.hpp"
 #include "tells/v1/tells.pb.h"
 
 namespace tells {
 
-struct ResultRow2 {
-  std::map<std::string, std::string> fields;  // job, role, regularizer, beta, seed, alice_job, state, ...
+struct JobResult {
+  std::map<std::string, std::string> fields;
   std::map<std::string, double> metrics;
+  const std::string& field(const std::string& name) const;  // "" when the row has none
+  bool done() const { return field("state") == "done"; }
 };
 
 // Rows are built job by job as the jobs arrive (`tells local` builds them while the sweep
-// runs); Take adds the Bob summaries to the Alice rows once every job is in. A Bob's
-// regularizer, beta and info_in_return are her Alice's, empty if the Alice is not among
-// the jobs added.
+// runs); Take adds the Bob summaries and his Alice's fields once every job is in (empty
+// for a Bob whose Alice is not among the jobs added).
 class RowBuilder {
  public:
   void Add(const v1::JobSummary& job);
   size_t size() const { return rows_.size(); }
-  std::vector<ResultRow2> Take();
+  std::vector<JobResult> Take();
 
  private:
-  std::vector<ResultRow2> rows_;
+  std::vector<JobResult> rows_;
   std::map<int64_t, size_t> alices_;             // Alice job id -> her row
   std::map<int64_t, std::vector<size_t>> bobs_;  // Alice job id -> her Bobs' rows, in order
 };
 
-std::vector<ResultRow2> BuildRows(const v1::ResultsReply& reply);
+std::vector<JobResult> BuildRows(const v1::ResultsReply& reply);
+
+// The schema's fields (seed aside) that differ between rows of one role, in schema order:
+// what the sweeps varied. An empty field (a Bob whose Alice is not among the rows) is
+// not a value.
+std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows);
+
+// `by` with the varied fields it leaves out added after "regularizer" (or at the end):
+// a default grouping never averages over jobs that the sweep configured differently.
+std::vector<std::string> WithVaryingConfig(const std::vector<JobResult>& rows, std::vector<std::string> by);
+
+// The names a row can be grouped by; GroupRows takes these.
+std::vector<std::string> GroupableFields();
 
 struct GroupRow {
   std::map<std::string, std::string> keys;
@@ -44,28 +59,11 @@ struct GroupRow {
   std::map<std::string, std::pair<double, double>> stats;  // metric -> (mean, sample std)
 };
 
-// `by` with the Alice config fields that it leaves out and the rows' Alices differ in
-// (info_in_return, base_policy) added after "regularizer" (or at the end): a default
-// grouping never averages over jobs that the sweep configured differently.
-std::vector<std::string> WithVaryingConfig(const std::vector<ResultRow2>& rows, std::vector<std::string> by);
-
 // Groups rows by the named fields (finished jobs only) and aggregates every metric.
-std::vector<GroupRow> GroupRows(const std::vector<ResultRow2>& rows, const std::vector<std::string>& by);
+std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::vector<std::string>& by);
 
-void PrintRows(const std::vector<ResultRow2>& rows, const std::string& format, std::ostream& out);
-void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,
-                 const std::string& format, std::ostream& out);
-
-// Fixed-width table printing shared by the commands.
-void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
-                std::ostream& out);
-// CSV when format is "csv", else the fixed-width table.
-void PrintCsvOrTable(const std::vector<std::string>& header,
-                     const std::vector<std::vector<std::string>>& rows, const std::string& format,
-                     std::ostream& out);
-// Numbers are printed with FormatNumber (common/base/strings.h): CSV keeps 6 significant
-// digits (what a C++ stream writes by default), the table 4.
-inline constexpr int kCsvDigits = 6;
-inline constexpr int kTableDigits = 4;
+// A field's text as JSON of its type: numbers and booleans as such, the rest as strings,
+// null where the row has none.
+nlohmann::ordered_json TypedField(const std::string& name, const std::string& text);
 
 }  // namespace tells

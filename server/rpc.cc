@@ -57,11 +57,39 @@ grpc::Status Bounded(const grpc::Status& st) {
 }
 
 v1::JobState ToProto(JobState s) { return static_cast<v1::JobState>(static_cast<int>(s)); }
+v1::SweepState ToProto(SweepState s) {
+  switch (s) {
+    case SweepState::kRunning:
+      return v1::SWEEP_STATE_RUNNING;
+    case SweepState::kCancelling:
+      return v1::SWEEP_STATE_CANCELLING;
+    case SweepState::kDone:
+      return v1::SWEEP_STATE_DONE;
+    case SweepState::kFailed:
+      return v1::SWEEP_STATE_FAILED;
+    case SweepState::kCancelled:
+      return v1::SWEEP_STATE_CANCELLED;
+  }
+  return v1::SWEEP_STATE_UNSPECIFIED;
+}
+v1::WorkerState ToProto(WorkerState s) {
+  switch (s) {
+    case WorkerState::kAlive:
+      return v1::WORKER_STATE_ALIVE;
+    case WorkerState::kLost:
+      return v1::WORKER_STATE_LOST;
+    case WorkerState::kGone:
+      return v1::WORKER_STATE_GONE;
+    case WorkerState::kForgotten:
+      return v1::WORKER_STATE_FORGOTTEN;
+  }
+  return v1::WORKER_STATE_UNSPECIFIED;
+}
 
 void Fill(const SweepInfo& in, v1::SweepSummary* out) {
   out->set_id(in.row.id);
   out->set_name(in.row.name);
-  out->set_state(in.state);
+  out->set_state(ToProto(in.state));
   out->set_priority(in.row.priority);
   out->set_created_unix_ms(in.row.created_ms);
   out->set_progress(in.progress);
@@ -85,7 +113,7 @@ void Fill(const SweepInfo& in, v1::SweepSummary* out) {
 void Fill(JobInfo&& in, v1::JobSummary* out) {
   out->set_id(in.row.id);
   out->set_sweep_id(in.row.sweep_id);
-  out->set_role(std::string(RoleName(in.row.role)));
+  out->set_role(in.row.role == Role::kAlice ? v1::ROLE_ALICE : v1::ROLE_BOB);
   out->set_state(ToProto(in.row.state));
   out->set_key(std::move(in.row.key));
   out->set_config_json(std::move(in.row.config_json));
@@ -309,7 +337,7 @@ class WatchCall final : public grpc::ServerWriteReactor<v1::SweepSummary> {
       return true;
     }
     // Updates go out at the interval asked for, the last one as soon as the sweep ends.
-    const bool over = info->state == "done" || info->state == "failed" || info->state == "cancelled";
+    const bool over = IsOver(info->state);
     if (now < next_ && !over) return false;
     msg_.Clear();
     Fill(*info, &msg_);
@@ -783,7 +811,7 @@ grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx
       out->set_slots(w.row.slots);
       out->set_running(w.running);
       out->set_last_seen_unix_ms(w.row.last_seen_ms);
-      out->set_state(w.state);
+      out->set_state(ToProto(w.state));
       out->set_completed(w.row.completed);
     }
     return grpc::Status::OK;

@@ -173,11 +173,11 @@ SweepInfo Scheduler::InfoLocked(const Sweep& s) const {
   }
   info.progress = info.total ? progress / static_cast<double>(info.total) : 1.0;
   if (s.row.cancelled) {
-    info.state = finished == info.total ? "cancelled" : "cancelling";
+    info.state = finished == info.total ? SweepState::kCancelled : SweepState::kCancelling;
   } else if (finished == info.total) {
-    info.state = count(JobState::kFailed) ? "failed" : "done";
+    info.state = count(JobState::kFailed) ? SweepState::kFailed : SweepState::kDone;
   } else {
-    info.state = "running";
+    info.state = SweepState::kRunning;
   }
   const double elapsed = static_cast<double>(Now() - s.row.created_ms) / 1000.0;
   const double work_done = info.progress - static_cast<double>(s.reused) / std::max<int64_t>(info.total, 1);
@@ -440,7 +440,9 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forg
   std::lock_guard lock(mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) {
-    const char* state = w.leaving ? "gone" : LostLocked(w, now) ? "lost" : "alive";
+    const WorkerState state = w.leaving            ? WorkerState::kGone
+                              : LostLocked(w, now) ? WorkerState::kLost
+                                                   : WorkerState::kAlive;
     return WorkerInfo{w.row, static_cast<int>(w.running.size()), state};
   };
   if (!all) {
@@ -452,7 +454,8 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forg
   // registered since the rows were read is left out, as if listed a moment earlier.
   for (auto& r : rows.rows) {
     auto it = workers_.find(r.id);
-    out.push_back(it != workers_.end() ? tracked(it->second) : WorkerInfo{std::move(r), 0, "forgotten"});
+    out.push_back(it != workers_.end() ? tracked(it->second)
+                                       : WorkerInfo{std::move(r), 0, WorkerState::kForgotten});
   }
   return out;
 }

@@ -46,12 +46,23 @@ struct SchedulerOptions {
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
 
+enum class SweepState { kRunning, kCancelling, kDone, kFailed, kCancelled };
+inline bool IsOver(SweepState s) {
+  return s == SweepState::kDone || s == SweepState::kFailed || s == SweepState::kCancelled;
+}
+enum class WorkerState {
+  kAlive,
+  kLost,       // no heartbeat or call for three heartbeat intervals
+  kGone,       // said it is stopping
+  kForgotten,  // no longer tracked (SchedulerOptions::forget_workers_ms)
+};
+
 struct SweepInfo {
   SweepRow row;
   std::map<JobState, int64_t> counts;
   int64_t total = 0;
   int64_t reused = 0;
-  std::string state;  // running | done | failed | cancelled
+  SweepState state = SweepState::kRunning;
   double progress = 0.0;
   double eta_seconds = -1.0;
 };
@@ -65,7 +76,7 @@ struct JobInfo {
 struct WorkerInfo {
   WorkerRow row;
   int running = 0;
-  std::string state;  // alive | lost (no heartbeat for 3 intervals) | gone (said it stops) | forgotten
+  WorkerState state = WorkerState::kAlive;
 };
 
 struct Lease {

@@ -442,12 +442,12 @@ TEST(Service, ResultsGatheredWhileASweepRunsAreWhatOneFetchGives) {
   ASSERT_TRUE(WaitFor(
       [&] {
         EXPECT_TRUE(FetchResults(c, "f", &whole).ok());
-        return whole.sweep().state() == "done";
+        return whole.sweep().state() == v1::SWEEP_STATE_DONE;
       },
       std::chrono::seconds(120)));
-  std::vector<ResultRow2> gathered;
+  std::vector<JobResult> gathered;
   ASSERT_TRUE(follower.Finish(&gathered).ok());
-  const std::vector<ResultRow2> rows = BuildRows(whole);
+  const std::vector<JobResult> rows = BuildRows(whole);
   ASSERT_EQ(gathered.size(), 60u);
   ASSERT_EQ(rows.size(), 60u);
   for (size_t i = 0; i < 60; ++i) {
@@ -999,7 +999,7 @@ TEST(Service, AWatchEndsAsSoonAsItsSweepIsCancelledOrFails) {
     req.set_interval_ms(60000);
     w->reader = tells->Watch(w->ctx.get(), req);
     EXPECT_TRUE(w->reader->Read(&w->first));
-    EXPECT_EQ(w->first.state(), "running");
+    EXPECT_EQ(w->first.state(), v1::SWEEP_STATE_RUNNING);
     return w;
   };
   // Reads to the end of the stream: the last state it gave, and how long that took.
@@ -1015,7 +1015,7 @@ TEST(Service, AWatchEndsAsSoonAsItsSweepIsCancelledOrFails) {
   auto cancelled = watch("c");
   ASSERT_EQ(s.Tells({"cancel", "c"}).code, 0);
   const auto [c_state, c_took] = last_state(*cancelled);
-  EXPECT_EQ(c_state, "cancelled");
+  EXPECT_EQ(c_state, v1::SWEEP_STATE_CANCELLED);
   EXPECT_LT(c_took, std::chrono::seconds(10));
 
   // The one job of sweep f fails on its only attempt.
@@ -1032,7 +1032,7 @@ TEST(Service, AWatchEndsAsSoonAsItsSweepIsCancelledOrFails) {
   v1::FailReply failed;
   ASSERT_TRUE(workers->Fail(CallContext(std::chrono::seconds(20)).get(), fail, &failed).ok());
   const auto [f_state, f_took] = last_state(*failing);
-  EXPECT_EQ(f_state, "failed");
+  EXPECT_EQ(f_state, v1::SWEEP_STATE_FAILED);
   EXPECT_LT(f_took, std::chrono::seconds(10));
 }
 

@@ -2,6 +2,10 @@
 // Bob summaries SPEC.md defines, and numbers printed as printf's %g would.
 #include "client/results.h"
 
+#include "client/results_print.h"
+#include "client/tables.h"
+#include "common/base/strings.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -20,7 +24,7 @@ v1::JobSummary Job(int64_t id, const std::string& role, int64_t alice, const nlo
                    const std::map<std::string, double>& metrics, v1::JobState state = v1::JOB_STATE_DONE) {
   v1::JobSummary j;
   j.set_id(id);
-  j.set_role(role);
+  j.set_role(role == "bob" ? v1::ROLE_BOB : v1::ROLE_ALICE);
   j.set_alice_job(alice);
   j.set_config_json(config.dump());
   j.set_state(state);
@@ -124,6 +128,47 @@ TEST(ResultRows, ADefaultGroupingAlsoSplitsByTheConfigTheSweepVaried) {
   EXPECT_EQ(with.str().substr(0, with.str().find('\n')).find("job,role,regularizer,beta,base_policy,seed"),
             0u);
   EXPECT_EQ(without.str().find("base_policy"), std::string::npos);
+}
+
+// The key-and-door sweep varies info_in_return: every row says which it was run with,
+// and JSON gives each field its type, per job and per group.
+TEST(ResultRows, RowsCarryWhatTheSweepVariedAndJsonGivesTypes) {
+  v1::ResultsReply r;
+  const nlohmann::json local = {
+      {"role", "alice"}, {"game", "keydoor"}, {"beta", -0.25}, {"seed", 1}, {"info_in_return", false}};
+  nlohmann::json in_return = local;
+  in_return["info_in_return"] = true;
+  *r.add_jobs() = Job(1, "alice", 0, local, {{"master_key_rate", 0.5}});
+  *r.add_jobs() = Job(2, "alice", 0, in_return, {{"master_key_rate", 0.0}});
+  *r.add_jobs() = Job(3, "bob", 1, {{"role", "bob"}, {"game", "keydoor"}, {"seed", 1}, {"steps", 500}},
+                      {{"normalized_length", 1.0}});
+  *r.add_jobs() =
+      Job(4, "bob", 2, {{"role", "bob"}, {"game", "keydoor"}, {"seed", 1}}, {{"normalized_length", 2.0}});
+  const auto rows = BuildRows(r);
+  EXPECT_EQ(VaryingFields(rows), (std::vector<std::string>{"steps", "info_in_return"}));
+  EXPECT_EQ(rows[2].field("info_in_return"), "false");  // his Alice's
+  EXPECT_EQ(rows[3].field("steps"), "200000");          // the schema's default for a Bob
+  std::ostringstream csv, json, grouped;
+  PrintRows(rows, "csv", csv);
+  EXPECT_EQ(
+      csv.str().substr(0, csv.str().find('\n')).find("job,role,regularizer,beta,steps,info_in_return,seed"),
+      0u)
+      << csv.str();
+  PrintRows(rows, "json", json);
+  const auto parsed = nlohmann::json::parse(json.str());
+  EXPECT_EQ(parsed[0]["info_in_return"], false);
+  EXPECT_EQ(parsed[0]["beta"], -0.25);
+  EXPECT_EQ(parsed[0]["seed"], 1);
+  EXPECT_EQ(parsed[2]["alice_job"], 1);
+  EXPECT_EQ(parsed[2]["steps"], 500);
+  PrintGroups(GroupRows(rows, {"role", "info_in_return", "beta"}), {"role", "info_in_return", "beta"}, "json",
+              grouped);
+  const auto groups = nlohmann::json::parse(grouped.str());
+  ASSERT_EQ(groups.size(), 4u);
+  EXPECT_EQ(groups[0]["role"], "alice");
+  EXPECT_EQ(groups[0]["info_in_return"], false);
+  EXPECT_EQ(groups[0]["beta"], -0.25);
+  EXPECT_EQ(groups[0]["n"], 1);
 }
 
 TEST(ResultRows, NumbersArePrintedAsPrintfsG) {

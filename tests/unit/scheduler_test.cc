@@ -127,7 +127,7 @@ TEST_F(SchedulerTest, BobsWaitForTheirAliceThenTheSweepFinishes) {
   EXPECT_TRUE(*scheduler_->Complete(w, first[1].job_id, first[1].lease_id, first[1].key, Run(first[1])));
   Drain(w);
   const SweepInfo done = *scheduler_->GetSweep(s.row.id, "");
-  EXPECT_EQ(done.state, "done");
+  EXPECT_EQ(done.state, SweepState::kDone);
   EXPECT_EQ(done.counts.at(JobState::kDone), 6);
   auto jobs = *scheduler_->Jobs(s.row.id, true);
   EXPECT_TRUE(jobs[5].metrics.contains("normalized_length"));
@@ -316,7 +316,7 @@ TEST_F(SchedulerTest, FailuresAreRetriedThenFailTheAliceAndHerBobs) {
   EXPECT_EQ(jobs[2].row.state, JobState::kFailed);  // her Bobs
   EXPECT_EQ(jobs[2].row.error, "alice job 1 failed");
   Drain(w);
-  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "failed");
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, SweepState::kFailed);
 }
 
 TEST_F(SchedulerTest, CancelReachesRunningJobs) {
@@ -329,7 +329,7 @@ TEST_F(SchedulerTest, CancelReachesRunningJobs) {
   EXPECT_EQ(hb.cancel[0], l.job_id);
   EXPECT_TRUE(scheduler_->TryLease(w, 10)->empty());
   EXPECT_FALSE(*scheduler_->Complete(w, l.job_id, l.lease_id, l.key, Run(l)));
-  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "cancelled");
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, SweepState::kCancelled);
 }
 
 TEST_F(SchedulerTest, ResubmittingAFinishedSweepReusesEveryResult) {
@@ -337,7 +337,7 @@ TEST_F(SchedulerTest, ResubmittingAFinishedSweepReusesEveryResult) {
   EXPECT_EQ(Drain(Worker()), 6);
   const SweepInfo again = *scheduler_->Submit(kSweep, "tiny.yaml", 0, {});
   EXPECT_EQ(again.reused, 6);
-  EXPECT_EQ(again.state, "done");
+  EXPECT_EQ(again.state, SweepState::kDone);
   EXPECT_TRUE(scheduler_->TryLease(Worker(), 10)->empty());
   EXPECT_EQ(scheduler_->GetSweep(0, "tiny")->row.id, again.row.id);  // by name: the latest
   (void)s;
@@ -429,7 +429,7 @@ TEST_F(SchedulerTest, TheStoreIsAskedToCheckpointWhenTheLastJobsAreOutAndWhenAll
   EXPECT_EQ(flaky_.checkpoints_asked, 2);  // one is still running
   EXPECT_TRUE(*scheduler_->Complete(w, b2[0].job_id, b2[0].lease_id, b2[0].key, Run(b2[0])));
   EXPECT_EQ(flaky_.checkpoints_asked, 3);  // all done
-  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, SweepState::kDone);
 }
 
 TEST_F(SchedulerTest, LeasedJobsCountsWhatIsOut) {
@@ -493,7 +493,7 @@ TEST_F(SchedulerTest, RestartKeepsLeasesForOneLeasePeriod) {
   EXPECT_GT(t.row.id, s.row.id);
   EXPECT_NE(Worker(), w);
   Drain(w);
-  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, SweepState::kDone);
 }
 
 // A heartbeat can arrive after the worker gave the same lease back (a stopping worker's
@@ -601,7 +601,7 @@ TEST_F(SchedulerTest, AGroupOfCompletionsIsOneWriteWithAnOutcomeEach) {
   EXPECT_FALSE(*outcomes[3]);
   EXPECT_EQ(outcomes[4].status().code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 3);
-  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, "done");
+  EXPECT_EQ(scheduler_->GetSweep(s.row.id, "")->state, SweepState::kDone);
   // Every result is stored once, and the worker is credited once per job.
   const auto workers = *scheduler_->Workers();
   ASSERT_EQ(workers.size(), 1u);
@@ -624,7 +624,8 @@ TEST_F(SchedulerTest, WorkersGoneOrLostForLongAndHoldingNothingAreForgottenButKe
     const auto workers = scheduler_->Workers(all);
     EXPECT_TRUE(workers.ok()) << workers.status();
     if (workers.ok()) {
-      for (const auto& w : *workers) out.push_back(w.row.id + " " + w.state);
+      static const char* const kNames[] = {"alive", "lost", "gone", "forgotten"};
+      for (const auto& w : *workers) out.push_back(w.row.id + " " + kNames[static_cast<int>(w.state)]);
     }
     return out;
   };
@@ -658,7 +659,7 @@ TEST_F(SchedulerTest, AWorkerIsNeverForgottenBeforeItCountsAsLost) {
   Worker("w");
   now_ += 3 * 200;  // three heartbeat intervals: still alive
   EXPECT_TRUE(scheduler_->ForgetWorkers()->empty());
-  EXPECT_EQ((*scheduler_->Workers())[0].state, "alive");
+  EXPECT_EQ((*scheduler_->Workers())[0].state, WorkerState::kAlive);
   now_ += 1;
   EXPECT_EQ(scheduler_->ForgetWorkers()->size(), 1u);
 }

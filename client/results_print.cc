@@ -1,0 +1,172 @@
+#include "client/results_print.h"
+
+#include <algorithm>
+#include <iostream>
+#include <set>
+
+#include "client/tables.h"
+#include "common/base/strings.h"
+
+namespace tells {
+namespace {
+
+using ojson = nlohmann::ordered_json;
+
+// Metrics first in this order, then any others alphabetically.
+const std::vector<std::string>& PreferredMetrics() {
+  static const std::vector<std::string> m = {"i_action_bits",
+                                             "i_state_bits",
+                                             "exact_reward",
+                                             "exact_length",
+                                             "master_key_rate",
+                                             "normalized_length",
+                                             "bob_beats_or_ties",
+                                             "alice_beats_bob",
+                                             "bob_best_normalized_length",
+                                             "bob_best_bob_beats_or_ties",
+                                             "bob_mean_normalized_length",
+                                             "bob_mean_bob_beats_or_ties"};
+  return m;
+}
+
+// Tables show the preferred metrics only (they are already wide); CSV and JSON show all.
+template <class Rows, class Metrics>
+std::vector<std::string> MetricColumns(const Rows& rows, Metrics metrics_of, bool all) {
+  std::set<std::string> present;
+  for (const auto& r : rows) {
+    for (const auto& [m, v] : metrics_of(r)) present.insert(m);
+  }
+  std::vector<std::string> cols;
+  for (const auto& m : PreferredMetrics()) {
+    if (present.contains(m)) cols.push_back(m);
+  }
+  if (!all) return cols;
+  for (const auto& m : present) {
+    if (std::find(cols.begin(), cols.end(), m) == cols.end()) cols.push_back(m);
+  }
+  return cols;
+}
+
+// The per-job columns: regularizer and beta always, the varied fields after them.
+std::vector<std::string> FieldColumns(const std::vector<JobResult>& rows) {
+  std::vector<std::string> fields = {"job", "role", "regularizer", "beta"};
+  for (const std::string& f : VaryingFields(rows)) {
+    if (std::find(fields.begin(), fields.end(), f) == fields.end()) fields.push_back(f);
+  }
+  for (const char* f : {"seed", "alice_job", "state"}) fields.emplace_back(f);
+  return fields;
+}
+
+}  // namespace
+
+void PrintRows(const std::vector<JobResult>& rows, const std::string& format, std::ostream& out) {
+  const std::vector<std::string> fields = FieldColumns(rows);
+  const auto metrics = MetricColumns(
+      rows, [](const JobResult& r) -> const auto& { return r.metrics; }, format != "table");
+  if (format == "json") {
+    ojson arr = ojson::array();
+    for (const auto& r : rows) {
+      ojson o;
+      for (const auto& f : fields) {
+        if (f == "alice_job" && r.field("role") != "bob") continue;
+        o[f] = TypedField(f, r.field(f));
+        if (f == "role") o["game"] = r.field("game");
+      }
+      ojson m = ojson::object();
+      for (const auto& [k, v] : r.metrics) m[k] = v;
+      o["metrics"] = std::move(m);
+      arr.push_back(std::move(o));
+    }
+    out << arr.dump(2) << "\n";
+    return;
+  }
+  std::vector<std::string> header = fields;
+  header.insert(header.end(), metrics.begin(), metrics.end());
+  std::vector<std::vector<std::string>> table;
+  for (const auto& r : rows) {
+    std::vector<std::string> cells;
+    cells.reserve(header.size());
+    for (const auto& f : fields) cells.push_back(r.field(f));
+    for (const auto& m : metrics) {
+      auto it = r.metrics.find(m);
+      cells.push_back(
+          it == r.metrics.end() ? "" : FormatNumber(it->second, format == "csv" ? kCsvDigits : kTableDigits));
+    }
+    table.push_back(std::move(cells));
+  }
+  PrintCsvOrTable(header, table, format, out);
+}
+
+void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,
+                 const std::string& format, std::ostream& out) {
+  const auto metrics = MetricColumns(
+      groups, [](const GroupRow& g) -> const auto& { return g.stats; }, format != "table");
+  if (format == "json") {
+    ojson arr = ojson::array();
+    for (const auto& g : groups) {
+      ojson o;
+      for (const auto& f : by) o[f] = TypedField(f, g.keys.at(f));
+      o["n"] = g.n;
+      for (const auto& m : metrics) {
+        auto it = g.stats.find(m);
+        if (it != g.stats.end()) o[m] = {{"mean", it->second.first}, {"std", it->second.second}};
+      }
+      arr.push_back(std::move(o));
+    }
+    out << arr.dump(2) << "\n";
+    return;
+  }
+  std::vector<std::string> header = by;
+  header.emplace_back("n");
+  for (const auto& m : metrics) {
+    if (format == "csv") {
+      header.push_back(m + "_mean");
+      header.push_back(m + "_std");
+    } else {
+      header.push_back(m);
+    }
+  }
+  std::vector<std::vector<std::string>> table;
+  for (const auto& g : groups) {
+    std::vector<std::string> cells;
+    cells.reserve(header.size());
+    for (const auto& f : by) cells.push_back(g.keys.at(f));
+    cells.push_back(std::to_string(g.n));
+    for (const auto& m : metrics) {
+      auto it = g.stats.find(m);
+      if (format == "csv") {
+        cells.push_back(it == g.stats.end() ? "" : FormatNumber(it->second.first, kCsvDigits));
+        cells.push_back(it == g.stats.end() ? "" : FormatNumber(it->second.second, kCsvDigits));
+      } else {
+        cells.push_back(it == g.stats.end() ? ""
+                                            : Cat(FormatNumber(it->second.first, kTableDigits), "±",
+                                                  FormatNumber(it->second.second, kTableDigits)));
+      }
+    }
+    table.push_back(std::move(cells));
+  }
+  PrintCsvOrTable(header, table, format, out);
+}
+
+void PrintResults(const std::vector<JobResult>& rows, const std::vector<std::string>& group_by,
+                  const std::string& format, std::ostream& out) {
+  if (group_by.empty()) {
+    PrintRows(rows, format, out);
+  } else {
+    PrintGroups(GroupRows(rows, group_by), group_by, format, out);
+  }
+}
+
+bool CheckGroupBy(const std::vector<std::string>& group_by) {
+  const std::vector<std::string> known = GroupableFields();
+  for (const auto& f : group_by) {
+    if (std::find(known.begin(), known.end(), f) == known.end()) {
+      std::cerr << "tells: results: --group-by: unknown field '" << f << "' (known: " << Join(known, ", ")
+                << ")\n";
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace tells
