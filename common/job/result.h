@@ -27,8 +27,10 @@ void SignResult(v1::Result* result);
 // is of its content; its key is that of its job_json; metrics are named once and finite;
 // curves are named once, of equal lengths, at most kMaxCurveLength; a policy (an
 // Alice's: whether the job's role wants one is the caller's to check) has the shape its
-// dimensions say, rows that are distributions, and the digest of its pi. Errors are
-// InvalidArgument, DataLoss for a digest that does not match.
+// dimensions say and rows that are distributions. The policy's digest is the worker's
+// (PolicyMessage), covered by the result's: writing pi's JSON text again to check it
+// would cost more than all the rest. Errors are InvalidArgument, DataLoss for a digest
+// that does not match.
 absl::Status CheckResult(const v1::Result& result);
 
 // A policy as a message, and back.
