@@ -11,22 +11,27 @@
 // to write-through is a new lease (see dirty_), which is written with the next batch.
 // Job documents stay in the store; memory holds only what scheduling needs.
 //
-// Thread-safety: all public methods are safe to call concurrently (one mutex).
+// Thread-safety: all public methods are safe to call concurrently (one mutex, mu_; the
+// methods named ...Locked require it). The methods are split by what they are about:
+// scheduler.cc (loading, bookkeeping, ticks), scheduler_sweeps.cc, scheduler_leases.cc,
+// scheduler_results.cc and scheduler_workers.cc.
 #pragma once
 
 #include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
 #include <unordered_map>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "server/checked_result.h"
+#include "server/lease_policy.h"
 #include "server/store.h"
 #include "server/sweep.h"
 
@@ -204,56 +209,75 @@ class Scheduler {
   Scheduler(Store* store, SchedulerOptions options) : store_(store), options_(std::move(options)) {}
   absl::Status Load();
   int64_t Now() const { return options_.now_ms(); }
-  SweepInfo InfoLocked(const Sweep& s) const;
-  Sweep* FindSweepLocked(int64_t id, const std::string& name);
+  void Notify() ABSL_LOCKS_EXCLUDED(mu_);
+  SweepInfo InfoLocked(const Sweep& s) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  Sweep* FindSweepLocked(int64_t id, const std::string& name) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Moves a job (in memory) to a new row, keeping the sweep's indexes in step.
-  void SetJobLocked(Job& job, JobRow row);
-  // For a Bob whose Alice is done: his Alice's policy (serialized) and his key.
-  absl::StatusOr<std::pair<std::string, std::string>> BobPolicyAndKeyLocked(const Job& bob);
-  absl::StatusOr<std::string> AlicePolicyDigestLocked(const Job& alice);
-  // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
-  absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now);
-  void Notify();
-  // No heartbeat or call from the worker for three heartbeat intervals.
-  bool LostLocked(const Worker& w, int64_t now) const {
-    return now - w.row.last_seen_ms > 3 * options_.heartbeat_ms;
-  }
-  // No sweep has a job waiting to be leased.
-  bool NothingPendingLocked() const;
-  // Heartbeat's requeue of jobs leased to `worker` that it does not hold (see Heartbeat).
-  void RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob>& running,
-                           const std::vector<int64_t>& delivering, int64_t now, HeartbeatResult* out);
+  void SetJobLocked(Job& job, JobRow row) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Applies a batch together with the lease changes not yet written (write-behind), then
   // marks them clean. Every write goes through here.
-  absl::Status ApplyLocked(Batch& batch);
+  absl::Status ApplyLocked(Batch& batch) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void MarkDirtyLocked(int64_t job_id, int64_t now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
-  Store* store_;
-  SchedulerOptions options_;
-  std::mutex mu_;
-  std::map<int64_t, Sweep> sweeps_;
-  std::unordered_map<int64_t, Job> jobs_;
-  std::unordered_map<int64_t, std::vector<int64_t>> bobs_of_;
-  std::map<std::string, Worker> workers_;
-  int64_t next_sweep_id_ = 1;
-  int64_t next_job_id_ = 1;
-  int64_t next_lease_id_ = 1;
-  int64_t next_worker_ = 1;
-  int64_t drained_checkpoint_ms_ = 0;  // when TryLease last asked for a checkpoint
-  std::function<void()> on_pending_;
+  // Submit's parts: the sweep's rows (Alices done where their results are stored, Bobs
+  // blocked), then, once they are in, the Bobs of Alices that were done already.
+  absl::StatusOr<Batch> SweepBatchLocked(SweepPlan& plan, const std::string& yaml, const std::string& source,
+                                         int32_t priority, int64_t now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void AddJobsLocked(int64_t sweep_id, std::vector<JobRow>& rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status ResolveReadyBobsLocked(const std::vector<int64_t>& bobs, int64_t now)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A Bob's Alice's policy (a serialized tells.v1.Policy) and digest.
+  absl::StatusOr<std::string> AlicePolicyOfLocked(const Job& bob) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<std::string> AlicePolicyDigestLocked(const Job& alice) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A blocked Bob of a done Alice, keyed, and done if its result is already stored.
+  absl::StatusOr<JobRow> ResolveBobLocked(const Job& bob, int64_t now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  // TryLease's parts (lease_policy.h): the asking worker's share, and the jobs it gets.
+  ShareInputs ShareInputsLocked(const Worker& asking, int64_t now) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  std::vector<int64_t> PickJobsLocked(int n) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  // CompleteGroup's parts: a completion's rows added to the batch (or why not), and the
+  // Bobs of the group's Alices unblocked; true if any was.
+  absl::Status AcceptLocked(Completion& c, int64_t now, Batch* batch) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  bool UnblockBobsLocked(const std::vector<Completion>& group, const std::vector<size_t>& accepted,
+                         int64_t now, std::vector<absl::StatusOr<bool>>* out)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  // No heartbeat or call from the worker for three heartbeat intervals.
+  bool LostLocked(const Worker& w, int64_t now) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return now - w.row.last_seen_ms > 3 * options_.heartbeat_ms;
+  }
+  // Heartbeat's requeue of jobs leased to `worker` that it does not hold (see Heartbeat).
+  void RequeueUnheldLocked(Worker& worker, const std::vector<RunningJob>& running,
+                           const std::vector<int64_t>& delivering, int64_t now, HeartbeatResult* out)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  Store* const store_;
+  const SchedulerOptions options_;
+  absl::Mutex mu_;
+  std::map<int64_t, Sweep> sweeps_ ABSL_GUARDED_BY(mu_);
+  std::unordered_map<int64_t, Job> jobs_ ABSL_GUARDED_BY(mu_);
+  std::unordered_map<int64_t, std::vector<int64_t>> bobs_of_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, Worker> workers_ ABSL_GUARDED_BY(mu_);
+  int64_t next_sweep_id_ ABSL_GUARDED_BY(mu_) = 1;
+  int64_t next_job_id_ ABSL_GUARDED_BY(mu_) = 1;
+  int64_t next_lease_id_ ABSL_GUARDED_BY(mu_) = 1;
+  int64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
+  int64_t drained_checkpoint_ms_ ABSL_GUARDED_BY(mu_) = 0;  // when TryLease last asked for a checkpoint
+  std::function<void()> on_pending_ ABSL_GUARDED_BY(mu_);
   // Jobs whose lease changed in memory but not yet in the store. Leases are written
   // behind, with the next batch, or by Tick once the oldest has waited kWriteBehindMs:
   // losing one in a crash only makes the job pending again, and its worker re-attaches
   // by heartbeat or completes it anyway. While results come in, their batches carry the
-  // leases and Tick writes nothing (it had been a transaction of its own ten times a
-  // second).
+  // leases and Tick writes nothing.
   static constexpr int64_t kWriteBehindMs = 1000;
-  void MarkDirtyLocked(int64_t job_id, int64_t now);
-  std::set<int64_t> dirty_;
-  int64_t dirty_since_ms_ = 0;  // when dirty_ last became non-empty
-  std::set<int64_t> leased_;    // every job in state leased, so that Tick need not scan them all
+  std::set<int64_t> dirty_ ABSL_GUARDED_BY(mu_);
+  int64_t dirty_since_ms_ ABSL_GUARDED_BY(mu_) = 0;  // when dirty_ last became non-empty
+  std::set<int64_t> leased_
+      ABSL_GUARDED_BY(mu_);  // every job in state leased, so that Tick need not scan them all
   // The sweeps with a pending job, in id order, so that a lease need not walk every sweep
   // ever submitted.
-  std::set<int64_t> with_pending_;
+  std::set<int64_t> with_pending_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace tells
