@@ -3,7 +3,7 @@ add_library(tells_server sweep.cc yaml_values.cc seed_splice.cc checked_result.c
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_options)
 
-add_library(tells_rpc rpc.cc log_sink.cc)
+add_library(tells_rpc rpc_util.cc service_hub.cc parked_calls.cc completion_writer.cc tells_service.cc worker_service.cc log_sink.cc)
 target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_options)
 
 add_executable(tells-coordinator main.cc)

@@ -27,8 +27,9 @@
 #include "common/base/strings.h"
 #include "server/auth.h"
 #include "server/log_sink.h"
-#include "server/rpc.h"
+#include "server/rpc_util.h"
 #include "server/scheduler.h"
+#include "server/services.h"
 #include "server/store.h"
 
 int main(int argc, char** argv) {

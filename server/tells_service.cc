@@ -1,0 +1,208 @@
+// The client service (services.h): sweeps, results, workers, export.
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "common/base/strings.h"
+#include "server/rpc_util.h"
+#include "server/services.h"
+
+namespace tells {
+namespace {
+
+// Forgotten workers listed by `tells workers --all` when the request sets no limit.
+constexpr size_t kForgottenListed = 1000;
+
+// An online backup of the database, streamed in chunks of 1 MiB from a temporary copy.
+class ExportCall final : public grpc::ServerWriteReactor<v1::ExportChunk> {
+ public:
+  ExportCall(Scheduler* s) {
+    path_ = (std::filesystem::temp_directory_path() /
+             Cat("tells-export-", ::getpid(), "-", reinterpret_cast<uintptr_t>(this), ".db"))
+                .string();
+    if (auto st = s->Backup(path_); !st.ok()) {
+      Finish(ToGrpc(st));
+      return;
+    }
+    in_.open(path_, std::ios::binary);
+    Next();
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status::CANCELLED);
+      return;
+    }
+    Next();
+  }
+  void OnDone() override {
+    in_.close();
+    std::error_code ec;
+    std::filesystem::remove(path_, ec);
+    delete this;
+  }
+
+ private:
+  void Next() {
+    buf_.resize(1 << 20);
+    in_.read(buf_.data(), static_cast<std::streamsize>(buf_.size()));
+    const auto n = in_.gcount();
+    if (n <= 0) {
+      Finish(grpc::Status::OK);
+      return;
+    }
+    chunk_.set_data(buf_.data(), static_cast<size_t>(n));
+    StartWrite(&chunk_);
+  }
+  std::string path_;
+  std::ifstream in_;
+  std::string buf_;
+  v1::ExportChunk chunk_;
+};
+
+}  // namespace
+
+grpc::ServerUnaryReactor* TellsService::Submit(grpc::CallbackServerContext* ctx, const v1::SubmitRequest* req,
+                                               v1::SubmitReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->sweep_yaml().empty()) return Invalid("sweep_yaml", "empty");
+    if (req->priority() < -1000 || req->priority() > 1000)
+      return Invalid("priority", "must be in [-1000, 1000]");
+    std::map<std::string, std::string> files(req->files().begin(), req->files().end());
+    const std::string source = req->source().empty() ? "sweep.yaml" : req->source();
+    auto info = scheduler_->Submit(req->sweep_yaml(), source, req->priority(), files);
+    if (!info.ok()) {
+      spdlog::warn("submit of {} refused: {}", source, std::string(info.status().message()));
+      return ToGrpc(info.status());
+    }
+    spdlog::info("sweep {} '{}' submitted: {} jobs, {} reused", info->row.id, info->row.name, info->total,
+                 info->reused);
+    Fill(*info, reply->mutable_sweep());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::List(grpc::CallbackServerContext* ctx, const v1::ListRequest* /*req*/,
+                                             v1::ListReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    for (const auto& s : scheduler_->List()) Fill(s, reply->add_sweeps());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Status(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
+                                               v1::StatusReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&] { return Page(scheduler_, *req, reply); });
+}
+
+grpc::ServerWriteReactor<v1::SweepSummary>* TellsService::Watch(grpc::CallbackServerContext* ctx,
+                                                                const v1::WatchRequest* req) {
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kClient);
+  absl::StatusOr<SweepInfo> info = absl::UnknownError("");
+  if (st.ok()) {
+    info = Resolve(scheduler_, req->sweep());
+    st = ToGrpc(info.status());
+  }
+  if (st.ok() && (req->interval_ms() < 0 || req->interval_ms() > 60000)) {
+    st = Invalid("interval_ms", "must be in [0, 60000]");
+  }
+  const int interval = req->interval_ms() == 0 ? 500 : std::max(req->interval_ms(), 50);
+  auto* call = new WatchCall(ctx, scheduler_, hub_, st.ok() ? info->row.id : 0, interval);
+  if (!st.ok()) {
+    call->Finish(st);
+    return call;
+  }
+  hub_->Add(call);
+  return call;
+}
+
+grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
+                                               v1::CancelReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    auto info = Resolve(scheduler_, *req);
+    if (!info.ok()) return ToGrpc(info.status());
+    auto n = scheduler_->Cancel(info->row.id);
+    if (!n.ok()) return ToGrpc(n.status());
+    spdlog::info("sweep {} cancelled: {} jobs stopped", info->row.id, *n);
+    hub_->WakeWatches();  // the sweep is over: its watches say so now
+    reply->set_cancelled(*n);
+    auto after = scheduler_->GetSweep(info->row.id, "");
+    if (after.ok()) Fill(*after, reply->mutable_sweep());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Results(grpc::CallbackServerContext* ctx, const v1::SweepPage* req,
+                                                v1::ResultsReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&] { return Page(scheduler_, *req, reply); });
+}
+
+grpc::ServerUnaryReactor* TellsService::Curves(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                               v1::CurvesReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto stored = scheduler_->Curves(req->job_id());
+    if (!stored.ok()) return ToGrpc(stored.status());
+    v1::Curves curves;
+    if (!curves.ParseFromString(*stored))
+      return grpc::Status(grpc::StatusCode::DATA_LOSS, "stored curves unreadable");
+    reply->set_job_id(req->job_id());
+    reply->mutable_curves()->Swap(curves.mutable_curves());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Policy(grpc::CallbackServerContext* ctx, const v1::JobRef* req,
+                                               v1::PolicyReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
+    auto stored = scheduler_->Policy(req->job_id());
+    if (!stored.ok()) return ToGrpc(stored.status());
+    if (!reply->mutable_policy()->ParseFromString(*stored)) {
+      return grpc::Status(grpc::StatusCode::DATA_LOSS, "stored policy unreadable");
+    }
+    reply->set_job_id(req->job_id());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx,
+                                                const v1::WorkersRequest* req, v1::WorkersReply* reply) {
+  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+    if (req->limit() < 0 || req->limit() > 1000000) return Invalid("limit", "must be in [0, 1000000]");
+    int64_t left_out = 0;
+    auto workers = scheduler_->Workers(
+        req->all(), req->limit() > 0 ? static_cast<size_t>(req->limit()) : kForgottenListed, &left_out);
+    if (!workers.ok()) return ToGrpc(workers.status());
+    reply->set_forgotten_left_out(left_out);
+    for (const auto& w : *workers) {
+      auto* out = reply->add_workers();
+      out->set_id(w.row.id);
+      out->set_name(w.row.name);
+      out->set_slots(w.row.slots);
+      out->set_running(w.running);
+      out->set_last_seen_unix_ms(w.row.last_seen_ms);
+      out->set_state(ToProto(w.state));
+      out->set_completed(w.row.completed);
+    }
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerWriteReactor<v1::ExportChunk>* TellsService::Export(grpc::CallbackServerContext* ctx,
+                                                                const v1::ExportRequest* /*req*/) {
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kClient);
+  if (!st.ok()) {
+    struct Refused final : grpc::ServerWriteReactor<v1::ExportChunk> {
+      void OnDone() override { delete this; }
+    };
+    auto* r = new Refused();
+    r->Finish(st);
+    return r;
+  }
+  spdlog::info("export started");
+  return new ExportCall(scheduler_);
+}
+
+}  // namespace tells
