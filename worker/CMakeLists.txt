@@ -20,7 +20,7 @@ add_library(tells_job_run job/configs.cc job/run.cc)
 target_link_libraries(tells_job_run PUBLIC tells_job tells_train PRIVATE tells_options)
 
 # The daemon: leases jobs over gRPC and runs them with the training library.
-add_library(tells_daemon daemon.cc)
+add_library(tells_daemon worker_log.cc spool.cc job_queue.cc delivery.cc coordinator_link.cc daemon.cc)
 target_link_libraries(tells_daemon PUBLIC tells_job_run tells_proto tells_net PRIVATE tells_options)
 
 add_executable(tells-worker main.cc)

@@ -1,11 +1,10 @@
 // The worker daemon: registers with a coordinator, leases jobs into `slots` runner
 // threads, heartbeats their progress, and delivers results.
 //
-// Nothing is lost when the coordinator goes away: a finished result is first written to
-// the spool directory (atomically), then delivered; undelivered results stay there and
-// a delivery thread retries them (also after a restart of the worker) until the
-// coordinator accepts or definitively refuses them. Calls that fail with UNAVAILABLE
-// are retried with exponential backoff and jitter.
+// Nothing is lost when the coordinator goes away: a result the coordinator does not
+// record is kept in the spool directory and delivered when it is back, also after a
+// restart of the worker (delivery.h). Calls that fail with UNAVAILABLE are retried with
+// exponential backoff and jitter.
 //
 // On Stop() (SIGTERM): no new leases; running jobs are handed back (or, with drain,
 // finished and delivered), then Run() returns.

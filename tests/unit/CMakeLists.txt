@@ -24,3 +24,7 @@ gtest_discover_tests(log_sink_test DISCOVERY_TIMEOUT 60)
 # The shipped sweep files are split into documents as `tells submit` does (client/commands.h).
 target_link_libraries(sweep_test PRIVATE tells_client)
 target_compile_definitions(sweep_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The worker's parts without a coordinator.
+add_executable(worker_parts_test worker_parts_test.cc)
+target_link_libraries(worker_parts_test PRIVATE tells_daemon GTest::gtest_main tells_options)
+gtest_discover_tests(worker_parts_test DISCOVERY_TIMEOUT 60)
