@@ -51,6 +51,189 @@ std::string FindProgram(const std::string& name) {
 std::atomic<bool> g_interrupted{false};
 void OnInterrupt(int /*sig*/) { g_interrupted.store(true); }
 
+// The coordinator and the workers as child processes, and the client's session.
+class Stack {
+ public:
+  explicit Stack(const LocalOptions& o) : o_(o), db_(fs::absolute(o.db)), logs_(db_.string() + ".logs") {}
+  // Starts everything; "" or why it could not (then nothing is left running).
+  std::string Start(const std::string& coordinator, const std::string& worker);
+  Connection& session() { return *session_; }
+  // Watches a sweep to its end (or Ctrl-C, which cancels it), its results fetched as its
+  // jobs finish; prints them. The last sweep's end stops the stack while they print.
+  int RunSweep(int64_t sweep_id, bool last);
+  void Stop();
+  void CloseSession() {
+    closer_ = std::jthread([this] { session_.reset(); });
+  }
+
+ private:
+  std::string StartWorkers(const std::string& worker, const std::string& address);
+  std::string AwaitPort();
+  std::string GiveUp(const std::string& why);
+  int Watch(int64_t sweep_id, ResultsFollower* follower);
+
+  const LocalOptions& o_;
+  const fs::path db_;
+  const fs::path logs_;
+  int slots_ = 1;
+  pid_t coord_ = -1;
+  std::vector<pid_t> workers_;  // only started ones: a pid of -1 would signal every process
+  // Its channel is closed before the coordinator is stopped, which would otherwise wait
+  // for it to close (this client notices the coordinator's goodbye only at its next call).
+  std::optional<Connection> session_;
+  std::jthread closer_;  // closes the session at the end, on a thread of its own
+};
+
+std::string Stack::GiveUp(const std::string& why) {
+  for (pid_t w : workers_) tells::Stop(w, 2000);
+  tells::Stop(coord_, 2000);
+  return why;
+}
+
+std::string Stack::StartWorkers(const std::string& worker, const std::string& address) {
+  const int n = std::max(1, o_.workers);
+  for (int i = 0; i < n; ++i) {
+    const pid_t w = Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots_), "--name",
+                           Cat("local", i), "--spool", (logs_ / Cat("spool", i)).string()},
+                          (logs_ / Cat("worker", i, ".log")).string());
+    if (w < 0) return Cat("cannot start ", worker, ": ", std::strerror(errno));
+    workers_.push_back(w);
+  }
+  return "";
+}
+
+// The coordinator's port, once it says it listens (up to ~4 s).
+std::string Stack::AwaitPort() {
+  std::string port;
+  for (int i = 0; i < 4000 && port.empty(); ++i) {
+    int status = 0;
+    if (Exited(coord_, &status)) return "";
+    std::ifstream in(logs_ / "port");
+    if (in) in >> port;
+    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return port;
+}
+
+std::string Stack::Start(const std::string& coordinator, const std::string& worker) {
+  // One worker process with a slot per core unless told otherwise: a second process on
+  // one machine costs its own start, connections, heartbeats and calls for nothing.
+  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int n = std::max(1, o_.workers);
+  slots_ = o_.slots > 0 ? o_.slots : std::max(1, cores / n);
+  fs::create_directories(logs_);
+  fs::remove(logs_ / "port");
+  // The stack talks over a Unix socket beside the logs: no port to pick or collide on,
+  // nothing reachable from the network. Loopback TCP on a free port when the path is too
+  // long for a socket address.
+  const fs::path socket = logs_ / "coordinator.sock";
+  const bool use_socket = socket.string().size() < sizeof(sockaddr_un::sun_path) - 1;
+  fs::remove(socket);
+  const std::string listen = use_socket ? "unix:" + socket.string() : "127.0.0.1:0";
+  coord_ = Spawn({coordinator, "--listen", listen, "--db", db_.string(), "--port-file",
+                  (logs_ / "port").string(), "--heartbeat-ms", "1000", "--lease-ms", "10000"},
+                 (logs_ / "coordinator.log").string());
+  if (coord_ < 0) return Cat("cannot start ", coordinator, ": ", std::strerror(errno));
+  // On a Unix socket the workers and the session start beside the coordinator and
+  // connect as soon as it listens; on TCP only once it has said its port.
+  auto open_session = [&](const std::string& address) {
+    ConnectionOptions co;
+    co.coordinator = address;
+    session_.emplace(co, grpc::InsecureChannelCredentials());
+  };
+  if (use_socket) {
+    if (auto why = StartWorkers(worker, listen); !why.empty()) return GiveUp(why);
+    open_session(listen);
+  }
+  const std::string port = AwaitPort();
+  if (port.empty()) {
+    return GiveUp(Cat("the coordinator did not start listening; see ", (logs_ / "coordinator.log").string()));
+  }
+  const std::string address = use_socket ? listen : "127.0.0.1:" + port;
+  if (!use_socket) {
+    if (auto why = StartWorkers(worker, address); !why.empty()) return GiveUp(why);
+    open_session(address);
+  }
+  std::cout << "tells local: coordinator on " << address << ", " << n << (n == 1 ? " worker" : " workers")
+            << " of " << slots_ << (slots_ == 1 ? " slot" : " slots") << ", database " << db_.string()
+            << " (logs in " << logs_.string() << ")\n";
+  return "";
+}
+
+// Watches on a thread, so that Ctrl-C can cancel the sweep; catches up with the results
+// meanwhile, so that at the end only the last few are left to fetch.
+int Stack::Watch(int64_t sweep_id, ResultsFollower* follower) {
+  std::mutex mu;
+  std::condition_variable cv;
+  bool finished = false;  // guarded by mu
+  int watch_rc = 0;
+  std::thread watcher([&] {
+    const int r = tells::Watch(session(), std::to_string(sweep_id));
+    std::lock_guard lock(mu);
+    watch_rc = r;
+    finished = true;
+    cv.notify_all();
+  });
+  bool cancel = false;
+  {
+    // A signal handler cannot notify: the interrupt flag is polled, the end is not.
+    std::unique_lock lock(mu);
+    auto catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
+    while (!finished && !g_interrupted) {
+      cv.wait_for(lock, std::chrono::milliseconds(100));
+      if (finished || g_interrupted || std::chrono::steady_clock::now() < catch_up) continue;
+      lock.unlock();
+      (void)follower->CatchUp();  // a failure shows in the final fetch
+      lock.lock();
+      catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
+    }
+    cancel = g_interrupted && !finished;
+  }
+  if (cancel) {
+    std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
+    Cancel(session(), std::to_string(sweep_id));
+  }
+  watcher.join();
+  return watch_rc;
+}
+
+int Stack::RunSweep(int64_t sweep_id, bool last) {
+  ResultsFollower follower(session(), sweep_id);
+  const int rc = Watch(sweep_id, &follower);
+  if (g_interrupted) return rc;
+  // The workers have nothing left to do once the last sweep is over: they stop while its
+  // results are fetched and printed.
+  if (last) {
+    for (pid_t w : workers_) kill(w, SIGTERM);
+  }
+  std::vector<JobResult> rows;
+  if (const grpc::Status st = follower.Finish(&rows); !st.ok()) return ReportError("results", st);
+  // Once the last results are in (and no report needs them), the coordinator stops while
+  // they are printed, and this client's session closes meanwhile.
+  if (last && o_.report_dir.empty()) {
+    kill(coord_, SIGTERM);
+    CloseSession();
+  }
+  PrintResults(rows, o_.group_by_given ? o_.group_by : WithVaryingConfig(rows, o_.group_by), o_.format,
+               std::cout);
+  return rc;
+}
+
+void Stack::Stop() {
+  if (closer_.joinable()) closer_.join();
+  std::cout << std::flush;
+  // After an interrupt the workers stop first, so that they can hand their jobs back. A
+  // finished sweep leaves them nothing to hand back, so then everything stops at once.
+  for (pid_t w : workers_) kill(w, SIGTERM);
+  if (g_interrupted) {
+    for (pid_t w : workers_) tells::Stop(w, 10000);
+  } else {
+    kill(coord_, SIGTERM);
+  }
+  for (pid_t w : workers_) tells::Stop(w, 10000);
+  tells::Stop(coord_, 10000);
+}
+
 }  // namespace
 
 int Local(const LocalOptions& o) {
@@ -65,179 +248,25 @@ int Local(const LocalOptions& o) {
     return 2;
   }
   if (!CheckGroupBy(o.group_by)) return 2;
-  // One worker process with a slot per core unless told otherwise: a second process
-  // costs its own start (~25 ms of CPU loading libraries), connections, heartbeats and
-  // calls, for nothing on one machine (docs/speed-history.md: ~0.2 s of CPU per 1,000 jobs).
-  const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const int n = std::max(1, o.workers);
-  const int slots = o.slots > 0 ? o.slots : std::max(1, cores / n);
-  const fs::path db = fs::absolute(o.db);
-  const fs::path logs = db.string() + ".logs";
-  fs::create_directories(logs);
-  const fs::path port_file = logs / "port";
-  fs::remove(port_file);
-  // The stack talks over a Unix socket beside the logs: no port to pick or collide on,
-  // nothing reachable from the network, and about half of loopback TCP's cost per call.
-  // Loopback TCP on a free port when the path is too long for a socket address.
-  const fs::path socket = logs / "coordinator.sock";
-  const bool use_socket = socket.string().size() < sizeof(sockaddr_un::sun_path) - 1;
-  fs::remove(socket);
-  const std::string listen = use_socket ? "unix:" + socket.string() : "127.0.0.1:0";
-
   signal(SIGINT, OnInterrupt);
   signal(SIGTERM, OnInterrupt);
-  const pid_t coord = Spawn({coordinator, "--listen", listen, "--db", db.string(), "--port-file",
-                             port_file.string(), "--heartbeat-ms", "1000", "--lease-ms", "10000"},
-                            (logs / "coordinator.log").string());
-  if (coord < 0) {
-    std::cerr << "tells: local: cannot start " << coordinator << ": " << std::strerror(errno) << "\n";
-    return 1;
-  }
-  // Workers start with the address they will find the coordinator at: on a Unix socket
-  // that is known now, so they start beside it and register as soon as it listens (a
-  // worker retries within milliseconds at first); on TCP only once it has said its port.
-  std::vector<pid_t> workers;  // only started ones: a pid of -1 would signal every process
-  workers.reserve(n);
-  // Returns why a worker could not be started, or "".
-  auto start_workers = [&](const std::string& address) -> std::string {
-    for (int i = 0; i < n; ++i) {
-      const pid_t w = Spawn({worker, "--coordinator", address, "--slots", std::to_string(slots), "--name",
-                             Cat("local", i), "--spool", (logs / Cat("spool", i)).string()},
-                            (logs / Cat("worker", i, ".log")).string());
-      if (w < 0) return Cat("cannot start ", worker, ": ", std::strerror(errno));
-      workers.push_back(w);
-    }
-    return "";
-  };
-  auto give_up = [&](const std::string& why) {
-    for (pid_t w : workers) Stop(w, 2000);
-    Stop(coord, 2000);
+  Stack stack(o);
+  if (auto why = stack.Start(coordinator, worker); !why.empty()) {
     std::cerr << "tells: local: " << why << "\n";
     return 1;
-  };
-  if (use_socket) {
-    if (auto why = start_workers(listen); !why.empty()) return give_up(why);
   }
-  // The client's session (its own loopback stack): made while the coordinator starts. Its
-  // channel is closed before the coordinator is stopped, which would otherwise wait for it
-  // to close (this client notices the coordinator's goodbye only at its next call).
-  std::optional<Connection> session;
-  auto open_session = [&](const std::string& address) {
-    ConnectionOptions co;
-    co.coordinator = address;
-    session.emplace(co, grpc::InsecureChannelCredentials());
-  };
-  if (use_socket) open_session(listen);
-  std::string port;
-  for (int i = 0; i < 4000 && port.empty(); ++i) {  // up to ~4 s
-    int status = 0;
-    if (Exited(coord, &status)) {
-      return give_up("the coordinator exited; see " + (logs / "coordinator.log").string());
-    }
-    std::ifstream in(port_file);
-    if (in) in >> port;
-    if (port.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  std::vector<int64_t> sweep_ids;
+  int rc = Submit(stack.session(), SubmitOptions{o.file, 0, false}, &sweep_ids);
+  for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
+    rc = stack.RunSweep(sweep_ids[i], i + 1 == sweep_ids.size());
   }
-  if (port.empty()) return give_up("the coordinator did not start listening");
-  const std::string address = use_socket ? listen : "127.0.0.1:" + port;
-  if (!use_socket) {
-    if (auto why = start_workers(address); !why.empty()) return give_up(why);
-    open_session(address);
+  if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
+    std::vector<std::string> refs;
+    refs.reserve(sweep_ids.size());
+    for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
+    rc = Report(stack.session(), refs, o.report_dir);
   }
-  std::cout << "tells local: coordinator on " << address << ", " << n << (n == 1 ? " worker" : " workers")
-            << " of " << slots << (slots == 1 ? " slot" : " slots") << ", database " << db.string()
-            << " (logs in " << logs.string() << ")\n";
-
-  int rc = 0;
-  std::jthread closer;  // closes the session at the end (joined below)
-  {
-    Connection& c = *session;
-    std::vector<int64_t> sweep_ids;
-    rc = Submit(c, SubmitOptions{o.file, 0, false}, &sweep_ids);
-    for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
-      const int64_t sweep_id = sweep_ids[i];
-      // Watch on a thread so that Ctrl-C can cancel the sweep and stop the stack.
-      std::mutex mu;
-      std::condition_variable cv;
-      bool finished = false;  // guarded by mu
-      int watch_rc = 0;
-      std::thread watcher([&] {
-        const int r = Watch(c, std::to_string(sweep_id));
-        std::lock_guard lock(mu);
-        watch_rc = r;
-        finished = true;
-        cv.notify_all();
-      });
-      // The results of finished jobs are fetched while the sweep runs: at its end only
-      // the last few are left, and the stack stops sooner.
-      ResultsFollower follower(c, sweep_id);
-      {
-        // A signal handler cannot notify: the interrupt flag is polled, the end is not.
-        std::unique_lock lock(mu);
-        auto catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
-        while (!finished && !g_interrupted) {
-          cv.wait_for(lock, std::chrono::milliseconds(100));
-          if (finished || g_interrupted || std::chrono::steady_clock::now() < catch_up) continue;
-          lock.unlock();
-          (void)follower.CatchUp();  // a failure shows in the final fetch
-          lock.lock();
-          catch_up = std::chrono::steady_clock::now() + kCatchUpEvery;
-        }
-      }
-      bool cancel = false;
-      {
-        std::lock_guard lock(mu);
-        cancel = g_interrupted && !finished;
-      }
-      if (cancel) {
-        std::cerr << "\ntells local: interrupted; cancelling sweep " << sweep_id << "\n";
-        Cancel(c, std::to_string(sweep_id));
-      }
-      watcher.join();
-      rc = watch_rc;
-      // The workers have nothing left to do once the last sweep is over: they stop while
-      // its results are fetched and printed.
-      if (i + 1 == sweep_ids.size() && !g_interrupted) {
-        for (pid_t w : workers) kill(w, SIGTERM);
-      }
-      if (!g_interrupted) {
-        std::vector<JobResult> rows;
-        const grpc::Status st = follower.Finish(&rows);
-        if (!st.ok()) {
-          rc = ReportError("results", st);
-          break;
-        }
-        // Once the last results are in (and no report needs them), the stack stops while
-        // they are printed, and this client's session closes meanwhile on a thread of its
-        // own (the coordinator's shutdown waits for its channel; its threads take a few
-        // milliseconds more to wind down).
-        if (i + 1 == sweep_ids.size() && o.report_dir.empty()) {
-          kill(coord, SIGTERM);
-          closer = std::jthread([&session] { session.reset(); });
-        }
-        PrintResults(rows, o.group_by_given ? o.group_by : WithVaryingConfig(rows, o.group_by), o.format,
-                     std::cout);
-      }
-    }
-    if (rc == 0 && !g_interrupted && !o.report_dir.empty()) {
-      std::vector<std::string> refs;
-      refs.reserve(sweep_ids.size());
-      for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
-      rc = Report(c, refs, o.report_dir);
-    }
-  }
-  if (closer.joinable()) closer.join();
-  std::cout << std::flush;
-  // After an interrupt the workers stop first, so that they can hand their jobs back. A
-  // finished sweep leaves them nothing to hand back, so then everything stops at once.
-  for (pid_t w : workers) kill(w, SIGTERM);
-  if (g_interrupted) {
-    for (pid_t w : workers) Stop(w, 10000);
-  } else {
-    kill(coord, SIGTERM);
-  }
-  for (pid_t w : workers) Stop(w, 10000);
-  Stop(coord, 10000);
+  stack.Stop();
   return g_interrupted ? 1 : rc;
 }
 

@@ -21,6 +21,7 @@
 #include "CLI/CLI.hpp"
 #include "common/base/files.h"
 #include "common/base/process.h"
+#include "common/base/version.h"
 #include "common/net/channel.h"
 #include "worker/daemon.h"
 #include "worker/job/run.h"
@@ -86,6 +87,7 @@ bool ReadToken(const std::string& auth_file, std::string* token) {
 int main(int argc, char** argv) {
   tells::SetUpProcess();
   CLI::App app{"tells-worker: trains Alice and Bob jobs leased from a tells coordinator"};
+  app.set_version_flag("--version", tells::VersionText("tells-worker"));
   tells::DaemonOptions d;
   std::string auth_file;
   d.slots = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
