@@ -81,189 +81,243 @@ constexpr int kDy[kNumActions] = {-1, 0, 1, 0, 0};
 
 }  // namespace
 
-absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view source) {
-  auto fail = [&](int line, std::string_view what) {
-    return absl::InvalidArgumentError(Cat(source, ":", line, ": ", what));
-  };
-  std::shared_ptr<Game> g(new Game());
-  g->name_ = "custom";
-  std::vector<std::vector<Cell>> rows;
-  std::vector<int> row_lines;
-  bool in_map = false;
-  int line_no = 0;
-  int map_line = 0;
-  for (std::string_view raw : Split(text, "\n", false)) {
-    ++line_no;
-    std::string_view line = StripWhitespace(raw);
-    if (line.empty() || line[0] == '#') continue;
-    if (!in_map) {
-      auto colon = line.find(':');
-      if (colon == std::string_view::npos) {
-        return fail(line_no, Cat("expected `key: value` or `map:`, got '", line, "'"));
-      }
-      std::string_view key = StripWhitespace(line.substr(0, colon));
-      std::string_view value = StripWhitespace(line.substr(colon + 1));
-      if (key == "map") {
-        if (!value.empty()) return fail(line_no, "`map:` must be alone on its line");
-        in_map = true;
-        map_line = line_no;
-      } else if (key == "name") {
-        if (value.empty()) return fail(line_no, "name: must not be empty");
-        g->name_ = std::string(value);
-      } else if (key == "max_steps") {
-        int v = 0;
-        auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
-        if (ec != std::errc() || end != value.data() + value.size() || v < 1 || v > 10000) {
-          return fail(line_no, Cat("max_steps: expected an integer in [1, 10000], got '", value, "'"));
-        }
-        g->max_steps_ = v;
-      } else if (key == "bump_cost") {
-        double v = 0;
-        auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
-        if (ec != std::errc() || end != value.data() + value.size() || !std::isfinite(v) || v < 0 || v > 1) {
-          return fail(line_no, Cat("bump_cost: expected a number in [0, 1], got '", value, "'"));
-        }
-        g->bump_cost_ = v;
-      } else {
-        return fail(line_no, Cat("unknown header key '", key, "' (known: name, max_steps, bump_cost, map)"));
-      }
-      continue;
+// FromMap's parts: the header and the rows read line by line, then the cells placed on
+// the game, its holdings and spawns set, and its canonical text written.
+class MapReader {
+ public:
+  MapReader(std::string_view source, Game* g) : source_(source), g_(g) {}
+
+  absl::Status Read(std::string_view text) {
+    for (std::string_view raw : Split(text, "\n", false)) {
+      ++line_no_;
+      std::string_view line = StripWhitespace(raw);
+      if (line.empty() || line[0] == '#') continue;
+      if (auto st = in_map_ ? Row(line) : Header(line); !st.ok()) return st;
     }
+    if (!in_map_) return Fail(line_no_, "no `map:` section");
+    if (rows_.empty()) return Fail(map_line_, "`map:` section has no rows");
+    if (static_cast<int>(rows_.size()) > kMaxSide) {
+      return Fail(row_lines_[kMaxSide], Cat("map has more than ", kMaxSide, " rows"));
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status Build() {
+    g_->height_ = static_cast<int>(rows_.size());
+    g_->width_ = static_cast<int>(rows_[0].size());
+    const int n = g_->num_cells();
+    g_->goal_of_cell_.assign(n, -1);
+    g_->wall_.assign(n, 0);
+    g_->alice_key_.assign(n, -1);
+    g_->bob_key_.assign(n, -1);
+    g_->master_.assign(n, 0);
+    goal_cell_.assign(kMaxGoals, -1);
+    goal_line_.assign(kMaxGoals, 0);
+    goal_door_.assign(kMaxGoals, 0);
+    for (int y = 0; y < g_->height_; ++y) {
+      for (int x = 0; x < g_->width_; ++x) {
+        if (auto st = Place(rows_[y][x], x, y); !st.ok()) return st;
+      }
+    }
+    if (auto st = Goals(); !st.ok()) return st;
+    Holdings();
+    if (auto st = Spawns(); !st.ok()) return st;
+    g_->map_text_ = CanonicalText();
+    return absl::OkStatus();
+  }
+
+ private:
+  absl::Status Fail(int line, std::string_view what) const {
+    return absl::InvalidArgumentError(Cat(source_, ":", line, ": ", what));
+  }
+
+  // A `key: value` line before `map:`.
+  absl::Status Header(std::string_view line) {
+    auto colon = line.find(':');
+    if (colon == std::string_view::npos)
+      return Fail(line_no_, Cat("expected `key: value` or `map:`, got '", line, "'"));
+    std::string_view key = StripWhitespace(line.substr(0, colon));
+    std::string_view value = StripWhitespace(line.substr(colon + 1));
+    if (key == "map") {
+      if (!value.empty()) return Fail(line_no_, "`map:` must be alone on its line");
+      in_map_ = true;
+      map_line_ = line_no_;
+    } else if (key == "name") {
+      if (value.empty()) return Fail(line_no_, "name: must not be empty");
+      g_->name_ = std::string(value);
+    } else if (key == "max_steps") {
+      int v = 0;
+      auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+      if (ec != std::errc() || end != value.data() + value.size() || v < 1 || v > 10000) {
+        return Fail(line_no_, Cat("max_steps: expected an integer in [1, 10000], got '", value, "'"));
+      }
+      g_->max_steps_ = v;
+    } else if (key == "bump_cost") {
+      double v = 0;
+      auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+      if (ec != std::errc() || end != value.data() + value.size() || !std::isfinite(v) || v < 0 || v > 1) {
+        return Fail(line_no_, Cat("bump_cost: expected a number in [0, 1], got '", value, "'"));
+      }
+      g_->bump_cost_ = v;
+    } else {
+      return Fail(line_no_, Cat("unknown header key '", key, "' (known: name, max_steps, bump_cost, map)"));
+    }
+    return absl::OkStatus();
+  }
+
+  // A row of cells after `map:`.
+  absl::Status Row(std::string_view line) {
     std::vector<Cell> row;
     int col = 0;
     for (std::string_view tok : Split(line, " \t", true)) {
       ++col;
       Cell c;
       if (!ParseCell(tok, &c)) {
-        return fail(line_no,
+        return Fail(line_no_,
                     Cat("column ", col, ": unknown cell '", tok, "' (known: . X M A B S Gk Dk ak bk)"));
       }
       if (c.index >= kMaxGoals) {
-        return fail(line_no, Cat("column ", col, ": goal index ", c.index, " out of range (at most ",
-                                 kMaxGoals, " goals)"));
+        return Fail(line_no_, Cat("column ", col, ": goal index ", c.index, " out of range (at most ",
+                                  kMaxGoals, " goals)"));
       }
       row.push_back(c);
     }
-    if (!rows.empty() && row.size() != rows[0].size()) {
-      return fail(line_no,
-                  Cat("row has ", row.size(), " cells, expected ", rows[0].size(), " like the first row"));
+    if (!rows_.empty() && row.size() != rows_[0].size()) {
+      return Fail(line_no_,
+                  Cat("row has ", row.size(), " cells, expected ", rows_[0].size(), " like the first row"));
     }
     if (static_cast<int>(row.size()) > kMaxSide) {
-      return fail(line_no, Cat("row has ", row.size(), " cells, at most ", kMaxSide));
+      return Fail(line_no_, Cat("row has ", row.size(), " cells, at most ", kMaxSide));
     }
-    rows.push_back(std::move(row));
-    row_lines.push_back(line_no);
-  }
-  if (!in_map) return fail(line_no, "no `map:` section");
-  if (rows.empty()) return fail(map_line, "`map:` section has no rows");
-  if (static_cast<int>(rows.size()) > kMaxSide) {
-    return fail(row_lines[kMaxSide], Cat("map has more than ", kMaxSide, " rows"));
+    rows_.push_back(std::move(row));
+    row_lines_.push_back(line_no_);
+    return absl::OkStatus();
   }
 
-  g->height_ = static_cast<int>(rows.size());
-  g->width_ = static_cast<int>(rows[0].size());
-  const int n = g->num_cells();
-  g->goal_of_cell_.assign(n, -1);
-  g->wall_.assign(n, 0);
-  g->alice_key_.assign(n, -1);
-  g->bob_key_.assign(n, -1);
-  g->master_.assign(n, 0);
-  std::vector<int> goal_cell(kMaxGoals, -1), goal_line(kMaxGoals, 0);
-  std::vector<int8_t> goal_door(kMaxGoals, 0);
-  int max_key = -1;
-  int max_key_line = 0;
-  bool any_master = false;
-  std::vector<int> spawn_a, spawn_b;
-  for (int y = 0; y < g->height_; ++y) {
-    for (int x = 0; x < g->width_; ++x) {
-      const Cell& c = rows[y][x];
-      const int l = y * g->width_ + x;
-      switch (c.kind) {
-        case Cell::kFloor:
-          break;
-        case Cell::kWall:
-          g->wall_[l] = 1;
-          break;
-        case Cell::kGoal:
-        case Cell::kDoor:
-          if (goal_cell[c.index] >= 0) {
-            return fail(row_lines[y], Cat("column ", x + 1, ": goal ", c.index,
-                                          " appears twice (first on line ", goal_line[c.index], ")"));
-          }
-          goal_cell[c.index] = l;
-          goal_line[c.index] = row_lines[y];
-          goal_door[c.index] = c.kind == Cell::kDoor ? 1 : 0;
-          g->goal_of_cell_[l] = c.index;
-          break;
-        case Cell::kAliceKey:
-        case Cell::kBobKey:
-          (c.kind == Cell::kAliceKey ? g->alice_key_ : g->bob_key_)[l] = static_cast<int8_t>(c.index);
-          if (c.index > max_key) {
-            max_key = c.index;
-            max_key_line = row_lines[y];
-          }
-          break;
-        case Cell::kMaster:
-          g->master_[l] = 1;
-          any_master = true;
-          break;
-        case Cell::kSpawnA:
-          spawn_a.push_back(l);
-          break;
-        case Cell::kSpawnB:
-          spawn_b.push_back(l);
-          break;
-        case Cell::kSpawnBoth:
-          spawn_a.push_back(l);
-          spawn_b.push_back(l);
-          break;
+  absl::Status Place(const Cell& c, int x, int y) {
+    const int l = y * g_->width_ + x;
+    switch (c.kind) {
+      case Cell::kFloor:
+        break;
+      case Cell::kWall:
+        g_->wall_[l] = 1;
+        break;
+      case Cell::kGoal:
+      case Cell::kDoor:
+        if (goal_cell_[c.index] >= 0) {
+          return Fail(row_lines_[y], Cat("column ", x + 1, ": goal ", c.index,
+                                         " appears twice (first on line ", goal_line_[c.index], ")"));
+        }
+        goal_cell_[c.index] = l;
+        goal_line_[c.index] = row_lines_[y];
+        goal_door_[c.index] = c.kind == Cell::kDoor ? 1 : 0;
+        g_->goal_of_cell_[l] = c.index;
+        break;
+      case Cell::kAliceKey:
+      case Cell::kBobKey:
+        (c.kind == Cell::kAliceKey ? g_->alice_key_ : g_->bob_key_)[l] = static_cast<int8_t>(c.index);
+        if (c.index > max_key_) {
+          max_key_ = c.index;
+          max_key_line_ = row_lines_[y];
+        }
+        break;
+      case Cell::kMaster:
+        g_->master_[l] = 1;
+        any_master_ = true;
+        break;
+      case Cell::kSpawnA:
+        spawn_[0].push_back(l);
+        break;
+      case Cell::kSpawnB:
+        spawn_[1].push_back(l);
+        break;
+      case Cell::kSpawnBoth:
+        spawn_[0].push_back(l);
+        spawn_[1].push_back(l);
+        break;
+    }
+    return absl::OkStatus();
+  }
+
+  // Goals are numbered 0..K-1, at least 2, and every key opens one of them.
+  absl::Status Goals() {
+    int num_goals = 0;
+    while (num_goals < kMaxGoals && goal_cell_[num_goals] >= 0) ++num_goals;
+    for (int k = num_goals; k < kMaxGoals; ++k) {
+      if (goal_cell_[k] >= 0) {
+        return Fail(goal_line_[k], Cat("goal ", k, " given but goal ", num_goals,
+                                       " is missing (goals are numbered 0..K-1)"));
       }
     }
-  }
-  int num_goals = 0;
-  while (num_goals < kMaxGoals && goal_cell[num_goals] >= 0) ++num_goals;
-  for (int k = num_goals; k < kMaxGoals; ++k) {
-    if (goal_cell[k] >= 0) {
-      return fail(goal_line[k],
-                  Cat("goal ", k, " given but goal ", num_goals, " is missing (goals are numbered 0..K-1)"));
+    if (num_goals < 2) return Fail(map_line_, Cat("map needs at least 2 goals, has ", num_goals));
+    if (max_key_ >= num_goals) {
+      return Fail(max_key_line_,
+                  Cat("key for goal ", max_key_, " but the map has only ", num_goals, " goals"));
     }
+    g_->goal_cells_.assign(goal_cell_.begin(), goal_cell_.begin() + num_goals);
+    g_->door_.assign(goal_door_.begin(), goal_door_.begin() + num_goals);
+    return absl::OkStatus();
   }
-  if (num_goals < 2) return fail(map_line, Cat("map needs at least 2 goals, has ", num_goals));
-  if (max_key >= num_goals) {
-    return fail(max_key_line, Cat("key for goal ", max_key, " but the map has only ", num_goals, " goals"));
-  }
-  g->goal_cells_.assign(goal_cell.begin(), goal_cell.begin() + num_goals);
-  g->door_.assign(goal_door.begin(), goal_door.begin() + num_goals);
 
   // Holdings: none, master (if any), key k (if any key).
-  g->num_holdings_ = 1;
-  if (any_master) g->master_holding_ = g->num_holdings_++;
-  if (max_key >= 0) {
-    g->has_key_holdings_ = true;
-    g->first_key_holding_ = g->num_holdings_;
-    g->num_holdings_ += num_goals;
-  }
-  // Default spawn: every cell that is neither wall nor goal.
-  for (int r = 0; r < 2; ++r) {
-    auto& spawn = r == 0 ? spawn_a : spawn_b;
-    if (spawn.empty()) {
-      for (int l = 0; l < n; ++l) {
-        if (!g->wall_[l] && g->goal_of_cell_[l] < 0) spawn.push_back(l);
-      }
+  void Holdings() {
+    g_->num_holdings_ = 1;
+    if (any_master_) g_->master_holding_ = g_->num_holdings_++;
+    if (max_key_ >= 0) {
+      g_->has_key_holdings_ = true;
+      g_->first_key_holding_ = g_->num_holdings_;
+      g_->num_holdings_ += g_->num_goals();
     }
-    if (spawn.empty()) return fail(map_line, "map has no cell an agent could spawn on");
-    g->spawns_[r] = spawn;  // holding none: state index == location
   }
 
-  // Canonical text: header plus the rows as parsed.
-  std::ostringstream os;
-  os << "name: " << g->name_ << "\nmax_steps: " << g->max_steps_ << "\nbump_cost: " << g->bump_cost_
-     << "\nmap:\n";
-  for (const auto& row : rows) {
-    for (size_t x = 0; x < row.size(); ++x) os << (x ? " " : "") << CellToken(row[x]);
-    os << '\n';
+  // An agent with no spawn cell of its own spawns on every cell that is neither wall nor goal.
+  absl::Status Spawns() {
+    for (int r = 0; r < 2; ++r) {
+      auto& spawn = spawn_[r];
+      if (spawn.empty()) {
+        for (int l = 0; l < g_->num_cells(); ++l) {
+          if (!g_->wall_[l] && g_->goal_of_cell_[l] < 0) spawn.push_back(l);
+        }
+      }
+      if (spawn.empty()) return Fail(map_line_, "map has no cell an agent could spawn on");
+      g_->spawns_[r] = spawn;  // holding none: state index == location
+    }
+    return absl::OkStatus();
   }
-  g->map_text_ = os.str();
+
+  // The header and the rows as parsed.
+  std::string CanonicalText() const {
+    std::ostringstream os;
+    os << "name: " << g_->name_ << "\nmax_steps: " << g_->max_steps_ << "\nbump_cost: " << g_->bump_cost_
+       << "\nmap:\n";
+    for (const auto& row : rows_) {
+      for (size_t x = 0; x < row.size(); ++x) os << (x ? " " : "") << CellToken(row[x]);
+      os << '\n';
+    }
+    return os.str();
+  }
+
+  const std::string_view source_;
+  Game* const g_;
+  std::vector<std::vector<Cell>> rows_;
+  std::vector<int> row_lines_;
+  bool in_map_ = false;
+  int line_no_ = 0;
+  int map_line_ = 0;
+  std::vector<int> goal_cell_, goal_line_;
+  std::vector<int8_t> goal_door_;
+  int max_key_ = -1;
+  int max_key_line_ = 0;
+  bool any_master_ = false;
+  std::vector<int> spawn_[2];
+};
+
+absl::StatusOr<GamePtr> Game::FromMap(std::string_view text, std::string_view source) {
+  std::shared_ptr<Game> g(new Game());
+  g->name_ = "custom";
+  MapReader reader(source, g.get());
+  if (auto st = reader.Read(text); !st.ok()) return st;
+  if (auto st = reader.Build(); !st.ok()) return st;
   g->BuildTables();
   return GamePtr(std::move(g));
 }

@@ -110,6 +110,7 @@ class Game {
   const std::string& map_text() const { return map_text_; }
 
  private:
+  friend class MapReader;  // FromMap's parts (game.cc)
   Game() = default;
   void BuildTables();
 

@@ -139,6 +139,37 @@ class StatsAccumulator {
   double beats_or_ties_ = 0, alice_beats_ = 0, master_ = 0;
 };
 
+// The training's per-episode series, from which the curves are made.
+struct Series {
+  std::vector<double> step, bob_len, bob_rew, alice_len, alice_rew, bot, abb;
+  void Add(int64_t k, const JointEpisode& ep) {
+    step.push_back(static_cast<double>(k));
+    bob_len.push_back(ep.bob_length);
+    bob_rew.push_back(ep.bob_reward);
+    alice_len.push_back(ep.alice_length);
+    alice_rew.push_back(ep.alice_reward);
+    bot.push_back(BobBeatsOrTies(ep) ? 1.0 : 0.0);
+    abb.push_back(AliceBeatsBob(ep) ? 1.0 : 0.0);
+  }
+  // Running means with the paper's windows, sampled at bin ends.
+  Curves Thinned(const BobConfig& c) const {
+    const auto bob_spr = RunningRatio(bob_len, bob_rew, c.length_window, kMaxStepsPerReward);
+    const auto alice_spr = RunningRatio(alice_len, alice_rew, c.length_window, kMaxStepsPerReward);
+    std::vector<double> norm(bob_spr.size());
+    for (size_t i = 0; i < norm.size(); ++i)
+      norm[i] = std::min(kMaxStepsPerReward, bob_spr[i] / alice_spr[i]);
+    Curves out;
+    out.emplace_back("step", BinLast(step));
+    out.emplace_back("normalized_length", BinLast(norm));
+    out.emplace_back("bob_length", BinLast(RunningMean(bob_len, c.length_window)));
+    out.emplace_back("alice_length", BinLast(RunningMean(alice_len, c.length_window)));
+    out.emplace_back("bob_reward", BinLast(RunningMean(bob_rew, c.length_window)));
+    out.emplace_back("bob_beats_or_ties", BinLast(RunningMean(bot, c.win_window)));
+    out.emplace_back("alice_beats_bob", BinLast(RunningMean(abb, c.win_window)));
+    return out;
+  }
+};
+
 }  // namespace
 
 absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> alice_pi, const BobConfig& c,
@@ -161,8 +192,7 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
   std::vector<double> ret(cap);
   float logp[A];
   float p[A];
-
-  std::vector<double> c_step, c_bob_len, c_bob_rew, c_alice_len, c_alice_rew, c_bot, c_abb;
+  Series series;
   int64_t k = 0;
   double next_report = 0.01;
   while (true) {
@@ -174,6 +204,8 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
       acc = ep.bob_rewards[t] + c.gamma * acc;
       ret[t] = acc;
     }
+    // One Adam step per transition, each recomputing the GRU prefix with the parameters
+    // as already updated.
     for (int t = 0; t < T; ++t) {
       float h = 0.0f;
       for (int i = 0; i <= t; ++i) h = net.GruStep(params.data(), h, ep.inputs[i], &prefix[i]);
@@ -184,14 +216,7 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
       adam.StepAndClear(params.data(), grad.data());
     }
     k += T;
-    c_step.push_back(static_cast<double>(k));
-    c_bob_len.push_back(T);
-    c_bob_rew.push_back(ep.bob_reward);
-    c_alice_len.push_back(ep.alice_length);
-    c_alice_rew.push_back(ep.alice_reward);
-    c_bot.push_back(BobBeatsOrTies(ep) ? 1.0 : 0.0);
-    c_abb.push_back(AliceBeatsBob(ep) ? 1.0 : 0.0);
-
+    series.Add(k, ep);
     const double fraction = std::min(1.0, static_cast<double>(k) / static_cast<double>(c.steps));
     if (control != nullptr && control->progress && (fraction >= next_report || k >= c.steps)) {
       next_report = fraction + 0.01;
@@ -199,32 +224,17 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
     }
     if (k >= c.steps) break;
   }
-
   BobResult out;
   out.steps_taken = k;
-  out.episodes = static_cast<int64_t>(c_step.size());
-  {
-    Rng eval_rng(c.seed, 3);
-    StatsAccumulator stats;
-    for (int i = 0; i < c.eval_episodes; ++i) {
-      player.Play(params.data(), eval_rng, &ep);
-      stats.Add(ep);
-    }
-    out.eval = stats.Get();
+  out.episodes = static_cast<int64_t>(series.step.size());
+  Rng eval_rng(c.seed, 3);
+  StatsAccumulator stats;
+  for (int i = 0; i < c.eval_episodes; ++i) {
+    player.Play(params.data(), eval_rng, &ep);
+    stats.Add(ep);
   }
-
-  // Curves: running means with the paper's windows, sampled at bin ends.
-  const auto bob_spr = RunningRatio(c_bob_len, c_bob_rew, c.length_window, kMaxStepsPerReward);
-  const auto alice_spr = RunningRatio(c_alice_len, c_alice_rew, c.length_window, kMaxStepsPerReward);
-  std::vector<double> norm(bob_spr.size());
-  for (size_t i = 0; i < norm.size(); ++i) norm[i] = std::min(kMaxStepsPerReward, bob_spr[i] / alice_spr[i]);
-  out.curves.emplace_back("step", BinLast(c_step));
-  out.curves.emplace_back("normalized_length", BinLast(norm));
-  out.curves.emplace_back("bob_length", BinLast(RunningMean(c_bob_len, c.length_window)));
-  out.curves.emplace_back("alice_length", BinLast(RunningMean(c_alice_len, c.length_window)));
-  out.curves.emplace_back("bob_reward", BinLast(RunningMean(c_bob_rew, c.length_window)));
-  out.curves.emplace_back("bob_beats_or_ties", BinLast(RunningMean(c_bot, c.win_window)));
-  out.curves.emplace_back("alice_beats_bob", BinLast(RunningMean(c_abb, c.win_window)));
+  out.eval = stats.Get();
+  out.curves = series.Thinned(c);
   out.params = std::move(params);
   return out;
 }
