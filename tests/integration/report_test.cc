@@ -69,6 +69,16 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
     EXPECT_NE(md.find(claim), std::string::npos) << claim;
   }
   EXPECT_EQ(md.find("nan"), std::string::npos) << md;
+  // Two Alices a group, trained for less than the paper's budgets: no claim is judged,
+  // each says why.
+  size_t small = 0;
+  for (size_t at = md.find("**cannot judge**: too small a sweep (2 Alices a group"); at != std::string::npos;
+       at = md.find("**cannot judge**", at + 1)) {
+    ++small;
+  }
+  EXPECT_GE(small, 14u) << md;
+  EXPECT_EQ(md.find("**reproduced**"), std::string::npos) << md;
+  EXPECT_EQ(md.find("**not reproduced**"), std::string::npos) << md;
 }
 
 // A sweep of `seeds` short action-information Alices, written into the stack's directory.

@@ -1,0 +1,107 @@
+// The parts of `tells report` (report.h): what it reads, and the class whose methods
+// make the figures (report_figures.cc) and the summary with the paper's claims
+// (report_summary.cc, report_claims.cc).
+#pragma once
+
+#include <cmath>
+#include <initializer_list>
+#include <map>
+#include <ostream>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+#include "client/connection.h"
+#include "nlohmann/json.hpp"
+#include "tells/v1/tells.pb.h"
+
+namespace tells::report {
+
+using json = nlohmann::json;
+
+// What an Alice's row is grouped by.
+struct GroupKey {
+  std::string game;
+  std::string regularizer;
+  bool info_in_return = true;
+  double beta = 0.0;
+  bool operator<(const GroupKey& o) const {
+    return std::tie(game, regularizer, info_in_return, beta) <
+           std::tie(o.game, o.regularizer, o.info_in_return, o.beta);
+  }
+  bool operator==(const GroupKey& o) const = default;
+};
+
+std::string BetaLabel(double b);
+std::string Label(const GroupKey& k, bool with_iir);
+std::string Color(double beta);
+
+// A finished Alice, her finished Bobs and the best of them.
+struct Alice {
+  int64_t id = 0;
+  GroupKey key;
+  int64_t seed = 0;
+  std::map<std::string, double> m;
+  std::vector<const v1::JobSummary*> bobs;  // finished
+  const v1::JobSummary* best = nullptr;     // lowest normalized_length
+  json config;
+};
+
+struct Series {
+  std::vector<double> x, y;
+};
+
+// Linear interpolation of a curve onto `grid` (clamped at the ends).
+std::vector<double> Interpolate(const std::vector<double>& x, const std::vector<double>& y,
+                                const std::vector<double>& grid);
+// Mean of y over the points whose x falls in each bin (grid[i-1], grid[i]]; the previous
+// bin's value where a bin is empty.
+std::vector<double> BinnedMean(const std::vector<double>& x, const std::vector<double>& y,
+                               const std::vector<double>& grid);
+std::pair<double, double> MeanStd(const std::vector<double>& v);
+std::string Num(double v, int digits = 3);
+
+class Reporter {
+ public:
+  Reporter(Connection& c, std::string out) : c_(c), out_(std::move(out)) {}
+  int Run(const std::vector<std::string>& sweeps);
+
+ private:
+  // A summary row: the Alices of one group.
+  struct Row {
+    GroupKey key;
+    int n = 0;
+    std::map<std::string, std::pair<double, double>> stats;
+    double master_share = NAN;  // share of Alices that took the master key (> 50% of episodes)
+    double first_move_bits = NAN;
+    int64_t alice_steps = 0;  // the fewest steps any of them was trained for
+    int64_t bob_steps = 0;    // the fewest any of their Bobs was trained for (0: no Bobs)
+  };
+
+  void Collect();
+  bool Fetch(bool curves, int64_t job, json* out);
+  static Series Curve(const json& curves, const char* name, double scale = 1.0);
+  // Draws `body` (gnuplot commands, possibly a multiplot) once as PNG and once as SVG.
+  int Gnuplot(const std::string& name, const std::string& body, int width, int height);
+  std::string Data(const std::string& name) const;
+  int Figure1();
+  int Figure2();
+  int Figure3();
+  double FirstMoveBits(const Alice& a);
+  void Summary();
+  static const Row* Find(const std::vector<Row>& rows, const std::string& game, const std::string& reg,
+                         double sign, bool iir);
+  static double Mean(const Row* r, const char* m);
+  void Claims(const std::vector<Row>& rows, std::ostream& md);
+  static std::string TooSmall(std::initializer_list<const Row*> groups, bool bobs);
+
+  Connection& c_;
+  std::string out_;
+  v1::ResultsReply results_;
+  std::vector<Alice> alices_;
+  std::vector<std::string> names_;
+  bool mixed_iir_ = false;
+};
+
+}  // namespace tells::report
