@@ -1,31 +1,20 @@
+// The commands about sweeps (commands.h): submit, list, status, watch, cancel.
 #include "client/commands.h"
 
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
-#include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
-#include <set>
-#include <sstream>
 
 #include "client/names.h"
-#include "client/results_print.h"
 #include "client/tables.h"
 #include "common/base/files.h"
 #include "common/base/strings.h"
-#include "common/job/result.h"
-#include "nlohmann/json.hpp"
+#include "common/job/limits.h"
 
 namespace tells {
-namespace {
-// Files are read no further than the coordinator would take them.
-constexpr size_t kMaxSweepFileBytes = size_t{1} << 20;
-constexpr size_t kMaxMapFileBytes = size_t{1} << 20;
-}  // namespace
 
 namespace {
 
@@ -57,123 +46,6 @@ std::string Bar(double fraction, int width) {
 
 }  // namespace
 
-v1::SweepRef ParseSweepRef(const std::string& s) {
-  v1::SweepRef ref;
-  int64_t id = 0;
-  auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), id);
-  if (ec == std::errc() && end == s.data() + s.size() && id > 0) {
-    ref.set_sweep_id(id);
-  } else {
-    ref.set_name(s);
-  }
-  return ref;
-}
-
-namespace {
-
-constexpr int kPageJobs = 5000;
-
-// Pages through Status or Results from `page` on: asks for the jobs after the last one it
-// has until the coordinator says none follow. The first page may name the sweep; the
-// rest name it by id.
-template <class Reply, class Call>
-grpc::Status FetchPages(Connection& c, v1::SweepPage page, Reply* all, int timeout_s, Call call) {
-  all->Clear();
-  while (true) {
-    Reply one;
-    auto ctx = c.Context(timeout_s);
-    grpc::Status st = call(ctx.get(), page, &one);
-    if (!st.ok()) return st;
-    const bool last = !one.more() || one.jobs().empty();
-    if (!last) {  // read before the jobs are moved out
-      page.set_sweep_id(one.sweep().id());
-      page.clear_name();
-      page.set_after_job(one.jobs(one.jobs_size() - 1).id());
-    }
-    *all->mutable_sweep() = std::move(*one.mutable_sweep());
-    for (auto& j : *one.mutable_jobs()) *all->add_jobs() = std::move(j);
-    if (last) return grpc::Status::OK;
-  }
-}
-
-// The first page of a whole sweep, named as the user gave it.
-v1::SweepPage FirstPage(const std::string& sweep) {
-  const v1::SweepRef ref = ParseSweepRef(sweep);
-  v1::SweepPage page;
-  page.set_sweep_id(ref.sweep_id());
-  page.set_name(ref.name());
-  page.set_max_jobs(kPageJobs);
-  return page;
-}
-
-grpc::Status FetchResultPages(Connection& c, const v1::SweepPage& first, v1::ResultsReply* all,
-                              int timeout_s) {
-  return FetchPages(c, first, all, timeout_s,
-                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
-                      return c.stub().Results(ctx, p, r);
-                    });
-}
-
-bool Finished(v1::JobState s) {
-  return s == v1::JOB_STATE_DONE || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
-}
-
-}  // namespace
-
-grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s) {
-  return FetchPages(c, FirstPage(sweep), all, timeout_s,
-                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::StatusReply* r) {
-                      return c.stub().Status(ctx, p, r);
-                    });
-}
-
-grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
-  return FetchResultPages(c, FirstPage(sweep), all, timeout_s);
-}
-
-grpc::Status ResultsFollower::CatchUp(int max_pages) {
-  int finished = 0;
-  for (int i = 0; i < max_pages; ++i) {
-    v1::SweepPage page;
-    page.set_sweep_id(sweep_id_);
-    page.set_after_job(after_);
-    page.set_max_jobs(page_);
-    v1::ResultsReply one;
-    auto ctx = c_.Context(30);
-    grpc::Status st = c_.stub().Results(ctx.get(), page, &one);
-    if (!st.ok()) return st;
-    bool waiting = false;
-    for (const auto& j : one.jobs()) {
-      if (!Finished(j.state())) {  // and the jobs after it wait too
-        waiting = true;
-        break;
-      }
-      after_ = j.id();
-      held_.Add(j);
-      ++finished;
-    }
-    if (waiting || !one.more()) break;
-  }
-  // The next page: about as many jobs as finished since this call's (few rows are read
-  // only to be found unfinished).
-  page_ = std::clamp(finished + finished / 4 + 16, 16, kPageJobs);
-  return grpc::Status::OK;
-}
-
-grpc::Status ResultsFollower::Finish(std::vector<JobResult>* rows) {
-  v1::SweepPage page;
-  page.set_sweep_id(sweep_id_);
-  page.set_after_job(after_);
-  page.set_max_jobs(kPageJobs);
-  v1::ResultsReply rest;
-  grpc::Status st = FetchResultPages(c_, page, &rest, 120);
-  if (!st.ok()) return st;
-  for (const auto& j : rest.jobs()) held_.Add(j);
-  *rows = held_.Take();
-  after_ = 0;
-  return grpc::Status::OK;
-}
-
 std::vector<std::string> SplitDocuments(const std::string& text) {
   std::vector<std::string> docs;
   std::string current;
@@ -194,7 +66,7 @@ std::vector<std::string> SplitDocuments(const std::string& text) {
 }
 
 int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids) {
-  auto read = ReadFile(o.file, kMaxSweepFileBytes);
+  auto read = ReadFile(o.file, kMaxSweepBytes);
   if (!read.ok()) {
     std::cerr << "tells: " << read.status().message() << "\n";
     return 2;
@@ -214,7 +86,7 @@ int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_id
         if (game != "nav5x5" && game != "keydoor") {
           std::filesystem::path p(game);
           if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
-          auto map = ReadFile(p, kMaxMapFileBytes);
+          auto map = ReadFile(p, kMaxMapBytes);
           if (map.ok()) (*req.mutable_files())[game] = *std::move(map);
         }
       }
@@ -310,130 +182,6 @@ int Cancel(Connection& c, const std::string& sweep) {
   const grpc::Status st = c.stub().Cancel(ctx.get(), ParseSweepRef(sweep), &reply);
   if (!st.ok()) return ReportError("cancel", st);
   std::cout << "sweep " << reply.sweep().id() << ": " << reply.cancelled() << " jobs cancelled\n";
-  return 0;
-}
-
-int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
-            const std::string& format) {
-  if (!CheckGroupBy(group_by)) return 2;
-  v1::ResultsReply reply;
-  const grpc::Status st = FetchResults(c, sweep, &reply);
-  if (!st.ok()) return ReportError("results", st);
-  PrintResults(BuildRows(reply), group_by, format, std::cout);
-  return 0;
-}
-
-int PrintCurves(Connection& c, int64_t job, const std::string& format) {
-  v1::JobRef ref;
-  ref.set_job_id(job);
-  v1::CurvesReply reply;
-  auto ctx = c.Context(60);
-  const grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
-  if (!st.ok()) return ReportError("curves", st);
-  const nlohmann::ordered_json curves = CurvesJson(reply.curves());
-  if (format == "json") {
-    std::cout << curves.dump() << "\n";
-    return 0;
-  }
-  std::vector<std::string> names;
-  size_t n = 0;
-  for (const auto& [k, v] : curves.items()) {
-    names.push_back(k);
-    n = std::max(n, v.size());
-  }
-  std::cout << Join(names, ",") << "\n";
-  for (size_t i = 0; i < n; ++i) {
-    for (size_t k = 0; k < names.size(); ++k) {
-      const auto& v = curves[names[k]];
-      std::cout << (k ? "," : "") << (i < v.size() ? FormatNumber(v[i].get<double>(), kCsvDigits) : "");
-    }
-    std::cout << "\n";
-  }
-  return 0;
-}
-
-int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
-  v1::JobRef ref;
-  ref.set_job_id(job);
-  v1::PolicyReply reply;
-  auto ctx = c.Context(60);
-  const grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply);
-  if (!st.ok()) return ReportError("policy", st);
-  nlohmann::ordered_json p = PolicyJson(reply.policy());
-  if (format == "json") {
-    p["job"] = reply.job_id();
-    std::cout << p.dump() << "\n";
-    return 0;
-  }
-  // Text: the most likely action per cell, one grid per goal (and holding).
-  const int w = p["width"], h = p["height"], holdings = p["holdings"];
-  static const char* arrows[] = {"^", ">", "v", "<", "o"};
-  const auto& pi = p["pi"];
-  std::set<int> goals;
-  for (const auto& g : p["goals"]) goals.insert(g.get<int>());
-  for (size_t g = 0; g < pi.size(); ++g) {
-    for (int hold = 0; hold < holdings; ++hold) {
-      std::cout << "goal " << g << (holdings > 1 ? Cat(", holding ", hold) : "") << ":\n";
-      for (int y = 0; y < h; ++y) {
-        for (int x = 0; x < w; ++x) {
-          const int cell = y * w + x;
-          const auto& row = pi[g][hold * w * h + cell];
-          int best = 0;
-          for (int a = 1; a < 5; ++a) {
-            if (row[a].get<double>() > row[best].get<double>()) best = a;
-          }
-          std::cout << (goals.contains(cell) ? "G" : arrows[best]) << (x + 1 < w ? " " : "\n");
-        }
-      }
-    }
-  }
-  return 0;
-}
-
-int Workers(Connection& c, bool all, int limit) {
-  v1::WorkersReply reply;
-  v1::WorkersRequest req;
-  req.set_all(all);
-  req.set_limit(limit);
-  auto ctx = c.Context();
-  const grpc::Status st = c.stub().Workers(ctx.get(), req, &reply);
-  if (!st.ok()) return ReportError("workers", st);
-  std::vector<std::vector<std::string>> rows;
-  for (const auto& w : reply.workers()) {
-    rows.push_back({w.id(), std::string(Name(w.state())), std::to_string(w.slots()),
-                    std::to_string(w.running()), std::to_string(w.completed())});
-  }
-  PrintTable({"worker", "state", "slots", "running", "completed"}, rows, std::cout);
-  if (reply.forgotten_left_out() > 0) {
-    std::cerr << "tells: workers: " << reply.forgotten_left_out()
-              << " forgotten workers registered earlier are not listed (--limit N lists more)\n";
-  }
-  return 0;
-}
-
-int Export(Connection& c, const std::string& out) {
-  auto ctx = c.Context(3600);
-  auto reader = c.stub().Export(ctx.get(), v1::ExportRequest());
-  const std::string tmp = out + ".tmp";
-  std::ofstream file(tmp, std::ios::binary | std::ios::trunc);
-  if (!file) {
-    std::cerr << "tells: export: cannot write " << tmp << "\n";
-    return 1;
-  }
-  v1::ExportChunk chunk;
-  int64_t bytes = 0;
-  while (reader->Read(&chunk)) {
-    file.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
-    bytes += static_cast<int64_t>(chunk.data().size());
-  }
-  file.close();
-  const grpc::Status st = reader->Finish();
-  if (!st.ok() || !file) {
-    std::filesystem::remove(tmp);
-    return st.ok() ? 1 : ReportError("export", st);
-  }
-  std::filesystem::rename(tmp, out);
-  std::cout << "exported " << bytes << " bytes to " << out << "\n";
   return 0;
 }
 

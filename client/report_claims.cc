@@ -47,16 +47,21 @@ std::string Reporter::TooSmall(std::initializer_list<const Row*> groups, bool bo
   return "";
 }
 
+std::string Reporter::Verdict(std::initializer_list<const Row*> groups, bool bobs, bool known, bool ok) {
+  if (!known) return "**not tested** (no data)";
+  const std::string small = TooSmall(groups, bobs);
+  if (!small.empty()) return small;
+  return ok ? "**reproduced**" : "**not reproduced**";
+}
+
 void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
-  // The claim's verdict, unless the sweep is too small to test it.
-  auto judged = [&](std::initializer_list<const Row*> groups, bool bobs, bool known, bool ok) -> std::string {
-    if (!known) return "**not tested** (no data)";
-    const std::string small = TooSmall(groups, bobs);
-    if (!small.empty()) return small;
-    return ok ? "**reproduced**" : "**not reproduced**";
-  };
+  NavClaims(rows, md);
   std::set<std::string> games;
   for (const auto& r : rows) games.insert(r.key.game);
+  if (games.contains("keydoor")) KeydoorClaims(rows, md);
+}
+
+void Reporter::NavClaims(const std::vector<Row>& rows, std::ostream& md) {
   for (const std::string reg : {"action", "state"}) {
     const Row* s = Find(rows, "nav5x5", reg, +1, true);
     const Row* z = Find(rows, "nav5x5", reg, 0, true);
@@ -67,15 +72,15 @@ void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
     md << "- nav5x5, " << reg
        << " information orders with beta (sharing > unregularised > hiding): " << Num(is) << " > " << Num(iz)
        << " > " << Num(ih) << " bits: "
-       << judged({s, z, h}, false, !std::isnan(is) && !std::isnan(ih),
-                 is > ih && (std::isnan(iz) || (is > iz && iz > ih)))
+       << Verdict({s, z, h}, false, !std::isnan(is) && !std::isnan(ih),
+                  is > ih && (std::isnan(iz) || (is > iz && iz > ih)))
        << "\n";
     if (reg == "action" && s && h) {
       md << "- nav5x5, the sharing Alice signals the goal with her first move, the hiding one does not: "
             "first-move "
          << "KL[π_g||π_0] " << Num(s->first_move_bits) << " vs " << Num(h->first_move_bits) << " bits: "
-         << judged({s, h}, false, !std::isnan(s->first_move_bits) && !std::isnan(h->first_move_bits),
-                   s->first_move_bits > h->first_move_bits + 0.1)
+         << Verdict({s, h}, false, !std::isnan(s->first_move_bits) && !std::isnan(h->first_move_bits),
+                    s->first_move_bits > h->first_move_bits + 0.1)
          << "\n";
     }
     for (const char* which : {"bob_best_normalized_length", "bob_mean_normalized_length"}) {
@@ -85,7 +90,7 @@ void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
          << (std::string(which).find("best") != std::string::npos ? "best-of-N Bob" : "mean over Bobs")
          << ": normalized length " << Num(ns) << " (β>0), " << Num(nz) << " (β=0), " << Num(nh)
          << " (β<0), hiding/sharing = " << (known ? Num(nh / ns, 2) : "n/a") << ": "
-         << judged({s, z, h}, true, known, known && nh / ns >= 1.1) << "\n";
+         << Verdict({s, z, h}, true, known, known && nh / ns >= 1.1) << "\n";
     }
     const double as = Mean(s, "bob_mean_alice_beats_bob"), az = Mean(z, "bob_mean_alice_beats_bob"),
                  ah = Mean(h, "bob_mean_alice_beats_bob");
@@ -93,11 +98,13 @@ void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
     md << "- nav5x5, " << reg
        << ": hiding raises how often Alice beats Bob, unregularised in between: " << Num(as) << " (β>0), "
        << Num(az) << " (β=0), " << Num(ah) << " (β<0): "
-       << judged({s, z, h}, true, known,
-                 known && ah > as + 0.03 && (std::isnan(az) || (az >= as - 0.02 && az <= ah + 0.02)))
+       << Verdict({s, z, h}, true, known,
+                  known && ah > as + 0.03 && (std::isnan(az) || (az >= as - 0.02 && az <= ah + 0.02)))
        << "\n";
   }
-  if (!games.contains("keydoor")) return;
+}
+
+void Reporter::KeydoorClaims(const std::vector<Row>& rows, std::ostream& md) {
   for (const bool iir : {true, false}) {
     const Row* s = Find(rows, "keydoor", "action", +1, iir);
     const Row* z = Find(rows, "keydoor", "action", 0, iir);
@@ -111,15 +118,15 @@ void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
        << ": about half of the hiding Alices take the master key, none of the others: "
        << "share of Alices " << Num(mh, 2) << " (β<0, n=" << h->n << "), " << Num(mz, 2) << " (β=0), "
        << Num(ms, 2) << " (β>0): "
-       << judged({s, z, h}, false, !std::isnan(mh),
-                 mh >= 0.25 && mh <= 0.75 && (std::isnan(mz) || mz <= 0.1) && (std::isnan(ms) || ms <= 0.1))
+       << Verdict({s, z, h}, false, !std::isnan(mh),
+                  mh >= 0.25 && mh <= 0.75 && (std::isnan(mz) || mz <= 0.1) && (std::isnan(ms) || ms <= 0.1))
        << "\n";
     const double bs = Mean(s, "bob_mean_bob_beats_or_ties"), bz = Mean(z, "bob_mean_bob_beats_or_ties");
     md << "- keydoor, " << setting
        << ": Bob beats or ties ~100% against unregularised and sharing Alices: " << Num(bz) << " (β=0), "
        << Num(bs) << " (β>0): "
-       << judged({s, z}, true, !std::isnan(bz) || !std::isnan(bs),
-                 (std::isnan(bz) || bz >= 0.9) && (std::isnan(bs) || bs >= 0.9))
+       << Verdict({s, z}, true, !std::isnan(bz) || !std::isnan(bs),
+                  (std::isnan(bz) || bz >= 0.9) && (std::isnan(bs) || bs >= 0.9))
        << "\n";
     // Against master-key Alices only.
     std::vector<double> vs;
@@ -134,7 +141,7 @@ void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {
     const double bm = MeanStd(vs).first;
     md << "- keydoor, " << setting
        << ": against master-key Alices Bob beats or ties much less than half the time: " << Num(bm)
-       << " (n=" << vs.size() << "): " << judged({h}, true, !vs.empty(), bm < 0.5) << "\n";
+       << " (n=" << vs.size() << "): " << Verdict({h}, true, !vs.empty(), bm < 0.5) << "\n";
   }
 }
 

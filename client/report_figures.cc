@@ -36,6 +36,48 @@ std::string Reporter::Data(const std::string& name) const {
 }
 
 // Figure 1: one Alice per (regulariser, beta) of a map without keys: the lowest seed.
+// One Alice's panels of Figure 1, a goal each: her policy's arrows over the heat of
+// KL[pi_g || pi_0] (action) or log2 p(s|g)/p(s) (state).
+void Reporter::Figure1Panels(const Alice& a, const Game& g, const std::vector<double>& pi,
+                             std::vector<std::string>* panels) {
+  const int goals = g.num_goals(), w = g.width(), h = g.height(), S = g.num_states();
+  const std::string& reg = a.key.regularizer;
+  const ExactEval e = EvaluateExact(g, pi, g.max_steps());
+  for (int goal = 0; goal < goals; ++goal) {
+    const std::string base = Cat("fig1_a", a.id, "_g", goal);
+    std::ofstream heat(Data(base + "_heat.dat")), arrows(Data(base + "_arrows.dat"));
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const int s = y * w + x;
+        double v = 0.0;
+        if (reg == "state") {
+          double marginal = 0.0;
+          for (int k = 0; k < goals; ++k) marginal += e.state_occupancy[k * S + s] / goals;
+          const double q = e.state_occupancy[goal * S + s];
+          v = q > 0 && marginal > 0 ? std::log2(q / marginal) : 0.0;
+        } else {
+          v = e.kl_bits[goal * S + s];
+        }
+        heat << x << " " << y << " " << v << "\n";
+        if (g.is_terminal(s)) continue;
+        static const int dx[] = {0, 1, 0, -1}, dy[] = {-1, 0, 1, 0};
+        for (int act = 0; act < 4; ++act) {
+          const double p = pi[(goal * S + s) * kNumActions + act];
+          if (p > 0.02)
+            arrows << x << " " << y << " " << 0.45 * p * dx[act] << " " << 0.45 * p * dy[act] << "\n";
+        }
+      }
+      heat << "\n";
+    }
+    const std::string title = Cat(reg, " β=", BetaLabel(a.key.beta), ", goal ", goal, " (job ", a.id, ")");
+    // A long label ("action/posterior ...") in the panel's font runs past its edges.
+    panels->push_back(Cat("set title '", title, "'", title.size() > 34 ? " font ',8'" : "", "\nplot '",
+                          Data(base + "_heat.dat"), "' u 1:2:3 w image notitle, '",
+                          Data(base + "_arrows.dat"),
+                          "' u 1:2:3:4 w vectors head filled size 0.08,20 lw 1.5 lc rgb 'black' notitle\n"));
+  }
+}
+
 int Reporter::Figure1() {
   std::map<GroupKey, const Alice*> chosen;
   for (const auto& a : alices_) {
@@ -73,47 +115,13 @@ int Reporter::Figure1() {
       goals = g.num_goals();
       w = g.width();
       h = g.height();
-      const int S = g.num_states();
       std::vector<double> pi;
       for (const auto& per_goal : policy["pi"]) {
         for (const auto& row : per_goal) {
           for (const auto& p : row) pi.push_back(p.get<double>());
         }
       }
-      const ExactEval e = EvaluateExact(g, pi, g.max_steps());
-      for (int goal = 0; goal < goals; ++goal) {
-        const std::string base = Cat("fig1_a", a->id, "_g", goal);
-        std::ofstream heat(Data(base + "_heat.dat")), arrows(Data(base + "_arrows.dat"));
-        for (int y = 0; y < h; ++y) {
-          for (int x = 0; x < w; ++x) {
-            const int s = y * w + x;
-            double v = 0.0;
-            if (reg == "state") {
-              double marginal = 0.0;
-              for (int k = 0; k < goals; ++k) marginal += e.state_occupancy[k * S + s] / goals;
-              const double q = e.state_occupancy[goal * S + s];
-              v = q > 0 && marginal > 0 ? std::log2(q / marginal) : 0.0;
-            } else {
-              v = e.kl_bits[goal * S + s];
-            }
-            heat << x << " " << y << " " << v << "\n";
-            if (g.is_terminal(s)) continue;
-            static const int dx[] = {0, 1, 0, -1}, dy[] = {-1, 0, 1, 0};
-            for (int act = 0; act < 4; ++act) {
-              const double p = pi[(goal * S + s) * kNumActions + act];
-              if (p > 0.02)
-                arrows << x << " " << y << " " << 0.45 * p * dx[act] << " " << 0.45 * p * dy[act] << "\n";
-            }
-          }
-          heat << "\n";
-        }
-        const std::string title = Cat(reg, " β=", BetaLabel(beta), ", goal ", goal, " (job ", a->id, ")");
-        // A long label ("action/posterior ...") in the panel's font runs past its edges.
-        panels.push_back(
-            Cat("set title '", title, "'", title.size() > 34 ? " font ',8'" : "", "\nplot '",
-                Data(base + "_heat.dat"), "' u 1:2:3 w image notitle, '", Data(base + "_arrows.dat"),
-                "' u 1:2:3:4 w vectors head filled size 0.08,20 lw 1.5 lc rgb 'black' notitle\n"));
-      }
+      Figure1Panels(*a, g, pi, &panels);
     }
   }
   const int cols = static_cast<int>(betas.size()) * goals;

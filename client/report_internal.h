@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "client/connection.h"
+#include "common/game/game.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.pb.h"
 
@@ -86,15 +87,24 @@ class Reporter {
   int Gnuplot(const std::string& name, const std::string& body, int width, int height);
   std::string Data(const std::string& name) const;
   int Figure1();
+  void Figure1Panels(const Alice& a, const Game& g, const std::vector<double>& pi,
+                     std::vector<std::string>* panels);
   int Figure2();
   int Figure3();
   double FirstMoveBits(const Alice& a);
   void Summary();
+  Row SummaryRow(const GroupKey& key, const std::vector<const Alice*>& list);
+  void WriteCsv(const std::vector<Row>& rows) const;
+  void WriteMarkdown(const std::vector<Row>& rows);
   static const Row* Find(const std::vector<Row>& rows, const std::string& game, const std::string& reg,
                          double sign, bool iir);
   static double Mean(const Row* r, const char* m);
   void Claims(const std::vector<Row>& rows, std::ostream& md);
   static std::string TooSmall(std::initializer_list<const Row*> groups, bool bobs);
+  // A claim's verdict, unless there is no data or the sweep is too small to test it.
+  static std::string Verdict(std::initializer_list<const Row*> groups, bool bobs, bool known, bool ok);
+  void NavClaims(const std::vector<Row>& rows, std::ostream& md);
+  void KeydoorClaims(const std::vector<Row>& rows, std::ostream& md);
 
   Connection& c_;
   std::string out_;

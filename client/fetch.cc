@@ -1,0 +1,126 @@
+// Fetching a sweep's jobs page by page (commands.h: FetchStatus, FetchResults,
+// ResultsFollower).
+#include <charconv>
+
+#include "client/commands.h"
+
+namespace tells {
+
+v1::SweepRef ParseSweepRef(const std::string& s) {
+  v1::SweepRef ref;
+  int64_t id = 0;
+  auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), id);
+  if (ec == std::errc() && end == s.data() + s.size() && id > 0) {
+    ref.set_sweep_id(id);
+  } else {
+    ref.set_name(s);
+  }
+  return ref;
+}
+
+namespace {
+
+constexpr int kPageJobs = 5000;
+
+// Pages through Status or Results from `page` on: asks for the jobs after the last one it
+// has until the coordinator says none follow. The first page may name the sweep; the
+// rest name it by id.
+template <class Reply, class Call>
+grpc::Status FetchPages(Connection& c, v1::SweepPage page, Reply* all, int timeout_s, Call call) {
+  all->Clear();
+  while (true) {
+    Reply one;
+    auto ctx = c.Context(timeout_s);
+    grpc::Status st = call(ctx.get(), page, &one);
+    if (!st.ok()) return st;
+    const bool last = !one.more() || one.jobs().empty();
+    if (!last) {  // read before the jobs are moved out
+      page.set_sweep_id(one.sweep().id());
+      page.clear_name();
+      page.set_after_job(one.jobs(one.jobs_size() - 1).id());
+    }
+    *all->mutable_sweep() = std::move(*one.mutable_sweep());
+    for (auto& j : *one.mutable_jobs()) *all->add_jobs() = std::move(j);
+    if (last) return grpc::Status::OK;
+  }
+}
+
+// The first page of a whole sweep, named as the user gave it.
+v1::SweepPage FirstPage(const std::string& sweep) {
+  const v1::SweepRef ref = ParseSweepRef(sweep);
+  v1::SweepPage page;
+  page.set_sweep_id(ref.sweep_id());
+  page.set_name(ref.name());
+  page.set_max_jobs(kPageJobs);
+  return page;
+}
+
+grpc::Status FetchResultPages(Connection& c, const v1::SweepPage& first, v1::ResultsReply* all,
+                              int timeout_s) {
+  return FetchPages(c, first, all, timeout_s,
+                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::ResultsReply* r) {
+                      return c.stub().Results(ctx, p, r);
+                    });
+}
+
+bool Finished(v1::JobState s) {
+  return s == v1::JOB_STATE_DONE || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
+}
+
+}  // namespace
+
+grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s) {
+  return FetchPages(c, FirstPage(sweep), all, timeout_s,
+                    [&](grpc::ClientContext* ctx, const v1::SweepPage& p, v1::StatusReply* r) {
+                      return c.stub().Status(ctx, p, r);
+                    });
+}
+
+grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
+  return FetchResultPages(c, FirstPage(sweep), all, timeout_s);
+}
+
+grpc::Status ResultsFollower::CatchUp(int max_pages) {
+  int finished = 0;
+  for (int i = 0; i < max_pages; ++i) {
+    v1::SweepPage page;
+    page.set_sweep_id(sweep_id_);
+    page.set_after_job(after_);
+    page.set_max_jobs(page_);
+    v1::ResultsReply one;
+    auto ctx = c_.Context(30);
+    grpc::Status st = c_.stub().Results(ctx.get(), page, &one);
+    if (!st.ok()) return st;
+    bool waiting = false;
+    for (const auto& j : one.jobs()) {
+      if (!Finished(j.state())) {  // and the jobs after it wait too
+        waiting = true;
+        break;
+      }
+      after_ = j.id();
+      held_.Add(j);
+      ++finished;
+    }
+    if (waiting || !one.more()) break;
+  }
+  // The next page: about as many jobs as finished since this call's (few rows are read
+  // only to be found unfinished).
+  page_ = std::clamp(finished + finished / 4 + 16, 16, kPageJobs);
+  return grpc::Status::OK;
+}
+
+grpc::Status ResultsFollower::Finish(std::vector<JobResult>* rows) {
+  v1::SweepPage page;
+  page.set_sweep_id(sweep_id_);
+  page.set_after_job(after_);
+  page.set_max_jobs(kPageJobs);
+  v1::ResultsReply rest;
+  grpc::Status st = FetchResultPages(c_, page, &rest, 120);
+  if (!st.ok()) return st;
+  for (const auto& j : rest.jobs()) held_.Add(j);
+  *rows = held_.Take();
+  after_ = 0;
+  return grpc::Status::OK;
+}
+
+}  // namespace tells
