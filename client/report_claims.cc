@@ -49,7 +49,7 @@ std::string Reporter::TooSmall(std::initializer_list<const Row*> groups, bool bo
 
 std::string Reporter::Verdict(std::initializer_list<const Row*> groups, bool bobs, bool known, bool ok) {
   if (!known) return "**not tested** (no data)";
-  const std::string small = TooSmall(groups, bobs);
+  std::string small = TooSmall(groups, bobs);
   if (!small.empty()) return small;
   return ok ? "**reproduced**" : "**not reproduced**";
 }

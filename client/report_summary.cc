@@ -147,6 +147,7 @@ void Reporter::Summary() {
   std::map<GroupKey, std::vector<const Alice*>> groups;
   for (const auto& a : alices_) groups[a.key].push_back(&a);
   std::vector<Row> rows;
+  rows.reserve(groups.size());
   for (const auto& [key, list] : groups) rows.push_back(SummaryRow(key, list));
   WriteCsv(rows);
   WriteMarkdown(rows);

@@ -148,6 +148,7 @@ std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::v
   for (const auto& r : rows) {
     if (!r.done()) continue;
     std::vector<std::string> key;
+    key.reserve(by.size());
     for (const auto& f : by) key.push_back(r.field(f));
     groups[key].push_back(&r);
   }

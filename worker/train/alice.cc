@@ -116,7 +116,7 @@ AliceTrainer::AliceTrainer(const Game& game, const AliceConfig& c)
       is_action_(c.regularizer == Regularizer::kAction),
       is_state_(c.regularizer == Regularizer::kState),
       posterior_(c.base_policy == BasePolicy::kPosterior),
-      params_(InitialParams(c, static_cast<size_t>(n_logits_ + G * S))),
+      params_(InitialParams(c, static_cast<size_t>(n_logits_) + static_cast<size_t>(G) * S)),
       grad_(params_.size(), 0.0f),
       adam_(static_cast<int>(params_.size()), AdamConfig{c.lr, c.adam_beta1, c.adam_beta2, c.adam_eps}),
       rho_(G, 1.0 / G),
