@@ -156,6 +156,8 @@ TEST(Alice, ProgressIsReportedAndCancellationStops) {
   EXPECT_GE(calls, 40);
 }
 
+// info_in_return: false keeps the information term out of the return (the local
+// gradient only), which is what makes a sharing Alice go to her goal instead of lingering.
 TEST(Alice, InfoOutsideTheReturnChangesTraining) {
   const GamePtr g = *Game::Builtin("nav5x5");
   AliceConfig c = DefaultAliceConfig();
@@ -163,7 +165,23 @@ TEST(Alice, InfoOutsideTheReturnChangesTraining) {
   c.steps = 20000;
   AliceConfig local = c;
   local.info_in_return = false;
-  EXPECT_NE(TrainAlice(*g, c)->logits, TrainAlice(*g, local)->logits);
+  const AliceResult in_return = *TrainAlice(*g, c);
+  const AliceResult local_only = *TrainAlice(*g, local);
+  auto mean_value = [](const AliceResult& r) {
+    double sum = 0.0;
+    for (float v : r.values) sum += v;
+    return sum / static_cast<double>(r.values.size());
+  };
+  // In the return, the bonus of up to 0.25 bit a step is worth up to 0.25 / (1 - 0.8) =
+  // 1.25, more than the goal's +1: this Alice lingers while signalling (seen: 53 steps,
+  // reward 0.32, values 1.04 on average), the local-gradient one walks to her goal (5
+  // steps, reward 1.0, values 0.47). Both signal (1 bit).
+  EXPECT_GT(in_return.mean_length, 5 * local_only.mean_length);
+  EXPECT_LT(in_return.mean_reward, 0.6);
+  EXPECT_GT(local_only.mean_reward, 0.95);
+  EXPECT_GT(mean_value(in_return), mean_value(local_only) + 0.3);
+  EXPECT_GT(in_return.i_action_bits_est, 0.9);
+  EXPECT_GT(local_only.i_action_bits_est, 0.9);
 }
 
 }  // namespace

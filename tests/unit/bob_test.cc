@@ -84,8 +84,13 @@ TEST(Bob, InnerLoopsAllocateNothing) {
     const BobResult r = *TrainBob(*g, alice, c);
     return std::make_pair(g_allocations.load() - before, r.episodes);
   };
+  // The counter sees what allocates: a loop of 1,000 allocations counts 1,000 or more.
+  const int64_t before = g_allocations.load();
+  for (int i = 0; i < 1000; ++i) delete new std::vector<int>(8);
+  ASSERT_GE(g_allocations.load() - before, 1000);
   const auto [small, small_episodes] = count(10000);
   const auto [large, large_episodes] = count(40000);
+  EXPECT_GT(small, 0);  // setting a training up allocates its buffers
   // Only the per-episode curve vectors grow (amortised doubling): a few dozen allocations
   // for 30k more steps, against one or more per transition if the loop allocated.
   EXPECT_LT(large - small, 200) << small_episodes << " vs " << large_episodes << " episodes";

@@ -196,8 +196,8 @@ TEST(Job, MetricsAndPoliciesAreThoseOfEarlierReleases) {
 // A policy's digest is that of its pi as JSON text: nested arrays, numbers as the JSON
 // writer writes them (integral ones as 1.0, tiny ones with an exponent).
 TEST(Job, APolicyDigestIsThatOfItsPiAsJson) {
-  std::vector<double> pi = {1.0, 0.0, 0.5, 0.25, 0.25, 1e-300, 0.1, 0.2, 0.3, 0.4 - 1e-300,
-                            0.2, 0.2, 0.2, 0.2, 0.2,   1.0 / 3, 2.0 / 3, 0.0, 0.0, 0.0};
+  std::vector<double> pi = {1.0, 0.0, 0.5, 0.25, 0.25, 1e-300,  0.1,     0.2, 0.3, 0.4 - 1e-300,
+                            0.2, 0.2, 0.2, 0.2,  0.2,  1.0 / 3, 2.0 / 3, 0.0, 0.0, 0.0};
   nlohmann::ordered_json nested = nlohmann::ordered_json::array();
   for (int g = 0; g < 2; ++g) {
     nlohmann::ordered_json rows = nlohmann::ordered_json::array();

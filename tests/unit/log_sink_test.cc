@@ -78,9 +78,13 @@ TEST_F(LogSinkTest, ALineFromAnotherThreadWritesWhatAGroupHoldsFirst) {
 
 TEST_F(LogSinkTest, AGroupDoesNotHoldMoreThanItsLimit) {
   LogGroup group;
-  const std::string line(1000, 'x');
-  for (int i = 0; i < 100; ++i) spdlog::info(line);  // ~100 KB
-  EXPECT_GE(Written().size(), size_t{64} << 10);
+  const std::string line(1000, 'x');                // 1,001 bytes with its newline
+  for (int i = 0; i < 60; ++i) spdlog::info(line);  // under the 64 KB limit: held
+  EXPECT_EQ(Written(), "");
+  for (int i = 60; i < 100; ++i) spdlog::info(line);
+  // Written out once the limit is reached (66 lines), the lines after it held again.
+  const size_t written = Written().size();
+  EXPECT_EQ(written, 66u * 1001);
 }
 
 }  // namespace
