@@ -47,7 +47,7 @@ int Local(const LocalOptions& o);
 // "12" -> id 12; anything else is a sweep name.
 v1::SweepRef ParseSweepRef(const std::string& s);
 
-// Every job of a sweep, asked for page by page (a page is at most 10,000 jobs; DESIGN.md's
+// Every job of a sweep, asked for page by page (a page is at most 10,000 jobs; the largest
 // sweeps reach 100,000) and gathered into one reply. `timeout_s` is per page.
 grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s = 0);
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all,

@@ -28,7 +28,7 @@ pid_t Spawn(const std::vector<std::string>& argv, const std::string& log_path) {
   const pid_t parent = getpid();
   // vfork, not fork: a fork copies the page tables of this (threaded, gRPC-linked)
   // process, and every page either process writes afterwards is copied on its first
-  // write, which on a VM costs a page fault each (docs/speed-history.md). This thread waits
+  // write, a page fault each. This thread waits
   // until the child has exec'd or exited; the child reports a failed exec here.
   volatile int exec_errno = 0;
   const pid_t pid = vfork();

@@ -2,7 +2,7 @@
 # (gRPC, protobuf, abseil, c-ares, re2, OpenSSL, zlib, SQLite, yaml-cpp, ...) at their
 # static archives where Debian's -dev packages ship one, so that the programs link them
 # in. Each program then starts in ~10 ms instead of ~30 ms: most of a start went to the
-# dynamic loader mapping and relocating gRPC's ~60 shared libraries (README "Speed").
+# dynamic loader mapping and relocating gRPC's ~60 shared libraries (docs/performance.md).
 # The libraries without an archive stay shared (benchmark; spdlog and fmt, which the
 # coordinator compiles from their headers instead, see CMakeLists.txt), and so does the C
 # runtime; the C++ runtime is linked in by tells_program(). A target without an archive

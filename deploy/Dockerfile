@@ -1,9 +1,9 @@
 # tells: one image with the three programs (tells-coordinator, tells-worker, tells).
 #   docker build -f deploy/Dockerfile -t tells .
-# Build stage: Debian bookworm with the -dev packages; the programs link gRPC, protobuf,
-# abseil, OpenSSL, SQLite and yaml-cpp statically (cmake/StaticDeps.cmake; the build stage
-# checks it), so the runtime stage installs only spdlog and fmt, gnuplot for `tells
-# report`, a non-root user and tini as PID 1.
+# Build stage: Debian bookworm with the -dev packages; the image's programs link gRPC,
+# protobuf, abseil, OpenSSL, SQLite and yaml-cpp statically (-DTELLS_STATIC_DEPS=ON,
+# cmake/StaticDeps.cmake; the build stage checks it), so the runtime stage installs only
+# spdlog and fmt, gnuplot for `tells report`, a non-root user and tini as PID 1.
 
 FROM debian:bookworm-slim AS build
 ENV DEBIAN_FRONTEND=noninteractive
@@ -11,7 +11,7 @@ COPY deploy/install-deps.sh /tmp/install-deps.sh
 RUN TELLS_DEPS_MINIMAL=1 sh /tmp/install-deps.sh && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
-RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DTELLS_BUILD_TESTS=OFF -DTELLS_BUILD_BENCH=OFF \
+RUN cmake -S . -B /build -DCMAKE_BUILD_TYPE=Release -DTELLS_STATIC_DEPS=ON -DTELLS_BUILD_TESTS=OFF -DTELLS_BUILD_BENCH=OFF \
  && cmake --build /build -j"$(nproc)" \
  && cmake --install /build --prefix /opt/tells --strip \
  && if ldd /opt/tells/bin/* | grep -E 'libgrpc|libprotobuf|libabsl|libsqlite3|libyaml-cpp|libssl|libcrypto'; then \

@@ -1,9 +1,9 @@
 #!/bin/sh
-# End-to-end check of deploy/compose.yaml (README "Containers"): build, up, submit the
+# End-to-end check of deploy/compose.yaml (docs/deploy.md): build, up, submit the
 # quick sweep from the host, scale workers 1 -> 3 mid-sweep, wait, check the results,
 # down, up again (the results are still there), down -v. Exits non-zero on any failure.
 #
-# On machines without a Docker engine, run ../shared/containers/podman-setup.sh first and
+# On machines without a Docker engine, run deploy/podman-setup.sh first and
 # export DOCKER_HOST=unix:///run/podman/podman.sock (the script does that when it finds the socket).
 set -eu
 cd "$(dirname "$0")/.."

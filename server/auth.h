@@ -1,4 +1,4 @@
-// Tokens and roles (DESIGN.md, "Security").
+// Tokens and roles (docs/deploy.md, "Tokens and TLS").
 //
 // Auth file: one token per line, `TOKEN ROLE [NAME]`, ROLE one of worker, client, admin
 // (both); blank lines and lines starting with '#' are ignored. Without an auth file

@@ -1,4 +1,4 @@
-// Sweep files (DESIGN.md, "Sweep file"): YAML -> the grid of Alice jobs and, for each
+// Sweep files (docs/cli.md, "Sweep files"): YAML -> the grid of Alice jobs and, for each
 // Alice, her dependent Bob jobs.
 //
 //   name: paper-nav
@@ -8,7 +8,7 @@
 //     regularizer: [action, state]   # a list is a grid axis, a scalar a fixed value
 //     beta: [0.025, 0.0, -0.025]
 //     seeds: 5                   # 1..5, or an explicit list [11, 12, 13]
-//     steps: 100000              # any Alice hyper-parameter of SPEC.md
+//     steps: 100000              # any Alice field of docs/job-fields.md
 //   bob:                         # optional: no Bobs without it
 //     per_alice: 10              # Bob seeds 1..10 for every Alice
 //     steps: 200000              # any Bob hyper-parameter, scalar or list

@@ -23,7 +23,7 @@
 // Goals are numbered 0..K-1 (2 <= K <= 8). An agent with no spawn cell of its own spawns
 // uniformly on every cell that is neither wall nor goal.
 //
-// Rules (SPEC.md): moving off the grid, into a wall or into a locked door leaves the agent
+// Rules (docs/model.md): moving off the grid, into a wall or into a locked door leaves the agent
 // in place and costs `bump_cost`; entering the episode's goal gives +1, another goal -1,
 // both terminal; STAY costs nothing and picks nothing up; an agent holding no key picks up
 // the first of its own keys whose cell it moves onto. State = holding x location, where

@@ -1,4 +1,4 @@
-// The paper's two games as built-in maps (SPEC.md, "Game 1" and "Game 2").
+// The paper's two games as built-in maps (docs/model.md, "Games").
 #include "common/base/strings.h"
 #include "common/game/game.h"
 

@@ -1,8 +1,8 @@
 # The paper's navigation setup with the action regulariser, once against the paper's base
 # policy (prior: sum_g rho(g) pi_g) and once against the exact marginal p(a|s) =
-# sum_g p(g|s) pi_g (posterior), which SPEC.md welcomes as an option: does measuring the
+# sum_g p(g|s) pi_g (posterior), an option beside the paper's: does measuring the
 # information against what a goal-blind observer really sees change what it is worth to
-# Bob? 5 Alices per cell, 10 Bobs each, SPEC.md's hyper-parameters.
+# Bob? 5 Alices per cell, 10 Bobs each, the paper's hyper-parameters.
 #   sh deploy/reproduce.sh posterior      # report in out/posterior/
 name: posterior-nav
 game: nav5x5

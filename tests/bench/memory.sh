@@ -1,6 +1,6 @@
 #!/bin/sh
 # Peak resident memory of whole training jobs run by the real worker binary
-# (README "Speed"). Usage: tests/bench/memory.sh [BUILD_DIR]
+# (docs/performance.md). Usage: tests/bench/memory.sh [BUILD_DIR]
 set -eu
 build=${1:-build}
 worker="$build/worker/tells-worker"

@@ -1,8 +1,8 @@
-// Scheduling overhead (README "Speed"): a sweep of 1,000 short real jobs (~10 ms of
+// Scheduling overhead (docs/performance.md): a sweep of 1,000 short real jobs (~10 ms of
 // training each) through `tells local` on 2 slots, against the jobs' own time on the 2
 // slots: the same jobs run in one process on 2 threads (which is the back-to-back time
 // divided by 2, within a percent or two, when nothing else runs).
-// The jobs take "about 10 ms of training each": unless --steps is given, the
+// The benchmark's jobs take about 10 ms of training each: unless --steps is given, the
 // number of training steps is chosen so that one job takes 10 ms on this machine.
 // The 2 slots are one worker process's (tells local's default on 2 cores); --workers 2
 // runs two workers of one slot each instead.

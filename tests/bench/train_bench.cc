@@ -1,4 +1,4 @@
-// Training speed, one job on one core (README "Speed"). Run:
+// Training speed, one job on one core (docs/performance.md). Run:
 //   build/tests/bench/train_bench --benchmark_min_time=2
 #include <benchmark/benchmark.h>
 

@@ -1,4 +1,4 @@
-// Alice trained with the paper's settings (SPEC.md) on nav5x5 over fixed seeds.
+// Alice trained with the paper's settings (docs/model.md) on nav5x5 over fixed seeds.
 #include "worker/train/alice.h"
 #include "worker/job/configs.h"
 
@@ -21,8 +21,7 @@ Summary TrainSeeds(Regularizer reg, double beta, int seeds) {
   const GamePtr g = *Game::Builtin("nav5x5");
   Summary out;
   for (int seed = 1; seed <= seeds; ++seed) {
-    AliceConfig c =
-        DefaultAliceConfig();  // SPEC.md defaults: 100k steps, lr 2.5e-2, gamma 0.8, eta 0.5 -> 0.005
+    AliceConfig c = DefaultAliceConfig();  // the defaults: 100k steps, lr 2.5e-2, gamma 0.8, eta 0.5 -> 0.005
     c.regularizer = reg;
     c.beta = beta;
     c.seed = static_cast<uint64_t>(seed);
@@ -58,7 +57,7 @@ INSTANTIATE_TEST_SUITE_P(Regularizers, PaperNav, ::testing::Values(Regularizer::
                            return std::string(RegularizerName(param_info.param));
                          });
 
-// The posterior base policy (SPEC.md's optional p(a|s) = sum_g p(g|s) pi_g(a|s)): the
+// The posterior base policy (the optional p(a|s) = sum_g p(g|s) pi_g(a|s)): the
 // information against it orders with beta as the paper's does, the reward stays high, and
 // the estimate follows it. Measured here over seeds 1-3 (exact, against the posterior
 // mixture): +0.025 ~0.67, -0.025 ~0.38 bits; the estimates ~0.73 and ~0.43, above the

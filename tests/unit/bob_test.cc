@@ -37,7 +37,7 @@ TEST(Bob, HidingAliceMakesBobSlower) {
   const GamePtr g = *Game::Builtin("nav5x5");
   double share = 0.0, hide = 0.0, share_wins = 0.0, hide_wins = 0.0;
   for (uint64_t seed = 1; seed <= 2; ++seed) {
-    BobConfig c = DefaultBobConfig();  // SPEC.md defaults: 200k steps, lr 5e-5, eta 0.5 -> 0.01
+    BobConfig c = DefaultBobConfig();  // the defaults: 200k steps, lr 5e-5, eta 0.5 -> 0.01
     c.seed = seed;
     c.eval_episodes = 4000;
     const BobResult s = *TrainBob(*g, TrainedAlice(0.025, seed), c);

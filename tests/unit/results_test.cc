@@ -1,5 +1,5 @@
 // Result rows (client/results.h): built job by job in any order they arrive, with the
-// Bob summaries SPEC.md defines, and numbers printed as printf's %g would.
+// Bob summaries of docs/model.md, and numbers printed as printf's %g would.
 #include "client/results.h"
 
 #include "client/results_print.h"

@@ -1,5 +1,5 @@
 // Tabular, goal-conditioned Alice trained with REINFORCE, a value baseline and optional
-// information regularisation (SPEC.md; the paper's Algorithms 1 and 2).
+// information regularisation (docs/model.md; the paper's Algorithms 1 and 2).
 //
 // Parameters are float32, as in the authors' TensorFlow code: logits[g][s][a] and
 // values[g][s]. All per-transition arithmetic is done in double and then applied by a
@@ -26,7 +26,7 @@ const char* RegularizerName(Regularizer r);
 // The base policy pi_0(.|s) that the action information KL[pi_g(.|s) || pi_0(.|s)] is
 // measured against (the action regulariser, and every Alice's training-time estimate).
 // kPrior is the paper's sum_g rho(g) pi_g(a|s). kPosterior is the goal-blind observer's
-// exact marginal p(a|s) = sum_g p(g|s) pi_g(a|s) (SPEC.md welcomes it as an option), with
+// exact marginal p(a|s) = sum_g p(g|s) pi_g(a|s) (an option beside the paper's), with
 // p(g|s) proportional to rho(g) p_emp(s|g) from Algorithm 2's state counts as they stand
 // when the episode is rolled out; the same weights enter the rollout's KL and its updates.
 enum class BasePolicy { kPrior, kPosterior };

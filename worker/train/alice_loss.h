@@ -1,4 +1,4 @@
-// Alice's per-transition loss and its gradient (SPEC.md, Algorithms 1 and 2).
+// Alice's per-transition loss and its gradient (docs/model.md; the paper's Algorithms 1 and 2).
 //
 // The loss at one transition only involves the parameters at the transition's state
 // s_t: the logits of every goal there, logits[h * kNumActions + a], and the value

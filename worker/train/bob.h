@@ -1,5 +1,5 @@
 // Bob: goal-blind, trained with REINFORCE and a value baseline against a frozen Alice
-// (SPEC.md), then evaluated on fresh joint episodes.
+// (docs/model.md), then evaluated on fresh joint episodes.
 //
 // A joint step: Alice acts first (while not done), then Bob, whose GRU reads Alice's state
 // and action of this step (her terminal state and STAY once she is done). Bob's policy at

@@ -1,4 +1,4 @@
-// Bob's network (SPEC.md): a GRU with a scalar state reads Alice's (state, action) one-hot;
+// Bob's network (docs/model.md): a GRU with a scalar state reads Alice's (state, action) one-hot;
 // its output z_t, concatenated with the one-hot of Bob's own state, feeds Dense(H, ReLU)
 // with a softmax policy head (kNumActions) and a linear value head.
 //

@@ -10,7 +10,7 @@ namespace tells {
 // Ordered (name, values) pairs; every series of one job has the same length.
 using Curves = std::vector<std::pair<std::string, std::vector<double>>>;
 
-// SPEC.md allows up to 2,000 points per series; 200 still resolve the paper's figures
+// Up to 2,000 points per series would do; 200 still resolve the paper's figures
 // several times over (Bob's curves are running means over 500- and 1,000-episode windows,
 // Alice's bin means) and keep a short Alice's result document ~15 kB, which matters when
 // jobs take milliseconds (500 until training version 3).

@@ -1,4 +1,4 @@
-// The training-time information estimates (SPEC.md, "What each job reports").
+// The training-time information estimates (docs/model.md, "Metrics").
 //
 // StateCounts are Algorithm 2's empirical counts N_g(s), starting at 1; they give
 // p_emp(s|g), p_emp(s) and p_emp(g|s) exactly as the paper writes them.
