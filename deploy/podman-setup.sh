@@ -57,7 +57,7 @@ fi
 pidfile=/run/podman/healthchecks.pid
 if [ ! -f $pidfile ] || ! kill -0 "$(cat $pidfile)" 2>/dev/null; then
   nohup sh -c 'while sleep 2; do
-    podman ps -q --filter health=starting --filter health=healthy --filter health=unhealthy |
+    for state in starting healthy unhealthy; do podman ps -q --filter health=$state; done |
       while read -r id; do podman healthcheck run "$id" >/dev/null 2>&1 || true; done
   done' >/dev/null 2>&1 &
   echo $! > $pidfile
