@@ -15,8 +15,10 @@
 set -euo pipefail
 : "${TELLS_COORDINATOR:?set TELLS_COORDINATOR=host:port of the coordinator}"
 : "${TELLS_TOKEN:?set TELLS_TOKEN to a worker token}"
-worker=${TELLS_WORKER_BIN:-tells-worker}
+# The worker program: tells-worker from PATH, or a command such as
+# TELLS_WORKER_BIN="apptainer exec tells.sif tells-worker" (docs/deploy.md).
+read -r -a worker <<< "${TELLS_WORKER_BIN:-tells-worker}"
 name="slurm-${SLURM_ARRAY_JOB_ID:-$SLURM_JOB_ID}-${SLURM_ARRAY_TASK_ID:-0}"
 spool="${TMPDIR:-/tmp}/tells-spool-$name"
 # exec: the worker gets Slurm's signals directly.
-exec "$worker" --coordinator "$TELLS_COORDINATOR" --slots "${SLURM_CPUS_PER_TASK:-1}" --name "$name" --spool "$spool"
+exec "${worker[@]}" --coordinator "$TELLS_COORDINATOR" --slots "${SLURM_CPUS_PER_TASK:-1}" --name "$name" --spool "$spool"
