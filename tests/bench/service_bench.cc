@@ -199,7 +199,12 @@ int main(int argc, char** argv) {
           *cr.mutable_result() = FakeResult(j);
           tells::v1::CompleteReply reply;
           auto cctx = Ctx(30);
-          if (stub->Complete(cctx.get(), cr, &reply).ok() && reply.accepted()) completed++;
+          const auto done = stub->Complete(cctx.get(), cr, &reply);
+          if (!done.ok()) {  // a refused result would be leased again for ever
+            std::fprintf(stderr, "completion refused: %s\n", done.error_message().c_str());
+            std::exit(1);
+          }
+          if (reply.accepted()) completed++;
         }
       }
       std::lock_guard lock(mu);
