@@ -1,4 +1,4 @@
-// The coordinator's persistent state behind an interface (STYLE.md: Ray's store client).
+// The coordinator's persistent state behind an interface (after the pattern of Ray's store client).
 //
 // SqliteStore (sqlite_store.cc) is the real one; MemoryStore (memory_store.cc) is the
 // fake for scheduler unit tests. One contract suite (tests/unit/store_test.cc) runs on both.

@@ -12,8 +12,10 @@ function(tells_integration_test name timeout)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${timeout} LABELS integration)
 endfunction()
 
-tells_integration_test(service_test 180)
-target_link_libraries(service_test PRIVATE nlohmann_json::nlohmann_json tells_client tells_proto tells_job_run)
+foreach(name service_test delivery_test worker_lifecycle_test)
+  tells_integration_test(${name} 180)
+  target_link_libraries(${name} PRIVATE nlohmann_json::nlohmann_json tells_client tells_proto tells_job_run)
+endforeach()
 
 # These two take the harness's process helpers from client/process.cc, not tells_client.
 tells_integration_test(report_test 300)
