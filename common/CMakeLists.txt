@@ -25,8 +25,9 @@ if(NOT TELLS_COMMIT)
 endif()
 configure_file(base/build_info.h.in ${CMAKE_CURRENT_BINARY_DIR}/base/build_info.h @ONLY)
 
-# Strings (through fmt), SHA-256 (through OpenSSL), files, UTF-8, status macros, versions.
-add_library(tells_base base/strings.cc base/utf8.cc base/sha256.cc base/files.cc base/process.cc base/version.cc)
+# Strings (through fmt), SHA-256 and random secrets (through OpenSSL), files, UTF-8, status macros, versions.
+add_library(tells_base base/strings.cc base/utf8.cc base/sha256.cc base/secrets.cc base/files.cc base/process.cc
+            base/version.cc)
 target_include_directories(tells_base PUBLIC ${PROJECT_SOURCE_DIR} PRIVATE ${PROJECT_BINARY_DIR})
 target_link_libraries(tells_base PUBLIC fmt::fmt absl::status absl::statusor
                       PRIVATE OpenSSL::Crypto absl::synchronization tells_options)
@@ -40,7 +41,7 @@ target_compile_options(tells_game PRIVATE -O3)
 
 # The job schema: parse, validate, normalise and key jobs (no training), and the result
 # document's canonical form.
-add_library(tells_job job/fields.cc job/policy.cc job/job.cc job/result.cc)
+add_library(tells_job job/fields.cc job/metrics.cc job/policy.cc job/job.cc job/result.cc)
 target_link_libraries(tells_job PUBLIC tells_game tells_result_proto nlohmann_json::nlohmann_json PRIVATE tells_options)
 
 # How the CLI and the workers connect to the coordinator: plaintext or TLS credentials.

@@ -37,7 +37,6 @@ absl::Status Scheduler::Load() {
   }
   for (auto& r : snap->jobs) {
     next_job_id_ = std::max(next_job_id_, r.id + 1);
-    next_lease_id_ = std::max(next_lease_id_, r.lease_id + 1);
     if (r.state == JobState::kLeased) {
       // Give the holder one lease period to heartbeat or complete before requeueing.
       r.lease_expiry_ms = now + options_.lease_ms;
@@ -58,8 +57,6 @@ absl::Status Scheduler::Load() {
     const int64_t id = r.id;
     jobs_.emplace(id, Job{std::move(r), 0.0});
   }
-  // Leases handed out but not yet written before a crash must not be reused.
-  next_lease_id_ = std::max(next_lease_id_, now * 1000);
   // Forgotten workers are not loaded; their numbers are still never given again.
   next_worker_ = std::max(next_worker_, snap->max_worker_number + 1);
   for (auto& r : snap->workers) workers_[r.id].row = std::move(r);
@@ -189,6 +186,21 @@ Scheduler::Sweep* Scheduler::FindSweepLocked(int64_t id, const std::string& name
     if (it->second.row.name == name) return &it->second;
   }
   return nullptr;
+}
+
+bool Scheduler::IsLeaseOf(const Job& job, int64_t lease_id, const std::string& worker_id) {
+  if (worker_id.empty()) return false;
+  if (job.row.lease_id == lease_id && job.row.worker == worker_id) return true;
+  for (const auto& [id, w] : job.past_leases) {
+    if (id == lease_id && w == worker_id) return true;
+  }
+  return false;
+}
+
+void Scheduler::RememberLease(Job& job) {
+  if (job.row.lease_id == 0 || job.row.worker.empty()) return;
+  if (job.past_leases.size() >= kPastLeases) job.past_leases.erase(job.past_leases.begin());
+  job.past_leases.emplace_back(job.row.lease_id, job.row.worker);
 }
 
 absl::Status Scheduler::Backup(const std::string& path) { return store_->Backup(path); }

@@ -94,6 +94,8 @@ struct Lease {
 
 struct Registration {
   std::string worker_id;
+  std::string secret;    // what the worker's every later call proves its identity with
+  bool resumed = false;  // the worker's previous registration, taken up again
   int64_t heartbeat_ms = 0;
   int64_t lease_ms = 0;
   std::optional<WorkerRow> forgotten;  // the worker forgotten to make room (max_workers)
@@ -146,8 +148,15 @@ class Scheduler {
   size_t LeasedJobs();
   absl::Status Backup(const std::string& path);
 
-  // Worker side.
-  absl::StatusOr<Registration> Register(const std::string& name, int32_t slots);
+  // Worker side. A worker that restarts may take up its previous registration (its id and
+  // secret, kept in its spool) while the coordinator still tracks it: its spooled results
+  // answer leases given to that id. Otherwise it is registered anew.
+  absl::StatusOr<Registration> Register(const std::string& name, int32_t slots,
+                                        const std::string& resume_id = "",
+                                        const std::string& resume_secret = "");
+  // Whether `secret` is the one `worker_id`'s registration was given: Unauthenticated if
+  // not, NotFound if the worker is not tracked (it should register again).
+  absl::Status CheckWorker(const std::string& worker_id, const std::string& secret);
   // Non-blocking: the jobs available now, at most max_jobs.
   absl::StatusOr<std::vector<Lease>> TryLease(const std::string& worker_id, int max_jobs);
   // With `delivering` (the jobs whose results are on their way), `running` and it list
@@ -191,7 +200,16 @@ class Scheduler {
     JobRow row;
     double progress = 0.0;
     int unlisted = 0;  // heartbeats in a row of its lease holder that left it out
+    // The job's earlier leases (id, worker), newest last, at most kPastLeases: a late
+    // result of one of them is still accepted. In memory only: after a restart, only the
+    // lease in the row is.
+    std::vector<std::pair<int64_t, std::string>> past_leases;
   };
+  static constexpr size_t kPastLeases = 8;
+  // Whether (lease_id, worker_id) is the job's lease now or one of its past ones.
+  static bool IsLeaseOf(const Job& job, int64_t lease_id, const std::string& worker_id);
+  // The job's row takes a new lease: the one it had (if any) goes to its past leases.
+  static void RememberLease(Job& job);
   struct Sweep {
     SweepRow row;
     std::vector<int64_t> jobs;  // in id order: created so, and loaded so
@@ -261,7 +279,6 @@ class Scheduler {
   std::map<std::string, Worker> workers_ ABSL_GUARDED_BY(mu_);
   int64_t next_sweep_id_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t next_job_id_ ABSL_GUARDED_BY(mu_) = 1;
-  int64_t next_lease_id_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t drained_checkpoint_ms_ ABSL_GUARDED_BY(mu_) = 0;  // when TryLease last asked for a checkpoint
   std::function<void()> on_pending_ ABSL_GUARDED_BY(mu_);

@@ -1,4 +1,5 @@
 // Scheduler: leasing jobs to workers (scheduler.h), by the policy of lease_policy.h.
+#include "common/base/secrets.h"
 #include "common/base/status.h"
 #include "common/base/strings.h"
 #include "server/lease_policy.h"
@@ -61,11 +62,13 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   std::vector<JobRow> rows;
   ASSIGN_OR_RETURN(std::vector<std::string> configs, store_->GetJobConfigs(picked));
   for (size_t k = 0; k < picked.size(); ++k) {
-    const Job& job = jobs_.at(picked[k]);
-    Lease lease{job.row.id, next_lease_id_++, std::move(configs[k]), job.row.key, {}};
+    Job& job = jobs_.at(picked[k]);
+    // Unguessable, so that a result cannot name a lease it was not given.
+    Lease lease{job.row.id, RandomId(), std::move(configs[k]), job.row.key, {}};
     if (job.row.role == Role::kBob) {
       ASSIGN_OR_RETURN(lease.alice_policy, AlicePolicyOfLocked(job));
     }
+    RememberLease(job);
     JobRow r = job.row;
     r.state = JobState::kLeased;
     r.lease_id = lease.lease_id;

@@ -29,6 +29,12 @@ absl::Status Scheduler::AcceptLocked(Completion& c, int64_t now, Batch* batch) {
   if (job.row.state == JobState::kBlocked) {
     return absl::FailedPreconditionError(Cat("job ", c.job_id, " was never leased"));
   }
+  // Only from the lease it answers, or an earlier lease of the job, and the worker that
+  // held it: a result made up by hand names no such lease.
+  if (!IsLeaseOf(job, c.lease_id, c.worker_id)) {
+    return absl::FailedPreconditionError(
+        Cat("job ", c.job_id, ": lease ", c.lease_id, " is not one it was given to ", c.worker_id));
+  }
   if (c.result.key != job.row.key) {
     return absl::InvalidArgumentError(
         Cat("job ", c.job_id, ": result key ", c.result.key, " is not the job's key ", job.row.key));

@@ -1,4 +1,6 @@
 // Scheduler: workers, their registrations and heartbeats (scheduler.h).
+#include "common/base/secrets.h"
+#include "common/base/sha256.h"
 #include "common/base/status.h"
 #include "common/base/strings.h"
 #include "server/scheduler.h"
@@ -58,15 +60,34 @@ absl::StatusOr<std::vector<WorkerRow>> Scheduler::ForgetWorkers() {
   return batch.workers;
 }
 
-absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_t slots) {
+absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_t slots,
+                                                 const std::string& resume_id,
+                                                 const std::string& resume_secret) {
   absl::MutexLock lock(&mu_);
   const int64_t now = Now();
+  const std::string secret = RandomHex(16);
+  auto resumed = workers_.find(resume_id);
+  if (!resume_id.empty() && resumed != workers_.end() &&
+      EqualInConstantTime(Sha256Hex(resume_secret), resumed->second.row.secret_sha256)) {
+    WorkerRow w = resumed->second.row;
+    w.name = name;
+    w.slots = slots;
+    w.last_seen_ms = now;
+    w.secret_sha256 = Sha256Hex(secret);  // the old secret is spent
+    Batch batch;
+    batch.workers.push_back(w);
+    RETURN_IF_ERROR(ApplyLocked(batch));
+    resumed->second.row = std::move(w);
+    resumed->second.leaving = false;
+    return Registration{resume_id, secret, true, options_.heartbeat_ms, options_.lease_ms, std::nullopt};
+  }
   WorkerRow w;
   w.id = Cat(name.empty() ? "worker" : name, "-", next_worker_);
   w.name = name;
   w.slots = slots;
   w.registered_ms = now;
   w.last_seen_ms = now;
+  w.secret_sha256 = Sha256Hex(secret);
   Batch batch;
   batch.workers.push_back(w);
   if (workers_.size() >= options_.max_workers) {
@@ -89,13 +110,25 @@ absl::StatusOr<Registration> Scheduler::Register(const std::string& name, int32_
   }
   if (auto st = ApplyLocked(batch); !st.ok()) return st;
   ++next_worker_;
-  Registration out{w.id, options_.heartbeat_ms, options_.lease_ms, std::nullopt};
+  Registration out{w.id, secret, false, options_.heartbeat_ms, options_.lease_ms, std::nullopt};
   if (batch.workers.size() > 1) {
     out.forgotten = batch.workers[1];
     workers_.erase(batch.workers[1].id);
   }
   workers_[w.id].row = w;
   return out;
+}
+
+absl::Status Scheduler::CheckWorker(const std::string& worker_id, const std::string& secret) {
+  const std::string digest = Sha256Hex(secret);
+  absl::MutexLock lock(&mu_);
+  auto it = workers_.find(worker_id);
+  if (it == workers_.end()) return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
+  if (!EqualInConstantTime(digest, it->second.row.secret_sha256)) {
+    return absl::UnauthenticatedError(
+        Cat("worker ", worker_id, ": the worker secret is not its registration's"));
+  }
+  return absl::OkStatus();
 }
 
 bool Scheduler::Leaving(const std::string& worker_id) {
@@ -129,19 +162,15 @@ HeartbeatResult Scheduler::Heartbeat(const std::string& worker_id, const std::ve
         continue;
       }
       Job& job = it->second;
-      // This very lease was given back (Fail clears the worker and keeps the lease id): the
-      // heartbeat was sent before the hand-back or the failure and arrived after it.
-      // Re-attaching would leave the job leased to a worker that no longer runs it until
-      // the lease expired; it is cancelled below instead.
-      const bool given_back =
-          job.row.state == JobState::kPending && job.row.worker.empty() && job.row.lease_id == r.lease_id;
       if (job.row.state == JobState::kLeased && job.row.lease_id == r.lease_id &&
           job.row.worker == worker_id) {
         job.row.lease_expiry_ms = now + options_.lease_ms;  // renewal lives in memory only
         job.progress = std::clamp(r.fraction, 0.0, 1.0);
-      } else if (job.row.state == JobState::kPending && !given_back) {
-        // Its lease expired while the worker was unreachable, or was lost in a coordinator
-        // crash before it was written; the worker is still running it: re-attach.
+      } else if (job.row.state == JobState::kPending && IsLeaseOf(job, r.lease_id, worker_id)) {
+        // Its lease expired while the worker was unreachable; the worker is still running
+        // it: re-attach. Only a lease this worker was given: one given back or failed (Fail
+        // clears the worker) is not, nor one the worker names without having had it.
+        if (job.row.lease_id != r.lease_id) RememberLease(job);
         JobRow row = job.row;
         row.state = JobState::kLeased;
         row.worker = worker_id;

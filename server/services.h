@@ -67,6 +67,11 @@ class WorkerService final : public tells::v1::Workers::CallbackService {
                                  v1::FailReply* reply) override;
 
  private:
+  // The caller is the worker it names: the id is well-formed and the secret is its
+  // registration's. A worker the coordinator does not track gets `unknown` (what makes
+  // that call's worker register again, or keep its results for later).
+  grpc::Status Identify(const std::string& worker_id, const std::string& secret, grpc::StatusCode unknown);
+
   Scheduler* scheduler_;
   const Auth* auth_;
   ServiceHub* hub_;

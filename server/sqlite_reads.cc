@@ -29,7 +29,9 @@ absl::StatusOr<Snapshot> SqliteStore::Load() {
   absl::MutexLock lock(&mu_);
   Snapshot snap;
   {
-    Stmt q(db_, "SELECT id, name, source, yaml, priority, cancelled, created_ms FROM sweeps ORDER BY id");
+    Stmt q(db_,
+           "SELECT id, name, source, yaml, priority, cancelled, created_ms, owner, request_id FROM sweeps "
+           "ORDER BY id");
     while (sqlite3_step(q.get()) == SQLITE_ROW) {
       SweepRow r;
       r.id = sqlite3_column_int64(q.get(), 0);
@@ -39,6 +41,8 @@ absl::StatusOr<Snapshot> SqliteStore::Load() {
       r.priority = sqlite3_column_int(q.get(), 4);
       r.cancelled = sqlite3_column_int(q.get(), 5) != 0;
       r.created_ms = sqlite3_column_int64(q.get(), 6);
+      r.owner = ColumnText(q.get(), 7);
+      r.request_id = ColumnText(q.get(), 8);
       snap.sweeps.push_back(std::move(r));
     }
   }
@@ -201,7 +205,8 @@ absl::StatusOr<std::vector<WorkerRow>> SqliteStore::WorkersLocked(int64_t skip_f
                                                                   int64_t* max_number) {
   std::vector<WorkerRow> out;
   auto q = Cached(
-      "SELECT id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms FROM workers "
+      "SELECT id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms, secret_sha256 FROM "
+      "workers "
       "ORDER BY registered_ms, id");
   int rc = SQLITE_ROW;
   while ((rc = sqlite3_step(q.get())) == SQLITE_ROW) {
@@ -218,6 +223,7 @@ absl::StatusOr<std::vector<WorkerRow>> SqliteStore::WorkersLocked(int64_t skip_f
     r.last_seen_ms = sqlite3_column_int64(q.get(), 4);
     r.completed = sqlite3_column_int64(q.get(), 5);
     r.forgotten_ms = sqlite3_column_int64(q.get(), 6);
+    r.secret_sha256 = ColumnText(q.get(), 7);
     out.push_back(std::move(r));
   }
   if (rc != SQLITE_DONE) return SqliteError(db_, "reading workers");

@@ -99,6 +99,14 @@ ALTER TABLE workers ADD COLUMN forgotten_ms INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE results ADD COLUMN curves BLOB NOT NULL DEFAULT x'';
 ALTER TABLE policies ADD COLUMN policy BLOB NOT NULL DEFAULT x'';
 )sql",
+    // 5: a worker's identity is bound to its registration (the SHA-256 of the secret it
+    // was given); a sweep has the owner that submitted it and the client's request id,
+    // so that a retried submit finds the sweep its first try made.
+    R"sql(
+ALTER TABLE workers ADD COLUMN secret_sha256 TEXT NOT NULL DEFAULT '';
+ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
+ALTER TABLE sweeps ADD COLUMN request_id TEXT NOT NULL DEFAULT '';
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
 
@@ -117,7 +125,9 @@ CREATE TABLE sweeps(
   yaml TEXT NOT NULL,
   priority INTEGER NOT NULL,
   cancelled INTEGER NOT NULL CHECK (cancelled IN (0, 1)),
-  created_ms INTEGER NOT NULL);
+  created_ms INTEGER NOT NULL,
+  owner TEXT NOT NULL DEFAULT '',
+  request_id TEXT NOT NULL DEFAULT '');
 CREATE TABLE policies(
   digest TEXT PRIMARY KEY,
   policy BLOB NOT NULL DEFAULT x'');
@@ -145,7 +155,8 @@ CREATE TABLE workers(
   registered_ms INTEGER NOT NULL,
   last_seen_ms INTEGER NOT NULL,
   completed INTEGER NOT NULL,
-  forgotten_ms INTEGER NOT NULL DEFAULT 0);
+  forgotten_ms INTEGER NOT NULL DEFAULT 0,
+  secret_sha256 TEXT NOT NULL DEFAULT '');
 CREATE TABLE results(
   id INTEGER PRIMARY KEY,
   key TEXT NOT NULL UNIQUE,

@@ -21,8 +21,8 @@ struct Blob {
 void Bind(sqlite3_stmt* s, int i, Blob v) { BindBlob(s, i, v.bytes); }
 
 constexpr const char* kWrites[] = {
-    "INSERT INTO sweeps(id, name, source, yaml, priority, cancelled, created_ms) VALUES (?, ?, ?, ?, ?, ?, "
-    "?) "
+    "INSERT INTO sweeps(id, name, source, yaml, priority, cancelled, created_ms, owner, request_id) VALUES "
+    "(?, ?, ?, ?, ?, ?, ?, ?, ?) "
     "ON CONFLICT(id) DO UPDATE SET priority = excluded.priority, cancelled = excluded.cancelled",
     "INSERT INTO jobs(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker, "
     "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, ?, "
@@ -38,10 +38,11 @@ constexpr const char* kWrites[] = {
     "ON CONFLICT(key) DO NOTHING",
     "INSERT INTO metrics(result, name, value) VALUES (?, ?, ?) ON CONFLICT(result, name) DO NOTHING",
     "INSERT INTO policies(digest, policy) VALUES (?, ?) ON CONFLICT(digest) DO NOTHING",
-    "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms) VALUES "
-    "(?, ?, ?, ?, ?, ?, ?) ON CONFLICT(id) DO UPDATE SET name = excluded.name, slots = excluded.slots, "
-    "last_seen_ms = excluded.last_seen_ms, completed = excluded.completed, forgotten_ms = "
-    "excluded.forgotten_ms",
+    "INSERT INTO workers(id, name, slots, registered_ms, last_seen_ms, completed, forgotten_ms, "
+    "secret_sha256) "
+    "VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT(id) DO UPDATE SET name = excluded.name, slots = "
+    "excluded.slots, last_seen_ms = excluded.last_seen_ms, completed = excluded.completed, forgotten_ms = "
+    "excluded.forgotten_ms, secret_sha256 = excluded.secret_sha256",
 };
 
 }  // namespace
@@ -127,7 +128,8 @@ absl::Status SqliteStore::Apply(const Batch& b) {
 
 absl::Status SqliteStore::ApplyLocked(const Batch& b) {
   for (const auto& r : b.sweeps) {
-    RETURN_IF_ERROR(Run(kUpsertSweep, r.id, r.name, r.source, r.yaml, r.priority, r.cancelled, r.created_ms));
+    RETURN_IF_ERROR(Run(kUpsertSweep, r.id, r.name, r.source, r.yaml, r.priority, r.cancelled, r.created_ms,
+                        r.owner, r.request_id));
   }
   for (const auto& [digest, policy] : b.policies) RETURN_IF_ERROR(Run(kInsertPolicy, digest, Blob{policy}));
   for (const auto& r : b.results) {
@@ -148,7 +150,7 @@ absl::Status SqliteStore::ApplyLocked(const Batch& b) {
   }
   for (const auto& r : b.workers) {
     RETURN_IF_ERROR(Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed,
-                        r.forgotten_ms));
+                        r.forgotten_ms, r.secret_sha256));
   }
   return absl::OkStatus();
 }

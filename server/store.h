@@ -40,6 +40,8 @@ struct SweepRow {
   int32_t priority = 0;
   bool cancelled = false;
   int64_t created_ms = 0;
+  std::string owner;       // the NAME of the token that submitted it (empty without auth)
+  std::string request_id;  // the client's, for a retried submit; may be empty
 };
 
 struct JobRow {
@@ -75,7 +77,8 @@ struct WorkerRow {
   int64_t registered_ms = 0;
   int64_t last_seen_ms = 0;
   int64_t completed = 0;
-  int64_t forgotten_ms = 0;  // when the coordinator stopped tracking it (0: it tracks it)
+  int64_t forgotten_ms = 0;   // when the coordinator stopped tracking it (0: it tracks it)
+  std::string secret_sha256;  // of the secret its registration was given
 };
 
 // One atomic change.

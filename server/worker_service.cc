@@ -8,6 +8,15 @@
 
 namespace tells {
 
+grpc::Status WorkerService::Identify(const std::string& worker_id, const std::string& secret,
+                                     grpc::StatusCode unknown) {
+  if (auto st = CheckWorkerId(worker_id); !st.ok()) return st;
+  const absl::Status st = scheduler_->CheckWorker(worker_id, secret);
+  if (st.code() == absl::StatusCode::kNotFound) return grpc::Status(unknown, std::string(st.message()));
+  if (!st.ok()) spdlog::warn("call refused: {}", std::string(st.message()));
+  return ToGrpc(st);
+}
+
 grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* ctx,
                                                   const v1::RegisterRequest* req, v1::RegisterReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
@@ -18,14 +27,17 @@ grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* c
           grpc::StatusCode::FAILED_PRECONDITION,
           Cat("worker runs training version ", req->version(), ", coordinator expects ", kTrainingVersion));
     }
-    auto r = scheduler_->Register(req->name(), req->slots());
+    auto r = scheduler_->Register(req->name(), req->slots(), req->resume_worker_id(), req->resume_secret());
     if (!r.ok()) return ToGrpc(r.status());
     if (r->forgotten) {
       spdlog::info("worker {} forgotten to make room (--max-workers): not heard from for {} s",
                    r->forgotten->id, (r->forgotten->forgotten_ms - r->forgotten->last_seen_ms) / 1000);
     }
-    spdlog::info("worker {} registered with {} slots", r->worker_id, req->slots());
+    spdlog::info("worker {} {} with {} slots", r->worker_id, r->resumed ? "registered again" : "registered",
+                 req->slots());
     reply->set_worker_id(r->worker_id);
+    reply->set_worker_secret(r->secret);
+    reply->set_resumed(r->resumed);
     reply->set_heartbeat_ms(static_cast<int32_t>(r->heartbeat_ms));
     reply->set_lease_ms(static_cast<int32_t>(r->lease_ms));
     return grpc::Status::OK;
@@ -39,7 +51,7 @@ grpc::ServerUnaryReactor* WorkerService::Lease(grpc::CallbackServerContext* ctx,
     st = Invalid("max_jobs", "must be in [1, 64]");
   if (st.ok() && (req->wait_ms() < 0 || req->wait_ms() > 60000))
     st = Invalid("wait_ms", "must be in [0, 60000]");
-  if (st.ok()) st = CheckWorkerId(req->worker_id());
+  if (st.ok()) st = Identify(req->worker_id(), req->worker_secret(), grpc::StatusCode::NOT_FOUND);
   if (!st.ok()) {
     auto* r = ctx->DefaultReactor();
     r->Finish(st);
@@ -54,7 +66,8 @@ grpc::ServerUnaryReactor* WorkerService::Heartbeat(grpc::CallbackServerContext* 
                                                    const v1::HeartbeatRequest* req,
                                                    v1::HeartbeatReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
-    if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
+    // An unknown worker is answered, below, with `reregister`.
+    if (auto st = Identify(req->worker_id(), req->worker_secret(), grpc::StatusCode::OK); !st.ok()) return st;
     std::vector<RunningJob> running;
     for (const auto& p : req->running())
       running.push_back(RunningJob{p.job_id(), p.lease_id(), p.fraction()});
@@ -78,7 +91,7 @@ grpc::ServerUnaryReactor* WorkerService::Complete(grpc::CallbackServerContext* c
                                                   const v1::CompleteRequest* req, v1::CompleteReply* reply) {
   auto* reactor = ctx->DefaultReactor();
   grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
-  if (st.ok()) st = CheckWorkerId(req->worker_id());
+  if (st.ok()) st = Identify(req->worker_id(), req->worker_secret(), grpc::StatusCode::UNAUTHENTICATED);
   if (st.ok() && req->job_id() <= 0) st = Invalid("job_id", "must be positive");
   if (st.ok()) {
     auto c = Scheduler::ReadCompletion(req->worker_id(), req->job_id(), req->lease_id(), req->key(),
@@ -100,7 +113,7 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
                                                        v1::CompleteBatchReply* reply) {
   auto* reactor = ctx->DefaultReactor();
   grpc::Status st = Authorize(auth_, ctx, AuthRole::kWorker);
-  if (st.ok()) st = CheckWorkerId(req->worker_id());
+  if (st.ok()) st = Identify(req->worker_id(), req->worker_secret(), grpc::StatusCode::UNAUTHENTICATED);
   if (st.ok() && (req->results_size() < 1 || req->results_size() > kMaxBatch))
     st = Invalid("results", Cat("must hold 1 to ", kMaxBatch, " results"));
   if (st.ok() && (req->lease_max_jobs() < 0 || req->lease_max_jobs() > 64))
@@ -142,7 +155,8 @@ grpc::ServerUnaryReactor* WorkerService::CompleteBatch(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* WorkerService::Fail(grpc::CallbackServerContext* ctx, const v1::FailRequest* req,
                                               v1::FailReply* /*reply*/) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
-    if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
+    if (auto st = Identify(req->worker_id(), req->worker_secret(), grpc::StatusCode::NOT_FOUND); !st.ok())
+      return st;
     if (req->job_id() <= 0) return Invalid("job_id", "must be positive");
     // A worker hands jobs back only when it stops: it gets no new ones meanwhile.
     if (req->hand_back()) (void)scheduler_->Leaving(req->worker_id());

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <thread>
+#include <tuple>
 
 #include "common/base/strings.h"
 #include "common/base/version.h"
@@ -22,8 +23,9 @@ bool RefusedForGood(grpc::StatusCode code) {
 
 }  // namespace
 
-CoordinatorLink::CoordinatorLink(const DaemonOptions& options, const std::atomic<bool>* stop)
-    : options_(options), stop_(stop), stub_(NewStub()), rng_(std::random_device{}()) {}
+CoordinatorLink::CoordinatorLink(const DaemonOptions& options, const std::atomic<bool>* stop,
+                                 const Spool* spool)
+    : options_(options), stop_(stop), spool_(spool), stub_(NewStub()), rng_(std::random_device{}()) {}
 
 std::unique_ptr<v1::Workers::Stub> CoordinatorLink::NewStub() const {
   grpc::ChannelArguments args;
@@ -86,14 +88,28 @@ bool CoordinatorLink::Register(bool first) {
     req.set_name(options_.name);
     req.set_slots(options_.slots);
     req.set_version(std::string(kTrainingVersion));
+    {
+      absl::MutexLock lock(&mu_);
+      if (worker_id_.empty() && spool_ != nullptr) {
+        if (auto kept = spool_->Registration()) std::tie(worker_id_, secret_) = *kept;
+      }
+      req.set_resume_worker_id(worker_id_);
+      req.set_resume_secret(secret_);
+    }
     v1::RegisterReply reply;
     const grpc::Status st = stub_->Register(Context(5000).get(), req, &reply);
     if (st.ok()) {
       absl::MutexLock lock(&mu_);
       worker_id_ = reply.worker_id();
+      secret_ = reply.worker_secret();
       heartbeat_ms_ = std::max(100, reply.heartbeat_ms());
-      Log(Cat("registered as ", worker_id_, " with ", options_.coordinator, " (", options_.slots,
-              " slots, heartbeat ", heartbeat_ms_, " ms, lease ", reply.lease_ms(), " ms)"));
+      if (spool_ != nullptr) {
+        if (auto kept = spool_->KeepRegistration(worker_id_, secret_); !kept.ok())
+          Log(Cat("registration not kept for a restart: ", kept.message()));
+      }
+      Log(Cat(reply.resumed() ? "registered again as " : "registered as ", worker_id_, " with ",
+              options_.coordinator, " (", options_.slots, " slots, heartbeat ", heartbeat_ms_, " ms, lease ",
+              reply.lease_ms(), " ms)"));
       return true;
     }
     if (RefusedForGood(st.error_code())) {
@@ -126,7 +142,7 @@ void CoordinatorLink::Release(const v1::LeasedJob& job, const absl::Status& why,
           hand_back ? " handed back" : " failed: ", hand_back ? "" : std::string(why.message())));
   for (int attempt = 0; attempt < 5; ++attempt) {
     v1::FailRequest req;
-    req.set_worker_id(worker_id());
+    Name(&req);
     req.set_job_id(job.job_id());
     req.set_lease_id(job.lease_id());
     req.set_error(std::string(why.message()));

@@ -16,12 +16,14 @@
 #include "absl/synchronization/mutex.h"
 #include "tells/v1/tells.grpc.pb.h"
 #include "worker/daemon.h"
+#include "worker/spool.h"
 
 namespace tells {
 
 class CoordinatorLink {
  public:
-  CoordinatorLink(const DaemonOptions& options, const std::atomic<bool>* stop);
+  // `spool` keeps the registration for a restart; null: nothing is kept.
+  CoordinatorLink(const DaemonOptions& options, const std::atomic<bool>* stop, const Spool* spool = nullptr);
 
   // Registers, retrying until it is refused for good (false) or the worker stops. With
   // `first` (nothing else uses the channel yet) the first tries come quickly, each on a
@@ -32,6 +34,13 @@ class CoordinatorLink {
   void Reregister();
   std::string worker_id() const;
   int heartbeat_ms() const;
+  // Names this worker in a request: its id and the secret that proves it.
+  template <typename Request>
+  void Name(Request* req) const {
+    absl::MutexLock lock(&mu_);
+    req->set_worker_id(worker_id_);
+    req->set_worker_secret(secret_);
+  }
 
   v1::Workers::Stub& stub() { return *stub_; }
   // A context with the token and a deadline `timeout_ms` from now.
@@ -51,11 +60,13 @@ class CoordinatorLink {
 
   const DaemonOptions options_;
   const std::atomic<bool>* const stop_;
+  const Spool* const spool_;
   std::unique_ptr<v1::Workers::Stub>
       stub_;                 // replaced only by the first Register, before other threads start
   absl::Mutex register_mu_;  // one registration at a time
   mutable absl::Mutex mu_;
   std::string worker_id_ ABSL_GUARDED_BY(mu_);
+  std::string secret_ ABSL_GUARDED_BY(mu_);
   int heartbeat_ms_ ABSL_GUARDED_BY(mu_) = 1000;
   std::mt19937 rng_ ABSL_GUARDED_BY(mu_);  // jitter only; never used for training
 };

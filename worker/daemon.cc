@@ -33,8 +33,8 @@ class Daemon final : public ResultSender {
   Daemon(const DaemonOptions& o, const std::atomic<bool>* stop)
       : o_(o),
         stop_(stop),
-        link_(o, stop),
         spool_(o.spool_dir),
+        link_(o, stop, &spool_),
         queue_(o.slots),
         delivery_(this, &spool_, &clock_, [this] { return queue_.Idle(); }) {}
 
@@ -57,8 +57,8 @@ class Daemon final : public ResultSender {
   const DaemonOptions o_;
   const std::atomic<bool>* const stop_;
   SteadyClock clock_;
-  CoordinatorLink link_;
   Spool spool_;
+  CoordinatorLink link_;
   JobQueue queue_;
   Delivery delivery_;
   absl::Mutex mu_;
@@ -161,7 +161,7 @@ void Daemon::LeaserLoop() {
     const int want = queue_.Ask();
     if (want <= 0) continue;
     v1::LeaseRequest req;
-    req.set_worker_id(link_.worker_id());
+    link_.Name(&req);
     req.set_max_jobs(want);
     // An idle worker asks again every 5 s. A stopping worker is not held by the poll: the
     // coordinator ends it when told (SayStopping), or it is cancelled.
@@ -259,7 +259,7 @@ void Daemon::RunLeased(const v1::LeasedJob& leased, const std::shared_ptr<HeldJo
 
 ResultSender::Reply Daemon::Send(google::protobuf::RepeatedPtrField<v1::CompletedJob>* results, bool lease) {
   v1::CompleteBatchRequest req;
-  req.set_worker_id(link_.worker_id());
+  link_.Name(&req);
   const int asked = lease ? queue_.Ask() : 0;
   req.set_lease_max_jobs(asked);
   req.mutable_results()->Swap(results);  // lent to the request, given back below
@@ -278,7 +278,7 @@ ResultSender::Reply Daemon::Send(google::protobuf::RepeatedPtrField<v1::Complete
 // results are on their way (read after: a job stops being held only once it is posted).
 v1::HeartbeatRequest Daemon::HeartbeatRequest() {
   v1::HeartbeatRequest req;
-  req.set_worker_id(link_.worker_id());
+  link_.Name(&req);
   for (auto& p : queue_.Held()) *req.add_running() = std::move(p);
   for (int64_t id : delivery_.Delivering()) req.add_delivering(id);
   req.set_holds_all(true);

@@ -77,6 +77,8 @@ bool Delivery::SpoolDue(SteadyTime now) const {
 
 void Delivery::Run() {
   NameThisThread("tells-delivery");
+  // A previous run's results go first, before this run's jobs finish.
+  if (SpoolDue(clock_->Now())) DeliverSpool();
   while (true) {
     {
       absl::MutexLock lock(&mu_);

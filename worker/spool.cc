@@ -7,12 +7,33 @@
 
 namespace tells {
 
+namespace {
+
+constexpr const char* kRegistrationFile = "registration";
+
+}  // namespace
+
 absl::Status Spool::Open() const {
   std::error_code ec;
   std::filesystem::create_directories(dir_, ec);
+  if (!ec) std::filesystem::permissions(dir_, std::filesystem::perms::owner_all, ec);
   if (ec)
     return absl::UnavailableError(Cat("cannot create spool directory ", dir_.string(), ": ", ec.message()));
   return absl::OkStatus();
+}
+
+std::optional<std::pair<std::string, std::string>> Spool::Registration() const {
+  auto text = ReadFile(dir_ / kRegistrationFile, 4096);
+  if (!text.ok()) return std::nullopt;
+  const size_t nl = text->find('\n');
+  if (nl == std::string::npos || nl == 0) return std::nullopt;
+  std::string secret = text->substr(nl + 1);
+  while (!secret.empty() && secret.back() == '\n') secret.pop_back();
+  return std::make_pair(text->substr(0, nl), secret);
+}
+
+absl::Status Spool::KeepRegistration(const std::string& worker_id, const std::string& secret) const {
+  return WriteFileAtomically(dir_ / kRegistrationFile, Cat(worker_id, "\n", secret, "\n"));
 }
 
 absl::StatusOr<std::filesystem::path> Spool::Keep(const v1::CompletedJob& result) const {

@@ -1,6 +1,9 @@
 // The worker's spool: results the coordinator has not recorded yet, one file each
 // (job-ID-LEASE.pb, a serialized tells.v1.CompletedJob), written atomically, so that
-// they outlive a coordinator that is away and a restart of the worker.
+// they outlive a coordinator that is away and a restart of the worker. Beside them, the
+// worker's registration (its id and secret: whoever reads it can speak as this worker, so
+// the directory is its owner's alone), which a restarted worker takes up again so that
+// its spooled results still answer the leases they were made for.
 //
 // Thread-safety: the methods touch only the directory; any thread may call them.
 #pragma once
@@ -8,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <optional>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -21,8 +25,11 @@ class Spool {
   explicit Spool(std::filesystem::path dir) : dir_(std::move(dir)) {}
   const std::filesystem::path& dir() const { return dir_; }
 
-  // Creates the directory if it is missing.
+  // Creates the directory if it is missing, readable by its owner only.
   absl::Status Open() const;
+  // The registration a previous run kept (worker id, secret), if any.
+  std::optional<std::pair<std::string, std::string>> Registration() const;
+  absl::Status KeepRegistration(const std::string& worker_id, const std::string& secret) const;
   // Writes a result's file; returns its path. ResourceExhausted if it cannot (disk full).
   absl::StatusOr<std::filesystem::path> Keep(const v1::CompletedJob& result) const;
   // The spooled files: results (.pb) and those an older worker spooled as JSON (.json).

@@ -7,6 +7,7 @@
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
 #include "common/base/version.h"
+#include "common/job/metrics.h"
 
 namespace tells {
 namespace {
@@ -21,7 +22,7 @@ absl::Status CheckMetrics(const v1::Result& r) {
     if (m.name().empty() || !names.insert(m.name()).second) {
       return Invalid(Cat("metric '", m.name(), "' is unnamed or named twice"));
     }
-    if (!std::isfinite(m.value())) return Invalid(Cat("metric ", m.name(), " is not finite"));
+    if (auto st = CheckMetric(m.name(), m.value()); !st.ok()) return st;
   }
   return absl::OkStatus();
 }

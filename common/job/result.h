@@ -24,7 +24,8 @@ std::string ResultDigest(const v1::Result& result);
 void SignResult(v1::Result* result);
 
 // Whether a result is whole and says what it claims, without the job's game: the digest
-// is of its content; its key is that of its job_json; metrics are named once and finite;
+// is of its content; its key is that of its job_json; metrics are named once, known and
+// within their ranges (metrics.h);
 // curves are named once, of equal lengths, at most kMaxCurveLength; a policy (an
 // Alice's: whether the job's role wants one is the caller's to check) has the shape its
 // dimensions say and rows that are distributions. The policy's digest is the worker's

@@ -177,6 +177,7 @@ int main(int argc, char** argv) {
       while (true) {
         tells::v1::LeaseRequest lr;
         lr.set_worker_id(reg.worker_id());
+        lr.set_worker_secret(reg.worker_secret());
         lr.set_max_jobs(1);
         lr.set_wait_ms(200);
         tells::v1::LeaseReply lease;
@@ -193,6 +194,7 @@ int main(int argc, char** argv) {
         for (const auto& j : lease.jobs()) {
           tells::v1::CompleteRequest cr;
           cr.set_worker_id(reg.worker_id());
+          cr.set_worker_secret(reg.worker_secret());
           cr.set_job_id(j.job_id());
           cr.set_lease_id(j.lease_id());
           cr.set_key(j.key());

@@ -39,14 +39,14 @@ TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpi
   // heartbeating that it holds nothing.
   auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
   auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
-  std::string me;
+  TestWorker me;
   ASSERT_EQ(RegisterAndLease(stub.get(), "lossy", 1, &me).jobs_size(), 1);
   s.StartWorker("real");
   const auto start = std::chrono::steady_clock::now();
   const bool done = WaitFor(
       [&] {
         v1::HeartbeatRequest beat;
-        beat.set_worker_id(me);
+        me.Name(&beat);
         beat.set_holds_all(true);
         v1::HeartbeatReply reply;
         EXPECT_TRUE(stub->Heartbeat(ctx().get(), beat, &reply).ok());
@@ -58,7 +58,7 @@ TEST(Service, AJobWhoseLeaseReplyWasLostIsRequeuedWithinHeartbeatsNotAtLeaseExpi
   // Two heartbeats of 200 ms and a 200-step job, not the 60 s lease.
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
   const std::string log = Slurp(s.dir() + "/coordinator.log");
-  EXPECT_NE(log.find("requeued: " + me + " does not hold it"), std::string::npos) << log;
+  EXPECT_NE(log.find("requeued: " + me.id + " does not hold it"), std::string::npos) << log;
   EXPECT_NE(log.find("done by real"), std::string::npos) << log;
 }
 

@@ -283,6 +283,7 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
   ASSERT_TRUE(workers->Register(Context(kWorkerToken, 5000).get(), reg, &me).ok());
   v1::LeaseRequest lease;
   lease.set_worker_id(me.worker_id());
+  lease.set_worker_secret(me.worker_secret());
   lease.set_max_jobs(2);
   lease.set_wait_ms(2000);
   v1::LeaseReply leased;
@@ -300,6 +301,7 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
     pools.strings.push_back(j.key());
   }
   pools.strings.push_back(me.worker_id());
+  pools.strings.push_back(me.worker_secret());
   pools.strings.push_back("fuzz");
   for (int64_t id = 1; id <= 5; ++id) pools.ids.push_back(id);
 

@@ -21,18 +21,29 @@ inline std::unique_ptr<grpc::ClientContext> CallContext(std::chrono::seconds tim
   return c;
 }
 
+// A worker's identity as its registration gave it, which names it in its requests.
+struct TestWorker {
+  std::string id;
+  std::string secret;
+  template <typename Request>
+  void Name(Request* req) const {
+    req->set_worker_id(id);
+    req->set_worker_secret(secret);
+  }
+};
+
 // A worker driven by the test itself: registered as `name`, then leased up to
-// `max_jobs` jobs in one call. Returns the reply; `*worker_id` is its id.
+// `max_jobs` jobs in one call. Returns the reply; `*me` is its identity.
 inline v1::LeaseReply RegisterAndLease(v1::Workers::Stub* stub, const std::string& name, int max_jobs,
-                                       std::string* worker_id) {
+                                       TestWorker* me) {
   v1::RegisterRequest reg;
   reg.set_name(name);
   reg.set_slots(1);
-  v1::RegisterReply me;
-  EXPECT_TRUE(stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &me).ok());
-  *worker_id = me.worker_id();
+  v1::RegisterReply registered;
+  EXPECT_TRUE(stub->Register(CallContext(std::chrono::seconds(20)).get(), reg, &registered).ok());
+  *me = TestWorker{registered.worker_id(), registered.worker_secret()};
   v1::LeaseRequest lease;
-  lease.set_worker_id(me.worker_id());
+  me->Name(&lease);
   lease.set_max_jobs(max_jobs);
   lease.set_wait_ms(1000);
   v1::LeaseReply leased;

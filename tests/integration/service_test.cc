@@ -411,7 +411,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
             0);
   auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
   auto ctx = [] { return CallContext(std::chrono::seconds(20)); };
-  std::string me;
+  TestWorker me;
   const v1::LeaseReply leased = RegisterAndLease(stub.get(), "probe", 2, &me);
   ASSERT_EQ(leased.jobs_size(), 2);
   const v1::LeasedJob& a = leased.jobs(0);
@@ -422,7 +422,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
   ASSERT_TRUE(result.ok()) << result.status();
 
   v1::CompleteBatchRequest req;
-  req.set_worker_id(me);
+  me.Name(&req);
   req.set_lease_max_jobs(5);
   auto* good = req.add_results();
   good->set_job_id(a.job_id());
@@ -464,7 +464,7 @@ TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
 
   // Malformed calls are refused as a whole.
   v1::CompleteBatchRequest empty;
-  empty.set_worker_id(me);
+  me.Name(&empty);
   const grpc::Status none = stub->CompleteBatch(ctx().get(), empty, &again);
   EXPECT_EQ(none.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(none.error_message().find("results"), std::string::npos) << none.error_message();

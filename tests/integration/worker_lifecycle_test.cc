@@ -179,11 +179,11 @@ TEST(Service, AWatchEndsAsSoonAsItsSweepIsCancelledOrFails) {
   // The one job of sweep f fails on its only attempt.
   auto failing = watch("f");
   auto workers = v1::Workers::NewStub(channel);
-  std::string me;
+  TestWorker me;
   const v1::LeaseReply leased = RegisterAndLease(workers.get(), "failing", 1, &me);
   ASSERT_EQ(leased.jobs_size(), 1);
   v1::FailRequest fail;
-  fail.set_worker_id(me);
+  me.Name(&fail);
   fail.set_job_id(leased.jobs(0).job_id());
   fail.set_lease_id(leased.jobs(0).lease_id());
   fail.set_error("test: the job broke");

@@ -16,6 +16,7 @@
 #include "common/base/sha256.h"
 #include "common/base/strings.h"
 #include "common/base/version.h"
+#include "common/job/metrics.h"
 
 namespace tells {
 namespace {
@@ -169,6 +170,39 @@ TEST(Job, ThisTrainingVersionWritesTheseBytes) {
       ASSERT_EQ(std::strtod(std::string(buf, end).c_str(), nullptr), v.get<double>()) << name;
     }
   }
+}
+
+// A result whose metrics are out of range, unknown or not finite is refused even with
+// its digest made anew (the digest is a plain SHA-256: anyone can recompute it).
+TEST(Job, MetricsOutsideTheirRangesAreRefused) {
+  const v1::Result alice = *RunJob(*ParseJob(SmallAlice(), "a", "."));
+  for (const auto& m : alice.metrics()) EXPECT_TRUE(CheckMetric(m.name(), m.value()).ok()) << m.name();
+  auto forged = [&](const std::string& name, double value) {
+    v1::Result r = alice;
+    bool found = false;
+    for (auto& m : *r.mutable_metrics()) {
+      if (m.name() == name) {
+        m.set_value(value);
+        found = true;
+      }
+    }
+    if (!found) {
+      auto* m = r.add_metrics();
+      m->set_name(name);
+      m->set_value(value);
+    }
+    SignResult(&r);
+    return CheckResult(r);
+  };
+  const absl::Status reward = forged("exact_reward", 123.456);
+  EXPECT_EQ(reward.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(reward.message().find("metric exact_reward is 123.456, outside its range"), std::string::npos)
+      << reward;
+  EXPECT_FALSE(forged("exact_success", 1.5).ok());
+  EXPECT_FALSE(forged("i_action_bits", -0.5).ok());
+  EXPECT_FALSE(forged("mean_length", std::nan("")).ok());
+  EXPECT_NE(forged("made_up", 1).message().find("not one a job reports"), std::string::npos);
+  EXPECT_TRUE(forged("exact_success", 1.0).ok());  // the ends of a range are in it
 }
 
 // The metrics of a result as text: "name=value" lines in name order, each value in its

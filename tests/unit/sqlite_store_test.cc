@@ -37,7 +37,7 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"4"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"5"});
   EXPECT_EQ(Column(db, "PRAGMA journal_mode"), std::vector<std::string>{"wal"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   // A file from a newer coordinator is refused rather than damaged.
@@ -83,7 +83,10 @@ TEST(SqliteStore, ANewDatabaseHasTheSchemaTheMigrationsMake) {
     ASSERT_EQ(sqlite3_exec(db, v1.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
     sqlite3_close(db);
   }
-  { ASSERT_TRUE(OpenSqliteStore(old).ok()); }
+  {
+    auto opened = OpenSqliteStore(old);
+    ASSERT_TRUE(opened.ok()) << opened.status();
+  }
   const auto made = schema_of(fresh);
   const auto migrated = schema_of(old);
   ASSERT_GT(made.size(), 10u);  // the version, 7 tables, their indexes
@@ -210,7 +213,7 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"4"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"5"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   EXPECT_TRUE(Column(db, "PRAGMA foreign_key_check").empty());
   EXPECT_EQ(Column(db, "SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),

@@ -1,0 +1,114 @@
+// The service against users who lie or err: forged results, hostile names, files a sweep
+// should not reach, a damaged database. The real binaries on loopback, as an attacker
+// holding a worker or client token would meet them.
+#include <gtest/gtest.h>
+
+#include <signal.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "common/base/files.h"
+#include "common/game/game.h"
+#include "common/job/job.h"
+#include "common/job/result.h"
+#include "tells/v1/tells.pb.h"
+#include "tests/integration/harness.h"
+
+namespace tells::testing {
+namespace {
+
+// A result made up by hand for a stored job: its true key and job document, an
+// in-range metric no training gave, a uniform policy, and the digest computed anew.
+v1::CompletedJob ForgedResult(const std::string& db, int64_t job_id, int64_t lease_id) {
+  const auto rows = Query(db, "SELECT key, config_json FROM jobs WHERE id = " + std::to_string(job_id));
+  EXPECT_EQ(rows.size(), 1u);
+  const std::string key = rows[0].substr(0, rows[0].find('|'));
+  const GamePtr game = *Game::Builtin("nav5x5");
+  v1::CompletedJob forged;
+  forged.set_job_id(job_id);
+  forged.set_lease_id(lease_id);
+  forged.set_key(key);
+  v1::Result* r = forged.mutable_result();
+  auto job = ParseJobText(rows[0].substr(key.size() + 1), "job", ".");
+  EXPECT_TRUE(job.ok()) << job.status();
+  r->set_job_json(job->normalized.dump());
+  r->set_key(key);
+  auto* m = r->add_metrics();
+  m->set_name("exact_reward");
+  m->set_value(0.123456);
+  *r->mutable_policy() = PolicyMessage(
+      *game,
+      std::vector<double>(static_cast<size_t>(game->num_goals()) * game->num_states() * kNumActions, 0.2));
+  SignResult(r);
+  return forged;
+}
+
+// A worker token can no longer record a made-up result: dropped in a worker's spool
+// under an invented lease id, it is refused, and the job is trained for real.
+TEST(Trust, AForgedResultInAWorkersSpoolIsRefused) {
+  Stack s("forged");
+  s.StartCoordinator();
+  ASSERT_EQ(
+      s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 3000000\n")}).code,
+      0);
+  const std::string spool = s.dir() + "/spool-mallory";
+  std::filesystem::create_directories(spool);
+  ASSERT_TRUE(
+      WriteFileAtomically(spool + "/job-1-424242.pb", ForgedResult(s.db(), 1, 424242).SerializeAsString())
+          .ok());
+  s.StartWorker("mallory");
+  ASSERT_TRUE(
+      WaitFor([&] { return Query(s.db(), "SELECT state FROM jobs") == std::vector<std::string>{"4"}; },
+              std::chrono::seconds(60)))
+      << Slurp(s.dir() + "/coordinator.log");
+  const std::string log = Slurp(s.dir() + "/coordinator.log");
+  EXPECT_NE(log.find("lease 424242 is not one it was given"), std::string::npos) << log;
+  const auto reward = Query(s.db(), "SELECT value FROM metrics WHERE name = 'exact_reward'");
+  ASSERT_EQ(reward.size(), 1u);
+  EXPECT_NE(reward[0], "0.123456");
+  // The forged file is dropped, not sent again for ever.
+  EXPECT_TRUE(WaitFor([&] { return !std::filesystem::exists(spool + "/job-1-424242.pb"); },
+                      std::chrono::seconds(10)));
+}
+
+// Binding results to leases and workers keeps a restarted worker's spool good: it takes
+// up its registration again, and its spooled result answers the lease it was made for.
+TEST(Trust, ARestartedWorkerDeliversItsSpoolUnderItsRegistration) {
+  Stack s("resume");
+  const std::vector<std::string> flags = {"--lease-ms", "30000", "--heartbeat-ms", "300"};
+  s.StartCoordinator(flags);
+  const int port = s.port();
+  const pid_t first = s.StartWorker("w");
+  ASSERT_EQ(
+      s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 3000000\n")}).code,
+      0);
+  ASSERT_TRUE(
+      WaitFor([&] { return Query(s.db(), "SELECT state FROM jobs") == std::vector<std::string>{"3"}; },
+              std::chrono::seconds(20)));
+  s.KillCoordinator(SIGKILL);
+  const std::string spool = s.dir() + "/spool-w";
+  auto spooled = [&] {
+    int n = 0;
+    for (const auto& e : std::filesystem::directory_iterator(spool)) n += e.path().extension() == ".pb";
+    return n;
+  };
+  ASSERT_TRUE(WaitFor([&] { return spooled() == 1; }, std::chrono::seconds(30)))
+      << Slurp(s.dir() + "/worker-w.log");
+  s.KillWorker(first, SIGKILL);
+  s.StartCoordinator(flags, port);
+  s.StartWorker("w");
+  ASSERT_TRUE(
+      WaitFor([&] { return Query(s.db(), "SELECT state FROM jobs") == std::vector<std::string>{"4"}; },
+              std::chrono::seconds(20)))
+      << Slurp(s.dir() + "/coordinator.log");
+  const std::string log = Slurp(s.dir() + "/coordinator.log");
+  EXPECT_NE(log.find("worker w-1 registered again"), std::string::npos) << log;
+  EXPECT_EQ(Query(s.db(), "SELECT worker, attempts FROM jobs"), std::vector<std::string>{"w-1|0"});
+  EXPECT_EQ(spooled(), 0);
+}
+
+}  // namespace
+}  // namespace tells::testing
