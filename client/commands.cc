@@ -11,6 +11,7 @@
 #include "client/names.h"
 #include "client/tables.h"
 #include "common/base/files.h"
+#include "common/base/printable.h"
 #include "common/base/strings.h"
 #include "common/job/limits.h"
 
@@ -30,8 +31,8 @@ std::string Duration(double s) {
 
 std::string ProgressLine(const v1::SweepSummary& s) {
   const auto& c = s.counts();
-  return Cat("sweep ", s.id(), " ", s.name(), ": ", Name(s.state()), "  done ", c.done(), "/", c.total(),
-             "  running ", c.leased(), "  pending ", c.pending() + c.blocked(),
+  return Cat("sweep ", s.id(), " ", Printable(s.name()), ": ", Name(s.state()), "  done ", c.done(), "/",
+             c.total(), "  running ", c.leased(), "  pending ", c.pending() + c.blocked(),
              c.failed() ? Cat("  failed ", c.failed()) : "",
              c.cancelled() ? Cat("  cancelled ", c.cancelled()) : "",
              s.reused() ? Cat("  reused ", s.reused()) : "", "  ETA ",
@@ -98,7 +99,7 @@ int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_id
     const grpc::Status st = c.stub().Submit(ctx.get(), req, &reply);
     if (!st.ok()) return ReportError("submit", st);
     const auto& s = reply.sweep();
-    std::cout << "sweep " << s.id() << " '" << s.name() << "': " << s.counts().total() << " jobs";
+    std::cout << "sweep " << s.id() << " '" << Printable(s.name()) << "': " << s.counts().total() << " jobs";
     if (s.reused()) std::cout << " (" << s.reused() << " reused from earlier results)";
     std::cout << "\n";
     ids.push_back(s.id());

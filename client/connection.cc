@@ -1,10 +1,11 @@
 #include "client/connection.h"
 
-#include "common/base/strings.h"
-
 #include <fstream>
 #include <iostream>
 #include <sstream>
+
+#include "common/base/printable.h"
+#include "common/base/strings.h"
 
 namespace tells {
 
@@ -26,7 +27,7 @@ std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {
 }
 
 int ReportError(const std::string& what, const grpc::Status& st) {
-  std::string msg = st.error_message();
+  std::string msg = Printable(st.error_message());  // it may quote what a user typed
   if (st.error_code() == grpc::StatusCode::UNAVAILABLE) msg = "coordinator unreachable (" + msg + ")";
   if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) msg = "no answer before the deadline";
   std::cerr << "tells: " << what << ": " << msg << "\n";

@@ -2,11 +2,15 @@
 
 #include <algorithm>
 
+#include "common/base/printable.h"
+
 namespace tells {
 namespace {
 
-std::string CsvEscape(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+// Cells hold texts users typed (names, errors): nothing in them reaches the terminal raw.
+std::string CsvEscape(const std::string& raw) {
+  const std::string s = Printable(raw);
+  if (s.find_first_of(",\"") == std::string::npos) return s;
   std::string out = "\"";
   for (char c : s) {
     if (c == '"') out += '"';
@@ -26,9 +30,15 @@ size_t Width(const std::string& s) {
 
 void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
                 std::ostream& out) {
+  std::vector<std::vector<std::string>> shown;  // cells hold texts users typed: escaped
+  shown.reserve(rows.size());
+  for (const auto& r : rows) {
+    shown.emplace_back();
+    for (const auto& cell : r) shown.back().push_back(Printable(cell));
+  }
   std::vector<size_t> width(header.size());
   for (size_t c = 0; c < header.size(); ++c) width[c] = Width(header[c]);
-  for (const auto& r : rows) {
+  for (const auto& r : shown) {
     for (size_t c = 0; c < r.size() && c < width.size(); ++c) width[c] = std::max(width[c], Width(r[c]));
   }
   auto line = [&](const std::vector<std::string>& cells) {
@@ -39,7 +49,7 @@ void PrintTable(const std::vector<std::string>& header, const std::vector<std::v
     out << "\n";
   };
   line(header);
-  for (const auto& r : rows) line(r);
+  for (const auto& r : shown) line(r);
 }
 
 void PrintCsvOrTable(const std::vector<std::string>& header,

@@ -26,7 +26,7 @@ endif()
 configure_file(base/build_info.h.in ${CMAKE_CURRENT_BINARY_DIR}/base/build_info.h @ONLY)
 
 # Strings (through fmt), SHA-256 and random secrets (through OpenSSL), files, UTF-8, status macros, versions.
-add_library(tells_base base/strings.cc base/utf8.cc base/sha256.cc base/secrets.cc base/files.cc base/process.cc
+add_library(tells_base base/strings.cc base/utf8.cc base/printable.cc base/sha256.cc base/secrets.cc base/files.cc base/process.cc
             base/version.cc)
 target_include_directories(tells_base PUBLIC ${PROJECT_SOURCE_DIR} PRIVATE ${PROJECT_BINARY_DIR})
 target_link_libraries(tells_base PUBLIC fmt::fmt absl::status absl::statusor

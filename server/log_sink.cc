@@ -5,6 +5,8 @@
 
 #include <cerrno>
 
+#include "common/base/printable.h"
+
 namespace tells {
 namespace {
 
@@ -14,7 +16,11 @@ constexpr size_t kMaxHeld = 64 << 10;  // written out even inside a group beyond
 }  // namespace
 
 void GroupedFdSink::sink_it_(const spdlog::details::log_msg& msg) {
-  formatter_->format(msg, held_);
+  const std::string_view text(msg.payload.data(), msg.payload.size());
+  const std::string escaped = json_ ? JsonStringBody(text) : Printable(text);
+  spdlog::details::log_msg safe = msg;
+  safe.payload = spdlog::string_view_t(escaped.data(), escaped.size());
+  formatter_->format(safe, held_);
   if (t_group_depth == 0 || held_.size() >= kMaxHeld) WriteHeld();
 }
 

@@ -7,6 +7,10 @@
 // a line logged outside any group is written at once, together with whatever other
 // threads' groups hold, so the file keeps the order the lines were logged in. Nothing
 // waits on a timer: a held line is late by the work of its group and no more.
+//
+// Messages hold texts users typed (names, errors quoted from their files): each is
+// escaped as it is written, so that a line stays one line, and one valid JSON record
+// with `json`, whatever such a text holds.
 #pragma once
 
 #include <spdlog/sinks/base_sink.h>
@@ -17,7 +21,8 @@ namespace tells {
 
 class GroupedFdSink final : public spdlog::sinks::base_sink<std::mutex> {
  public:
-  explicit GroupedFdSink(int fd) : fd_(fd) {}
+  // `json`: the pattern puts the message inside a JSON string.
+  GroupedFdSink(int fd, bool json) : fd_(fd), json_(json) {}
 
  protected:
   void sink_it_(const spdlog::details::log_msg& msg) override;
@@ -27,6 +32,7 @@ class GroupedFdSink final : public spdlog::sinks::base_sink<std::mutex> {
   void WriteHeld();  // under mutex_
 
   int fd_;
+  bool json_;
   spdlog::memory_buf_t held_;
 };
 

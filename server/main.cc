@@ -82,8 +82,8 @@ void AddFlags(CLI::App& app, Flags& f) {
 
 // Bursts of lines (a group of completions, a lease's jobs) go out in one write.
 void SetUpLog(const Flags& f) {
-  spdlog::set_default_logger(
-      std::make_shared<spdlog::logger>("tells", std::make_shared<GroupedFdSink>(STDERR_FILENO)));
+  spdlog::set_default_logger(std::make_shared<spdlog::logger>(
+      "tells", std::make_shared<GroupedFdSink>(STDERR_FILENO, f.log_format == "json")));
   spdlog::set_level(spdlog::level::from_str(f.log_level));
   if (f.log_format == "json") {
     spdlog::set_pattern(R"({"time":"%Y-%m-%dT%H:%M:%S.%e%z","level":"%l","msg":"%v"})");

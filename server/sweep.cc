@@ -3,6 +3,7 @@
 #include <optional>
 #include <set>
 
+#include "common/base/printable.h"
 #include "common/base/status.h"
 #include "common/base/strings.h"
 #include "common/base/utf8.h"
@@ -101,7 +102,7 @@ class Expander {
       if (key == "name") {
         if (!v.IsScalar() || v.Scalar().empty())
           return FailAt(source_, v, "name", "expected a non-empty string");
-        if (v.Scalar().size() > 200) return FailAt(source_, v, "name", "longer than 200 characters");
+        if (auto st = CheckName(v.Scalar()); !st.ok()) return FailAt(source_, v, "name", MessageOf(st));
         plan->name = v.Scalar();
       } else if (key == "game") {
         RETURN_IF_ERROR(SetGame(v));

@@ -1,6 +1,8 @@
 // The worker service (services.h): registration, leases, heartbeats, completions.
 #include <spdlog/spdlog.h>
 
+#include "common/base/printable.h"
+#include "common/base/status.h"
 #include "common/base/strings.h"
 #include "common/base/version.h"
 #include "server/rpc_util.h"
@@ -21,7 +23,7 @@ grpc::ServerUnaryReactor* WorkerService::Register(grpc::CallbackServerContext* c
                                                   const v1::RegisterRequest* req, v1::RegisterReply* reply) {
   return Unary(ctx, auth_, AuthRole::kWorker, [&]() -> grpc::Status {
     if (req->slots() < 1 || req->slots() > 1024) return Invalid("slots", "must be in [1, 1024]");
-    if (req->name().size() > 200) return Invalid("name", "longer than 200 characters");
+    if (auto st = CheckName(req->name()); !st.ok()) return Invalid("name", MessageOf(st));
     if (!req->version().empty() && req->version() != kTrainingVersion) {
       return grpc::Status(
           grpc::StatusCode::FAILED_PRECONDITION,

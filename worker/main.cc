@@ -20,6 +20,7 @@
 
 #include "CLI/CLI.hpp"
 #include "common/base/files.h"
+#include "common/base/printable.h"
 #include "common/base/process.h"
 #include "common/base/version.h"
 #include "common/net/channel.h"
@@ -137,6 +138,10 @@ int main(int argc, char** argv) {
     char host[256] = {};
     gethostname(host, sizeof host - 1);
     d.name = host;
+  }
+  if (auto st = tells::CheckName(d.name); !st.ok()) {
+    std::cerr << "tells-worker: --name: " << st.message() << "\n";
+    return 2;
   }
   if (d.spool_dir.empty()) {
     const char* home = std::getenv("HOME");

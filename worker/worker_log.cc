@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <iostream>
 
+#include "common/base/printable.h"
+
 namespace tells {
 
 std::string LogLine(const std::string& msg) {
@@ -18,7 +20,8 @@ std::string LogLine(const std::string& msg) {
   localtime_r(&t, &local);
   const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &local);
   std::snprintf(buf + n, sizeof buf - n, ".%03d", static_cast<int>(ms));
-  return std::string(buf) + " tells-worker " + msg + "\n";
+  // Messages quote the coordinator's errors, which quote what users typed.
+  return std::string(buf) + " tells-worker " + Printable(msg) + "\n";
 }
 
 void WriteLog(const std::string& lines) {

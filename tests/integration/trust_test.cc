@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -14,8 +15,10 @@
 #include "common/game/game.h"
 #include "common/job/job.h"
 #include "common/job/result.h"
+#include "nlohmann/json.hpp"
 #include "tells/v1/tells.pb.h"
 #include "tests/integration/harness.h"
+#include "tests/integration/service_helpers.h"
 
 namespace tells::testing {
 namespace {
@@ -108,6 +111,57 @@ TEST(Trust, ARestartedWorkerDeliversItsSpoolUnderItsRegistration) {
   EXPECT_NE(log.find("worker w-1 registered again"), std::string::npos) << log;
   EXPECT_EQ(Query(s.db(), "SELECT worker, attempts FROM jobs"), std::vector<std::string>{"w-1|0"});
   EXPECT_EQ(spooled(), 0);
+}
+
+// Texts users typed cannot forge log records or reach a terminal raw: names outside the
+// safe set are refused with the rule, and other texts (a job's error) are escaped.
+TEST(Trust, HostileTextsForgeNoLogRecordAndReachNoTerminalRaw) {
+  Stack s("hostile");
+  s.StartCoordinator({"--log-format", "json"});
+  const std::string forging = "x\"}\n{\"level\":\"error\",\"msg\":\"FORGED\"}\n\x1b[2J";
+  const std::string yaml =
+      "name: \"x\\\"}\\n{\\\"level\\\":\\\"error\\\",\\\"msg\\\":\\\"FORGED\\\"}\\e[2J\"\n"
+      "game: nav5x5\nalice:\n  steps: 100\n";
+  const CliResult refused = s.Tells({"submit", s.Write("bad.yaml", yaml)});
+  EXPECT_EQ(refused.code, 2) << refused.out << refused.err;
+  EXPECT_NE(refused.err.find("is not allowed: a name is letters, digits"), std::string::npos) << refused.err;
+  EXPECT_EQ(refused.err.find('\x1b'), std::string::npos) << refused.err;
+  // A job's error is a text a worker sends: it reaches the log and `tells status` escaped.
+  ASSERT_EQ(s.Tells({"submit", s.Write("ok.yaml", "name: ok\ngame: nav5x5\nalice:\n  steps: 100\n")}).code,
+            0);
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  TestWorker me;
+  const v1::LeaseReply leased = RegisterAndLease(stub.get(), "w", 1, &me);
+  ASSERT_EQ(leased.jobs_size(), 1);
+  v1::FailRequest fail;
+  me.Name(&fail);
+  fail.set_job_id(leased.jobs(0).job_id());
+  fail.set_lease_id(leased.jobs(0).lease_id());
+  fail.set_error(forging + std::string(1, '\0') + "end");
+  v1::FailReply failed;
+  ASSERT_TRUE(stub->Fail(CallContext(std::chrono::seconds(20)).get(), fail, &failed).ok());
+  v1::RegisterRequest bad_name;
+  bad_name.set_name(forging);
+  bad_name.set_slots(1);
+  v1::RegisterReply registered;
+  EXPECT_EQ(stub->Register(CallContext(std::chrono::seconds(20)).get(), bad_name, &registered).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  const CliResult status = s.Tells({"status", "ok"});
+  EXPECT_EQ(status.code, 0) << status.err;
+  EXPECT_NE(status.out.find("\\x1b[2J"), std::string::npos) << status.out;
+  EXPECT_EQ(status.out.find('\x1b'), std::string::npos);
+  s.KillCoordinator(SIGTERM);
+  std::istringstream log(Slurp(s.dir() + "/coordinator.log"));
+  int records = 0;
+  bool saw_error_text = false;
+  for (std::string line; std::getline(log, line); ++records) {
+    const auto record = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+    ASSERT_TRUE(record.is_object()) << line;
+    EXPECT_NE(record.value("msg", ""), "FORGED");
+    saw_error_text = saw_error_text || record.value("msg", "").find("FORGED") != std::string::npos;
+  }
+  EXPECT_TRUE(saw_error_text);  // the job's error was logged, inside one record
+  EXPECT_GT(records, 4);
 }
 
 }  // namespace

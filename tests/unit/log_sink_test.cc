@@ -5,9 +5,13 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <thread>
+
+#include "nlohmann/json.hpp"
 
 namespace tells {
 namespace {
@@ -21,7 +25,7 @@ class LogSinkTest : public ::testing::Test {
     ASSERT_EQ(fcntl(fds_[0], F_SETFL, O_NONBLOCK), 0);
     ASSERT_GE(fcntl(fds_[1], F_SETPIPE_SZ, 1 << 20), 1 << 20);  // room for everything a test logs
     previous_ = spdlog::default_logger();
-    auto logger = std::make_shared<spdlog::logger>("test", std::make_shared<GroupedFdSink>(fds_[1]));
+    auto logger = std::make_shared<spdlog::logger>("test", std::make_shared<GroupedFdSink>(fds_[1], false));
     logger->set_pattern("%v");
     spdlog::set_default_logger(logger);
   }
@@ -42,6 +46,38 @@ class LogSinkTest : public ::testing::Test {
   int fds_[2] = {-1, -1};
   std::shared_ptr<spdlog::logger> previous_;
 };
+
+// Texts users typed reach the log inside messages: a sweep name made to look like the end
+// of a record and the start of another, an escape sequence, a NUL byte.
+using std::string_view_literals::operator""sv;
+constexpr std::string_view kHostile =
+    "x\"}\n{\"level\":\"error\",\"msg\":\"FORGED record\"}\n\x1b[31mred\x1b[0m\0nul\xff"sv;
+
+TEST_F(LogSinkTest, AHostileTextStaysOnePrintableLine) {
+  spdlog::info("sweep '{}' submitted", kHostile);
+  const std::string line = Written();
+  EXPECT_EQ(line,
+            "sweep 'x\"}\\x0a{\"level\":\"error\",\"msg\":\"FORGED record\"}\\x0a\\x1b[31mred\\x1b[0m"
+            "\\x00nul\\xff' submitted\n");
+}
+
+TEST_F(LogSinkTest, AHostileTextStaysInsideOneValidJsonRecord) {
+  auto logger = std::make_shared<spdlog::logger>("json", std::make_shared<GroupedFdSink>(fds_[1], true));
+  logger->set_pattern(R"({"level":"%l","msg":"%v"})");
+  spdlog::set_default_logger(logger);
+  spdlog::info("sweep '{}' submitted", kHostile);
+  const std::string out = Written();
+  ASSERT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  const auto record = nlohmann::json::parse(out);  // throws, failing the test, if it is not JSON
+  EXPECT_EQ(record.size(), 2u);
+  EXPECT_EQ(record["level"], "info");
+  const std::string msg = record["msg"];
+  EXPECT_EQ(msg.substr(0, 10), "sweep 'x\"}");
+  EXPECT_NE(msg.find("\n{\"level\":\"error\""), std::string::npos);  // kept as text, inside the message
+  EXPECT_NE(msg.find("\x1b[31m"), std::string::npos);
+  EXPECT_NE(msg.find(std::string("\0nul", 4)), std::string::npos);
+  EXPECT_NE(msg.find("\xef\xbf\xbd"), std::string::npos);  // the byte that is not UTF-8, as U+FFFD
+}
 
 TEST_F(LogSinkTest, ALineOutsideAGroupIsWrittenAtOnce) {
   spdlog::info("one");

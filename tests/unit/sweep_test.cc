@@ -124,6 +124,19 @@ TEST(Sweep, TheShippedSweepFilesExpand) {
   EXPECT_GE(files, 5);  // quick, paper, paper-nav, paper-keydoor, posterior
 }
 
+// A name is shown in terminals and logs: only a safe set of characters, said in the error.
+TEST(Sweep, NamesAreASafeSetOfCharacters) {
+  EXPECT_TRUE(Expand("name: paper-nav_2.b\ngame: nav5x5\nalice:\n  steps: 100\n").ok());
+  const std::string rule = "a name is letters, digits, '.', '_' and '-' only, 1 to 128 of them";
+  for (const std::string& name : std::vector<std::string>{"\"two words\"", "\"a\\e[31mred\"", "\"nul\\0\"",
+                                                          "caf\xc3\xa9", std::string(129, 'x')}) {
+    const std::string error = Error("name: " + name + "\ngame: nav5x5\nalice:\n  steps: 100\n");
+    EXPECT_NE(error.find("s.yaml:1:7: name: '"), std::string::npos) << error;
+    EXPECT_NE(error.find(rule), std::string::npos) << error;
+    for (char c : error) EXPECT_GE(static_cast<unsigned char>(c), 0x20) << error;  // shown escaped
+  }
+}
+
 TEST(Sweep, ExplicitSeedsAndNoBobs) {
   auto plan = Expand("name: x\ngame: keydoor\nalice:\n  beta: -0.25\n  seeds: [11, 12, 13]\n");
   ASSERT_TRUE(plan.ok()) << plan.status();
