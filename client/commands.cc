@@ -9,9 +9,12 @@
 #include <iostream>
 
 #include "client/names.h"
+#include "client/sweep_upload.h"
 #include "client/tables.h"
 #include "common/base/files.h"
 #include "common/base/printable.h"
+#include "common/base/secrets.h"
+#include "common/base/status.h"
 #include "common/base/strings.h"
 #include "common/job/limits.h"
 
@@ -47,66 +50,32 @@ std::string Bar(double fraction, int width) {
 
 }  // namespace
 
-std::vector<std::string> SplitDocuments(const std::string& text) {
-  std::vector<std::string> docs;
-  std::string current;
-  int line = 0;
-  std::istringstream in(text);
-  std::string l;
-  while (std::getline(in, l)) {
-    ++line;
-    if (l == "---" || l.rfind("--- ", 0) == 0) {
-      if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
-      current = std::string(line, '\n');  // the next document starts on the next line
-      continue;
-    }
-    current += l + "\n";
-  }
-  if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
-  return docs;
-}
-
 int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids) {
-  auto read = ReadFile(o.file, kMaxSweepBytes);
-  if (!read.ok()) {
-    std::cerr << "tells: " << read.status().message() << "\n";
+  const std::string request_id = o.request_id.empty() ? RandomHex(16) : o.request_id;
+  auto req = SubmitRequestFor(o.file, o.priority, request_id);
+  if (!req.ok()) {
+    std::cerr << "tells: " << Printable(MessageOf(req.status())) << "\n";
     return 2;
   }
-  const std::string text = *std::move(read);
-  std::vector<int64_t> ids;
-  for (const std::string& doc : SplitDocuments(text)) {
-    v1::SubmitRequest req;
-    req.set_sweep_yaml(doc);
-    req.set_source(o.file);
-    req.set_priority(o.priority);
-    // A map file named by `game:` travels with the sweep (paths are relative to the sweep file).
-    try {
-      const YAML::Node root = YAML::Load(doc);
-      if (root.IsMap() && root["game"] && root["game"].IsScalar()) {
-        const std::string game = root["game"].Scalar();
-        if (game != "nav5x5" && game != "keydoor") {
-          std::filesystem::path p(game);
-          if (p.is_relative()) p = std::filesystem::path(o.file).parent_path() / p;
-          auto map = ReadFile(p, kMaxMapBytes);
-          if (map.ok()) (*req.mutable_files())[game] = *std::move(map);
-        }
-      }
-    } catch (const YAML::Exception&) {
-      // The coordinator reports syntax errors with their position.
+  v1::SubmitReply reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().Submit(ctx.get(), *req, &reply);
+  if (!st.ok()) {
+    const int rc = ReportError("submit", st);
+    if (st.error_code() == grpc::StatusCode::UNAVAILABLE ||
+        st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) {
+      std::cerr << "tells: to retry without submitting twice: tells submit " << o.file << " --request-id "
+                << request_id << "\n";
     }
-    v1::SubmitReply reply;
-    auto ctx = c.Context();
-    const grpc::Status st = c.stub().Submit(ctx.get(), req, &reply);
-    if (!st.ok()) return ReportError("submit", st);
-    const auto& s = reply.sweep();
+    return rc;
+  }
+  std::vector<int64_t> ids;
+  for (const auto& s : reply.sweeps()) {
     std::cout << "sweep " << s.id() << " '" << Printable(s.name()) << "': " << s.counts().total() << " jobs";
     if (s.reused()) std::cout << " (" << s.reused() << " reused from earlier results)";
+    if (reply.retry()) std::cout << " (submitted before with this request id)";
     std::cout << "\n";
     ids.push_back(s.id());
-  }
-  if (ids.empty()) {
-    std::cerr << "tells: " << o.file << ": no sweep in the file\n";
-    return 2;
   }
   if (sweep_ids != nullptr) *sweep_ids = ids;
   if (o.wait) {

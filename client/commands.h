@@ -13,9 +13,10 @@ struct SubmitOptions {
   std::string file;
   int priority = 0;
   bool wait = false;
+  std::string request_id;  // empty: a new one
 };
-// A sweep file may hold several sweeps as YAML documents separated by `---` lines; each
-// is submitted on its own (line numbers in errors stay those of the file).
+// A sweep file may hold several sweeps as YAML documents separated by `---` lines: all
+// are stored, or none (line numbers in errors stay those of the file).
 int Submit(Connection& c, const SubmitOptions& o, std::vector<int64_t>* sweep_ids = nullptr);
 int List(Connection& c);
 int Status(Connection& c, const std::string& sweep);
@@ -28,8 +29,6 @@ int PrintCurves(Connection& c, int64_t job, const std::string& format);
 int PrintPolicy(Connection& c, int64_t job, const std::string& format);
 // all: also the `limit` most recently registered forgotten ones (0: the coordinator's 1,000).
 int Workers(Connection& c, bool all, int limit = 0);
-// Splits a file into YAML documents; each is padded with blank lines to keep its line numbers.
-std::vector<std::string> SplitDocuments(const std::string& text);
 int Export(Connection& c, const std::string& out);
 
 struct LocalOptions {

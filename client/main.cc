@@ -61,6 +61,11 @@ std::vector<Command> AddCoordinatorCommands(CLI::App& app, Options& o) {
   submit->add_option("sweep", o.submit.file, "sweep YAML file")->required();
   submit->add_option("--priority", o.submit.priority, "higher runs first")->check(CLI::Range(-1000, 1000));
   submit->add_flag("--wait", o.submit.wait, "watch until the sweep ends");
+  submit
+      ->add_option("--request-id", o.submit.request_id,
+                   "the submit's id (default: a new one): the same id again returns the sweeps it made")
+      ->check(
+          [](const std::string& v) { return v.size() <= 128 ? std::string() : "at most 128 characters"; });
   out.push_back({submit, [&o](Connection& c) { return Submit(c, o.submit); }});
   out.push_back({app.add_subcommand("list", "list sweeps"), [](Connection& c) { return List(c); }});
   auto sweep_command = [&](const char* name, const char* what, int (*run)(Connection&, const std::string&)) {

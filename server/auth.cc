@@ -1,18 +1,37 @@
 #include "server/auth.h"
 
-#include <fstream>
-#include <sstream>
-
+#include "common/base/files.h"
+#include "common/base/secrets.h"
+#include "common/base/sha256.h"
 #include "common/base/strings.h"
 
 namespace tells {
+namespace {
+
+std::string_view RoleName(AuthRole r) {
+  switch (r) {
+    case AuthRole::kWorker:
+      return "worker";
+    case AuthRole::kClient:
+      return "client";
+    case AuthRole::kAdmin:
+      return "admin";
+  }
+  return "?";
+}
+
+// Whether a role may make a call that needs `needed`: admin may all a client may.
+bool May(AuthRole have, AuthRole needed) {
+  return have == needed || (have == AuthRole::kAdmin && needed == AuthRole::kClient);
+}
+
+}  // namespace
 
 absl::StatusOr<Auth> Auth::FromFile(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return absl::NotFoundError(Cat(path, ": cannot open auth file"));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return FromText(ss.str(), path);
+  auto text = ReadFile(path, 1 << 20);
+  if (!text.ok())
+    return absl::NotFoundError(Cat(path, ": cannot read auth file (", text.status().message(), ")"));
+  return FromText(*text, path);
 }
 
 absl::StatusOr<Auth> Auth::FromText(const std::string& text, const std::string& source) {
@@ -27,40 +46,51 @@ absl::StatusOr<Auth> Auth::FromText(const std::string& text, const std::string& 
     if (parts.size() < 2 || parts.size() > 3) {
       return absl::InvalidArgumentError(Cat(source, ":", line_no, ": expected `TOKEN ROLE [NAME]`"));
     }
-    AuthRole role;
+    Caller caller;
     if (parts[1] == "worker") {
-      role = AuthRole::kWorker;
+      caller.role = AuthRole::kWorker;
     } else if (parts[1] == "client") {
-      role = AuthRole::kClient;
+      caller.role = AuthRole::kClient;
     } else if (parts[1] == "admin") {
-      role = AuthRole::kAdmin;
+      caller.role = AuthRole::kAdmin;
     } else {
       return absl::InvalidArgumentError(
-          Cat(source, ":", line_no, ": unknown role '", parts[1], "' (worker, client or admin)"));
+          Cat(source, ":", line_no, ": unknown role (worker, client or admin)"));  // the line may be a token
     }
     if (parts[0].size() < 8) {
       return absl::InvalidArgumentError(Cat(source, ":", line_no, ": token shorter than 8 characters"));
     }
-    a.tokens_[std::string(parts[0])] = {role, parts.size() == 3 ? std::string(parts[2]) : std::string()};
+    const std::string digest = Sha256Hex(parts[0]);
+    caller.name = parts.size() == 3 ? std::string(parts[2]) : Cat("token-", digest.substr(0, 8));
+    for (const Entry& e : a.tokens_) {
+      if (e.token_sha256 == digest) {
+        return absl::InvalidArgumentError(
+            Cat(source, ":", line_no, ": this token is given on an earlier line too"));
+      }
+    }
+    a.tokens_.push_back(Entry{digest, std::move(caller)});
   }
   if (a.tokens_.empty()) return absl::InvalidArgumentError(Cat(source, ": no tokens"));
   return a;
 }
 
-absl::Status Auth::Check(const std::optional<std::string>& token, AuthRole needed) const {
-  if (!enabled_) return absl::OkStatus();
+absl::StatusOr<Caller> Auth::Check(const std::optional<std::string>& token, AuthRole needed) const {
+  if (!enabled_) return Caller{};
   if (!token.has_value() || token->empty()) {
     return absl::UnauthenticatedError("missing token: pass --token or set TELLS_TOKEN");
   }
-  auto it = tokens_.find(*token);
-  if (it == tokens_.end()) return absl::UnauthenticatedError("unknown token");
-  const AuthRole have = it->second.first;
-  if ((static_cast<int>(have) & static_cast<int>(needed)) == 0) {
-    return absl::PermissionDeniedError(Cat("token has role ", have == AuthRole::kWorker ? "worker" : "client",
-                                           "; this call needs role ",
-                                           needed == AuthRole::kWorker ? "worker" : "client"));
+  // Hashes are compared, each in full: the time taken says nothing of how close a guess was.
+  const std::string digest = Sha256Hex(*token);
+  const Entry* found = nullptr;
+  for (const Entry& e : tokens_) {
+    if (EqualInConstantTime(e.token_sha256, digest)) found = &e;
   }
-  return absl::OkStatus();
+  if (found == nullptr) return absl::UnauthenticatedError("unknown token");
+  if (!May(found->caller.role, needed)) {
+    return absl::PermissionDeniedError(
+        Cat("token has role ", RoleName(found->caller.role), "; this call needs role ", RoleName(needed)));
+  }
+  return found->caller;
 }
 
 }  // namespace tells

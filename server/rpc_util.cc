@@ -14,8 +14,12 @@ std::optional<std::string> BearerToken(const grpc::CallbackServerContext* ctx) {
   return v;
 }
 
-grpc::Status Authorize(const Auth* auth, const grpc::CallbackServerContext* ctx, AuthRole role) {
-  return ToGrpc(auth->Check(BearerToken(ctx), role));
+grpc::Status Authorize(const Auth* auth, const grpc::CallbackServerContext* ctx, AuthRole role,
+                       Caller* caller) {
+  auto checked = auth->Check(BearerToken(ctx), role);
+  if (!checked.ok()) return ToGrpc(checked.status());
+  if (caller != nullptr) *caller = *std::move(checked);
+  return grpc::Status::OK;
 }
 
 grpc::Status Invalid(std::string_view field, std::string_view why) {

@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -19,7 +20,10 @@
 namespace tells {
 
 std::optional<std::string> BearerToken(const grpc::CallbackServerContext* ctx);
-grpc::Status Authorize(const Auth* auth, const grpc::CallbackServerContext* ctx, AuthRole role);
+// OK if the call's token may make a call that needs `role`; `*caller` (if given) is who
+// holds it.
+grpc::Status Authorize(const Auth* auth, const grpc::CallbackServerContext* ctx, AuthRole role,
+                       Caller* caller = nullptr);
 // INVALID_ARGUMENT "FIELD: WHY".
 grpc::Status Invalid(std::string_view field, std::string_view why);
 // A worker's id as Register gives it (its name, at most 200 characters, and a number):
@@ -52,13 +56,19 @@ grpc::Status Page(Scheduler* s, const v1::SweepPage& req, v1::ResultsReply* repl
 
 // A unary call answered at once: authorised, then `body` (an exception in it fails the
 // call, not the coordinator), its status bounded.
+// `body` takes the caller (auth.h) if it wants to know who made the call.
 template <class F>
 grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* ctx, const Auth* auth, AuthRole role, F body) {
   auto* reactor = ctx->DefaultReactor();
-  grpc::Status st = Authorize(auth, ctx, role);
+  Caller caller;
+  grpc::Status st = Authorize(auth, ctx, role, &caller);
   if (st.ok()) {
     try {
-      st = body();
+      if constexpr (std::is_invocable_v<F, const Caller&>) {
+        st = body(caller);
+      } else {
+        st = body();
+      }
     } catch (const std::exception& e) {
       spdlog::error("internal error: {}", e.what());
       st = grpc::Status(grpc::StatusCode::INTERNAL, Cat("internal error: ", e.what()));

@@ -31,6 +31,7 @@ absl::Status Scheduler::Load() {
   const int64_t now = Now();
   for (auto& r : snap->sweeps) {
     next_sweep_id_ = std::max(next_sweep_id_, r.id + 1);
+    if (!r.request_id.empty()) by_request_[Cat(r.owner, "\n", r.request_id)].push_back(r.id);
     Sweep s;
     s.row = std::move(r);
     sweeps_.emplace(s.row.id, std::move(s));

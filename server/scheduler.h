@@ -30,6 +30,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "server/checked_result.h"
 #include "server/lease_policy.h"
 #include "server/store.h"
@@ -115,6 +116,21 @@ struct Completion {
   CheckedResult result;  // result.key is the key the worker claims (checked against the job's)
 };
 
+// A sweep file to submit: one sweep, or several as YAML documents, stored all or none.
+struct Submission {
+  std::string yaml;
+  std::string source;                        // the file's name, for error messages
+  int32_t priority = 0;                      // overrides the file's `priority:` when non-zero
+  std::map<std::string, std::string> files;  // map files, path as written -> text
+  std::string owner;                         // who submits it: the NAME of the caller's token
+  std::string request_id;  // the client's: a submit again with the same owner and id is a retry
+  absl::Time deadline = absl::InfiniteFuture();  // the call's: past it, nothing is stored
+};
+struct Submitted {
+  std::vector<SweepInfo> sweeps;  // in the file's order
+  bool retry = false;             // the request id's first submit made them
+};
+
 struct HeartbeatResult {
   std::vector<int64_t> cancel;
   std::vector<int64_t> requeued;  // leased to the worker, not held by it: the lease reply was lost
@@ -126,6 +142,8 @@ class Scheduler {
   static absl::StatusOr<std::unique_ptr<Scheduler>> Create(Store* store, SchedulerOptions options);
 
   // Client side. A sweep is named by id, or by name (its latest submission) when id is 0.
+  absl::StatusOr<Submitted> Submit(const Submission& submission);
+  // One sweep, as a file of one document is submitted.
   absl::StatusOr<SweepInfo> Submit(const std::string& yaml, const std::string& source, int32_t priority,
                                    const std::map<std::string, std::string>& files);
   std::vector<SweepInfo> List();
@@ -237,11 +255,14 @@ class Scheduler {
   absl::Status ApplyLocked(Batch& batch) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void MarkDirtyLocked(int64_t job_id, int64_t now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
-  // Submit's parts: the sweep's rows (Alices done where their results are stored, Bobs
-  // blocked), then, once they are in, the Bobs of Alices that were done already.
-  absl::StatusOr<Batch> SweepBatchLocked(SweepPlan& plan, const std::string& yaml, const std::string& source,
-                                         int32_t priority, int64_t now) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void AddJobsLocked(int64_t sweep_id, std::vector<JobRow>& rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Submit's parts: a sweep's rows, with the ids given (Alices done where their results
+  // are stored, Bobs blocked), added to `batch`; then, once they are in, the Bobs of
+  // Alices that were done already. A retry's sweeps, if `in` is one.
+  absl::Status SweepBatchLocked(SweepPlan& plan, const std::string& yaml, const Submission& in,
+                                int64_t sweep_id, int64_t first_job, int64_t now, Batch* batch)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void AddJobsLocked(std::vector<JobRow>& rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  std::optional<Submitted> RetriedLocked(const Submission& in) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status ResolveReadyBobsLocked(const std::vector<int64_t>& bobs, int64_t now)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A Bob's Alice's policy (a serialized tells.v1.Policy) and digest.
@@ -276,6 +297,8 @@ class Scheduler {
   std::map<int64_t, Sweep> sweeps_ ABSL_GUARDED_BY(mu_);
   std::unordered_map<int64_t, Job> jobs_ ABSL_GUARDED_BY(mu_);
   std::unordered_map<int64_t, std::vector<int64_t>> bobs_of_ ABSL_GUARDED_BY(mu_);
+  // The sweeps each (owner, request id) made: "owner\nid" -> sweep ids.
+  std::map<std::string, std::vector<int64_t>> by_request_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, Worker> workers_ ABSL_GUARDED_BY(mu_);
   int64_t next_sweep_id_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t next_job_id_ ABSL_GUARDED_BY(mu_) = 1;

@@ -9,22 +9,29 @@
 
 namespace tells {
 
-absl::StatusOr<Batch> Scheduler::SweepBatchLocked(SweepPlan& plan, const std::string& yaml,
-                                                  const std::string& source, int32_t priority, int64_t now) {
-  Batch batch;
-  const SweepRow sweep{next_sweep_id_, plan.name, source, yaml, priority != 0 ? priority : plan.priority,
-                       false,          now};
-  batch.sweeps.push_back(sweep);
+namespace {
+
+constexpr size_t kMaxDocuments = 64;  // sweeps in one file
+
+std::string RequestKey(const Submission& in) { return Cat(in.owner, "\n", in.request_id); }
+
+}  // namespace
+
+absl::Status Scheduler::SweepBatchLocked(SweepPlan& plan, const std::string& yaml, const Submission& in,
+                                         int64_t sweep_id, int64_t first_job, int64_t now, Batch* batch) {
+  SweepRow sweep{sweep_id, plan.name, in.source, yaml,         in.priority != 0 ? in.priority : plan.priority,
+                 false,    now,       in.owner,  in.request_id};
+  batch->sweeps.push_back(std::move(sweep));
   std::vector<std::string> keys;
   keys.reserve(plan.alices.size());
   for (const auto& a : plan.alices) keys.push_back(a.key);
   ASSIGN_OR_RETURN(const std::vector<bool> stored, store_->HasResults(keys));  // results to reuse
-  batch.jobs.reserve(plan.size());
-  int64_t next = next_job_id_;
+  batch->jobs.reserve(batch->jobs.size() + plan.size());
+  int64_t next = first_job;
   auto row = [&](Role role, std::string config) {
     JobRow r;
     r.id = next++;
-    r.sweep_id = sweep.id;
+    r.sweep_id = sweep_id;
     r.role = role;
     r.config_json = std::move(config);
     r.updated_ms = now;
@@ -37,25 +44,23 @@ absl::StatusOr<Batch> Scheduler::SweepBatchLocked(SweepPlan& plan, const std::st
       r.state = JobState::kDone;
       r.reused = true;
     }
-    batch.jobs.push_back(std::move(r));
+    batch->jobs.push_back(std::move(r));
   }
-  const int64_t first_alice = next_job_id_;
   for (auto& b : plan.bobs) {
     JobRow r = row(Role::kBob, std::move(b.config_json));
-    r.alice_job = first_alice + static_cast<int64_t>(b.alice);
+    r.alice_job = first_job + static_cast<int64_t>(b.alice);
     r.state = JobState::kBlocked;
-    batch.jobs.push_back(std::move(r));
+    batch->jobs.push_back(std::move(r));
   }
   plan = SweepPlan();  // its documents were moved into the batch; the rest goes now
-  return batch;
+  return absl::OkStatus();
 }
 
-void Scheduler::AddJobsLocked(int64_t sweep_id, std::vector<JobRow>& rows) {
+void Scheduler::AddJobsLocked(std::vector<JobRow>& rows) {
   jobs_.reserve(jobs_.size() + rows.size());
-  Sweep& s = sweeps_.at(sweep_id);
   for (auto& r : rows) {
     std::string().swap(r.config_json);  // lives in the store only (clear() would keep the buffer)
-    s.jobs.push_back(r.id);
+    sweeps_.at(r.sweep_id).jobs.push_back(r.id);
     if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
     next_job_id_ = std::max(next_job_id_, r.id + 1);
     Job& job = jobs_[r.id];
@@ -76,34 +81,82 @@ absl::Status Scheduler::ResolveReadyBobsLocked(const std::vector<int64_t>& bobs,
   return absl::OkStatus();
 }
 
-absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::string& source,
-                                            int32_t priority,
-                                            const std::map<std::string, std::string>& files) {
-  ASSIGN_OR_RETURN(SweepPlan plan, ExpandSweep(yaml, source, files, options_.limits));
-  int64_t sweep_id = 0;
+std::optional<Submitted> Scheduler::RetriedLocked(const Submission& in) {
+  if (in.request_id.empty()) return std::nullopt;
+  auto it = by_request_.find(RequestKey(in));
+  if (it == by_request_.end()) return std::nullopt;
+  Submitted out{{}, true};
+  for (int64_t id : it->second) out.sweeps.push_back(InfoLocked(sweeps_.at(id)));
+  return out;
+}
+
+absl::StatusOr<Submitted> Scheduler::Submit(const Submission& in) {
   {
     absl::MutexLock lock(&mu_);
+    if (auto again = RetriedLocked(in)) return *std::move(again);
+  }
+  // Every document is expanded, outside the lock, before anything is stored.
+  const std::vector<std::string> docs = SweepDocuments(in.yaml);
+  if (docs.empty()) return absl::InvalidArgumentError(Cat(in.source, ": no sweep in the file"));
+  if (docs.size() > kMaxDocuments) {
+    return absl::InvalidArgumentError(Cat(in.source, ": ", docs.size(), " sweeps, at most ", kMaxDocuments));
+  }
+  SweepLimits limits = options_.limits;
+  limits.deadline = in.deadline;
+  std::vector<SweepPlan> plans;
+  size_t jobs = 0;
+  for (const std::string& doc : docs) {
+    ASSIGN_OR_RETURN(SweepPlan plan, ExpandSweep(doc, in.source, in.files, limits));
+    jobs += plan.size();
+    if (jobs > limits.max_jobs) {
+      return absl::InvalidArgumentError(
+          Cat(in.source, ": its sweeps expand to more than the limit of ", limits.max_jobs, " jobs in all"));
+    }
+    plans.push_back(std::move(plan));
+  }
+  std::vector<int64_t> ids;
+  {
+    absl::MutexLock lock(&mu_);
+    if (auto again = RetriedLocked(in)) return *std::move(again);  // it came in meanwhile
+    if (absl::Now() >= in.deadline) {
+      return absl::DeadlineExceededError(Cat(in.source, ": the call's deadline passed; nothing was stored"));
+    }
     const int64_t now = Now();
-    ASSIGN_OR_RETURN(Batch batch, SweepBatchLocked(plan, yaml, source, priority, now));
-    // The sweep is committed before Bobs of reused Alices are resolved: they need the
-    // Alices in memory.
+    Batch batch;
+    int64_t next_job = next_job_id_;
+    for (size_t k = 0; k < plans.size(); ++k) {
+      const int64_t jobs = static_cast<int64_t>(plans[k].size());
+      ids.push_back(next_sweep_id_ + static_cast<int64_t>(k));
+      RETURN_IF_ERROR(SweepBatchLocked(plans[k], docs[k], in, ids.back(), next_job, now, &batch));
+      next_job += jobs;
+    }
+    // The sweeps are committed, in one write, before Bobs of reused Alices are resolved:
+    // they need the Alices in memory.
     RETURN_IF_ERROR(ApplyLocked(batch));
-    sweep_id = batch.sweeps[0].id;
-    next_sweep_id_ = sweep_id + 1;
-    Sweep s;
-    s.row = batch.sweeps[0];
-    sweeps_.emplace(sweep_id, std::move(s));
+    next_sweep_id_ = ids.back() + 1;
+    for (const SweepRow& row : batch.sweeps) sweeps_.emplace(row.id, Sweep{row});
+    if (!in.request_id.empty()) by_request_[RequestKey(in)] = ids;
     std::vector<int64_t> bobs;
     for (const auto& r : batch.jobs) {
       if (r.role == Role::kBob) bobs.push_back(r.id);
     }
-    AddJobsLocked(sweep_id, batch.jobs);
+    AddJobsLocked(batch.jobs);
     // Bobs of Alices that were already done: keyed now, reusing their results too.
     RETURN_IF_ERROR(ResolveReadyBobsLocked(bobs, now));
   }
   Notify();
   absl::MutexLock lock(&mu_);
-  return InfoLocked(sweeps_.at(sweep_id));
+  Submitted out;
+  for (int64_t id : ids) out.sweeps.push_back(InfoLocked(sweeps_.at(id)));
+  return out;
+}
+
+absl::StatusOr<SweepInfo> Scheduler::Submit(const std::string& yaml, const std::string& source,
+                                            int32_t priority,
+                                            const std::map<std::string, std::string>& files) {
+  Submission in{yaml, source, priority, files, "", "", absl::InfiniteFuture()};
+  ASSIGN_OR_RETURN(Submitted out, Submit(in));
+  return out.sweeps.front();
 }
 
 std::vector<SweepInfo> Scheduler::List() {

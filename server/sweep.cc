@@ -84,9 +84,17 @@ class Expander {
     plan.alices.reserve(alice.jobs());
     plan.bobs.reserve(alice.jobs() * bob.jobs());
     const std::vector<std::string> bob_configs = BobConfigs(bob);
-    for (const auto& config : Grid(alice.axes))
+    for (const auto& config : Grid(alice.axes)) {
+      RETURN_IF_ERROR(InTime());
       RETURN_IF_ERROR(AddAlices(config, alice.seeds, bob_configs, &plan));
+    }
     return plan;
+  }
+
+  absl::Status InTime() const {
+    if (absl::Now() < limits_.deadline) return absl::OkStatus();
+    return absl::DeadlineExceededError(
+        Cat(source_, ": the call's deadline passed while its jobs were made; nothing was stored"));
   }
 
  private:
@@ -245,7 +253,9 @@ class Expander {
                          SweepPlan* plan) {
     std::optional<JobSpec> first;
     std::optional<SeedSplice> splice;
+    size_t made = 0;
     for (const auto& [seed, node] : seeds) {
+      if (++made % 256 == 0) RETURN_IF_ERROR(InTime());
       if (!first) {
         json job = BaseJob(Role::kAlice);
         for (const auto& [k, v] : config.items()) job[k] = v;
@@ -281,6 +291,23 @@ absl::Status CheckUtf8(std::string_view name, std::string_view text) {
 }
 
 }  // namespace
+
+std::vector<std::string> SweepDocuments(std::string_view text) {
+  std::vector<std::string> docs;
+  std::string current;
+  int line = 0;
+  for (std::string_view l : Split(text, "\n", false)) {
+    ++line;
+    if (l == "---" || l.rfind("--- ", 0) == 0) {
+      if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
+      current = std::string(static_cast<size_t>(line), '\n');  // the next document starts on the next line
+      continue;
+    }
+    current.append(l).push_back('\n');
+  }
+  if (current.find_first_not_of(" \n\t") != std::string::npos) docs.push_back(current);
+  return docs;
+}
 
 absl::StatusOr<SweepPlan> ExpandSweep(std::string_view yaml, std::string_view source,
                                       const std::map<std::string, std::string>& files,

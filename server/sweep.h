@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
 
 namespace tells {
 
@@ -45,7 +46,13 @@ struct SweepPlan {
 struct SweepLimits {
   size_t max_jobs = 100000;
   size_t max_yaml_bytes = 1 << 20;
+  // Expansion stops here (DEADLINE_EXCEEDED): a submit does not outlive its call.
+  absl::Time deadline = absl::InfiniteFuture();
 };
+
+// The YAML documents of a sweep file (separated by `---` lines), each padded with the
+// lines before it so that errors give the file's own line numbers. Blank ones are left out.
+std::vector<std::string> SweepDocuments(std::string_view text);
 
 // `files` holds the text of map files the sweep refers to (`game: path`), keyed by the
 // path as written in the sweep; the client reads them and sends them along.

@@ -14,6 +14,11 @@ namespace {
 
 // Forgotten workers listed by `tells workers --all` when the request sets no limit.
 constexpr size_t kForgottenListed = 1000;
+// The most a submit may work on expanding its sweeps, whatever its deadline.
+constexpr absl::Duration kMaxSubmit = absl::Seconds(60);
+
+// Who made a call, for the log.
+std::string Who(const Caller& c) { return c.name.empty() ? std::string("a caller without a token") : c.name; }
 
 // An online backup of the database, streamed in chunks of 1 MiB from a temporary copy.
 class ExportCall final : public grpc::ServerWriteReactor<v1::ExportChunk> {
@@ -65,20 +70,38 @@ class ExportCall final : public grpc::ServerWriteReactor<v1::ExportChunk> {
 
 grpc::ServerUnaryReactor* TellsService::Submit(grpc::CallbackServerContext* ctx, const v1::SubmitRequest* req,
                                                v1::SubmitReply* reply) {
-  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+  return Unary(ctx, auth_, AuthRole::kClient, [&](const Caller& caller) -> grpc::Status {
     if (req->sweep_yaml().empty()) return Invalid("sweep_yaml", "empty");
     if (req->priority() < -1000 || req->priority() > 1000)
       return Invalid("priority", "must be in [-1000, 1000]");
-    std::map<std::string, std::string> files(req->files().begin(), req->files().end());
-    const std::string source = req->source().empty() ? "sweep.yaml" : req->source();
-    auto info = scheduler_->Submit(req->sweep_yaml(), source, req->priority(), files);
-    if (!info.ok()) {
-      spdlog::warn("submit of {} refused: {}", source, std::string(info.status().message()));
-      return ToGrpc(info.status());
+    if (req->request_id().size() > 128) return Invalid("request_id", "longer than 128 characters");
+    Submission in;
+    in.yaml = req->sweep_yaml();
+    in.source = req->source().empty() ? "sweep.yaml" : req->source();
+    in.priority = req->priority();
+    in.files = std::map<std::string, std::string>(req->files().begin(), req->files().end());
+    in.owner = caller.name;
+    in.request_id = req->request_id();
+    // The call's deadline, and at most kMaxSubmit of work whatever the client asked for.
+    in.deadline = std::min(absl::FromChrono(ctx->deadline()), absl::Now() + kMaxSubmit);
+    auto out = scheduler_->Submit(in);
+    if (!out.ok()) {
+      spdlog::warn("submit of {} by {} refused: {}", in.source, Who(caller),
+                   std::string(out.status().message()));
+      return ToGrpc(out.status());
     }
-    spdlog::info("sweep {} '{}' submitted: {} jobs, {} reused", info->row.id, info->row.name, info->total,
-                 info->reused);
-    Fill(*info, reply->mutable_sweep());
+    for (const SweepInfo& info : out->sweeps) {
+      if (out->retry) {
+        spdlog::info("sweep {} '{}' submitted again by {} (request {}): the first submit's", info.row.id,
+                     info.row.name, Who(caller), in.request_id);
+      } else {
+        spdlog::info("sweep {} '{}' submitted by {}: {} jobs, {} reused", info.row.id, info.row.name,
+                     Who(caller), info.total, info.reused);
+      }
+      Fill(info, reply->add_sweeps());
+    }
+    *reply->mutable_sweep() = reply->sweeps(0);
+    reply->set_retry(out->retry);
     return grpc::Status::OK;
   });
 }
@@ -119,12 +142,20 @@ grpc::ServerWriteReactor<v1::SweepSummary>* TellsService::Watch(grpc::CallbackSe
 
 grpc::ServerUnaryReactor* TellsService::Cancel(grpc::CallbackServerContext* ctx, const v1::SweepRef* req,
                                                v1::CancelReply* reply) {
-  return Unary(ctx, auth_, AuthRole::kClient, [&]() -> grpc::Status {
+  return Unary(ctx, auth_, AuthRole::kClient, [&](const Caller& caller) -> grpc::Status {
     auto info = Resolve(scheduler_, *req);
     if (!info.ok()) return ToGrpc(info.status());
+    // A client cancels its own sweeps; an admin anyone's.
+    if (!caller.admin() && info->row.owner != caller.name) {
+      spdlog::warn("cancel of sweep {} by {} refused: it is {}'s", info->row.id, Who(caller),
+                   info->row.owner);
+      return grpc::Status(grpc::StatusCode::PERMISSION_DENIED,
+                          Cat("sweep ", info->row.id, " was submitted by ", info->row.owner,
+                              ": only its owner or an admin token may cancel it"));
+    }
     auto n = scheduler_->Cancel(info->row.id);
     if (!n.ok()) return ToGrpc(n.status());
-    spdlog::info("sweep {} cancelled: {} jobs stopped", info->row.id, *n);
+    spdlog::info("sweep {} cancelled by {}: {} jobs stopped", info->row.id, Who(caller), *n);
     hub_->WakeWatches();  // the sweep is over: its watches say so now
     reply->set_cancelled(*n);
     auto after = scheduler_->GetSweep(info->row.id, "");
@@ -192,8 +223,10 @@ grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx
 
 grpc::ServerWriteReactor<v1::ExportChunk>* TellsService::Export(grpc::CallbackServerContext* ctx,
                                                                 const v1::ExportRequest* /*req*/) {
-  grpc::Status st = Authorize(auth_, ctx, AuthRole::kClient);
+  Caller caller;
+  grpc::Status st = Authorize(auth_, ctx, AuthRole::kAdmin, &caller);  // the whole database, anyone's sweeps
   if (!st.ok()) {
+    spdlog::warn("export refused: {}", st.error_message());
     struct Refused final : grpc::ServerWriteReactor<v1::ExportChunk> {
       void OnDone() override { delete this; }
     };
@@ -201,7 +234,7 @@ grpc::ServerWriteReactor<v1::ExportChunk>* TellsService::Export(grpc::CallbackSe
     r->Finish(st);
     return r;
   }
-  spdlog::info("export started");
+  spdlog::info("export started by {}", Who(caller));
   return new ExportCall(scheduler_);
 }
 

@@ -131,11 +131,12 @@ class MapReader {
     return absl::InvalidArgumentError(Cat(source_, ":", line, ": ", what));
   }
 
-  // A `key: value` line before `map:`.
+  // A `key: value` line before `map:`. A line that is not one is not quoted: the file may
+  // be any file at all, given as a map by mistake or on purpose, and the error is sent back.
   absl::Status Header(std::string_view line) {
     auto colon = line.find(':');
     if (colon == std::string_view::npos)
-      return Fail(line_no_, Cat("expected `key: value` or `map:`, got '", line, "'"));
+      return Fail(line_no_, "expected `key: value` or `map:` (is this a map file?)");
     std::string_view key = StripWhitespace(line.substr(0, colon));
     std::string_view value = StripWhitespace(line.substr(colon + 1));
     if (key == "map") {
@@ -160,7 +161,8 @@ class MapReader {
       }
       g_->bump_cost_ = v;
     } else {
-      return Fail(line_no_, Cat("unknown header key '", key, "' (known: name, max_steps, bump_cost, map)"));
+      return Fail(line_no_,
+                  "unknown header key (known: name, max_steps, bump_cost, map; is this a map file?)");
     }
     return absl::OkStatus();
   }

@@ -21,8 +21,6 @@ endforeach()
 add_executable(log_sink_test log_sink_test.cc)
 target_link_libraries(log_sink_test PRIVATE tells_rpc GTest::gtest_main tells_options nlohmann_json::nlohmann_json)
 gtest_discover_tests(log_sink_test DISCOVERY_TIMEOUT 60)
-# The shipped sweep files are split into documents as `tells submit` does (client/commands.h).
-target_link_libraries(sweep_test PRIVATE tells_client)
 target_compile_definitions(sweep_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The worker's parts without a coordinator.
 add_executable(worker_parts_test worker_parts_test.cc)

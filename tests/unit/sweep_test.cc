@@ -7,7 +7,6 @@
 #include <set>
 #include <string>
 
-#include "client/commands.h"
 #include "common/base/files.h"
 #include "common/base/strings.h"
 #include "common/base/utf8.h"
@@ -106,7 +105,7 @@ TEST(Sweep, TheBasePolicyIsAnAxis) {
 }
 
 // Every sweep file the repository ships (deploy/sweeps) expands, each YAML document as
-// `tells submit` sends it (SplitDocuments): a change to the sweep format cannot leave
+// the coordinator splits it (SweepDocuments): a change to the sweep format cannot leave
 // them behind.
 TEST(Sweep, TheShippedSweepFilesExpand) {
   int files = 0;
@@ -115,7 +114,7 @@ TEST(Sweep, TheShippedSweepFilesExpand) {
     ++files;
     const auto text = ReadFile(e.path());
     ASSERT_TRUE(text.ok()) << e.path();
-    for (const auto& d : SplitDocuments(*text)) {
+    for (const auto& d : SweepDocuments(*text)) {
       auto plan = Expand(d);
       ASSERT_TRUE(plan.ok()) << e.path() << ": " << plan.status();
       EXPECT_FALSE(plan->alices.empty()) << e.path();
