@@ -164,5 +164,103 @@ TEST(Trust, HostileTextsForgeNoLogRecordAndReachNoTerminalRaw) {
   EXPECT_GT(records, 4);
 }
 
+// A sweep file is not trusted to point anywhere: map files are read only beside it, and
+// what the coordinator says of a file that is not a map does not quote it.
+TEST(Trust, ASweepFileCannotUploadFilesFromElsewhere) {
+  Stack s("maps");
+  s.StartCoordinator();
+  const std::string victim = s.dir() + "/victim";
+  std::filesystem::create_directories(victim + "/.ssh");
+  std::ofstream(victim + "/.ssh/id_test") << "SECRETKEY-0123456789\n";
+  const std::string sweeps = s.dir() + "/sweeps";
+  std::filesystem::create_directories(sweeps);
+  std::filesystem::create_symlink(victim + "/.ssh/id_test", sweeps + "/link.txt");
+  std::ofstream(sweeps + "/notes.txt") << "SECRETKEY-0123456789\n";
+  std::ofstream(sweeps + "/big.txt") << std::string(70000, '.');
+  auto submit = [&](const std::string& game) {
+    const std::string file = sweeps + "/s.yaml";
+    std::ofstream(file) << "name: s\ngame: " << game << "\nalice:\n  steps: 100\n";
+    return s.Tells({"submit", file});
+  };
+  for (const auto& [game, why] : std::vector<std::pair<std::string, std::string>>{
+           {"../victim/.ssh/id_test", "'..' is not allowed"},
+           {"/etc/shadow", "relative to the sweep file's folder"},
+           {"/dev/zero", "relative to the sweep file's folder"},
+           {"link.txt", "leads outside the sweep file's folder"},
+           {"big.txt", "larger than the limit of 65536 bytes"},
+           {"missing.txt", "no such map file"}}) {
+    const CliResult r = submit(game);
+    EXPECT_EQ(r.code, 2) << game << ": " << r.err;
+    EXPECT_NE(r.err.find(why), std::string::npos) << game << ": " << r.err;
+  }
+  // A file beside the sweep that is not a map reaches the coordinator, whose error does
+  // not give its content back.
+  const CliResult notes = submit("notes.txt");
+  EXPECT_EQ(notes.code, 2) << notes.err;
+  EXPECT_NE(notes.err.find("is this a map file?"), std::string::npos) << notes.err;
+  EXPECT_EQ(notes.err.find("SECRETKEY"), std::string::npos) << notes.err;
+  EXPECT_EQ(Slurp(s.dir() + "/coordinator.log").find("SECRETKEY"), std::string::npos);
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM sweeps"), std::vector<std::string>{"0"});
+}
+
+// The sweeps of one file are stored all or none; a submit sent again with its request id
+// returns the sweeps the first made.
+TEST(Trust, SubmitsAreAllOrNothingAndRetriable) {
+  Stack s("submits");
+  s.StartCoordinator();
+  const std::string good = "name: one\ngame: nav5x5\nalice:\n  steps: 100\n";
+  const CliResult mixed =
+      s.Tells({"submit", s.Write("mixed.yaml", good + "---\nname: two\ngame: nav5x5\nalice:\n  beta: x\n")});
+  EXPECT_EQ(mixed.code, 2) << mixed.out << mixed.err;
+  EXPECT_NE(mixed.err.find("mixed.yaml:9:9: alice.beta"), std::string::npos) << mixed.err;
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM sweeps"), std::vector<std::string>{"0"});
+  const std::string both =
+      s.Write("both.yaml", good + "---\nname: two\ngame: nav5x5\nalice:\n  steps: 100\n");
+  const CliResult first = s.Tells({"submit", both, "--request-id", "nightly-42"});
+  EXPECT_EQ(first.code, 0) << first.err;
+  EXPECT_EQ(first.out, "sweep 1 'one': 1 jobs\nsweep 2 'two': 1 jobs\n");
+  const CliResult again = s.Tells({"submit", both, "--request-id", "nightly-42"});
+  EXPECT_EQ(again.code, 0) << again.err;
+  EXPECT_NE(again.out.find("sweep 2 'two': 1 jobs (submitted before with this request id)"),
+            std::string::npos)
+      << again.out;
+  EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM sweeps"), std::vector<std::string>{"2"});
+}
+
+// Sweeps belong to who submitted them: another client cannot cancel them, export needs
+// an admin token, and the log says who did what.
+TEST(Trust, RolesOwnersAndWhoDidWhat) {
+  Stack s("roles");
+  const std::string auth = s.Write("auth.txt",
+                                   "alice-token-1 client alice\nbob-token-22 client bob\n"
+                                   "root-token-333 admin root\nworker-token-4 worker\n");
+  s.StartCoordinator({"--auth-file", auth});
+  const std::vector<std::string> alice = {"TELLS_TOKEN=alice-token-1"}, bob = {"TELLS_TOKEN=bob-token-22"},
+                                 root = {"TELLS_TOKEN=root-token-333"};
+  const std::string sweep = s.Write("s.yaml", "name: mine\ngame: nav5x5\nalice:\n  steps: 100\n");
+  ASSERT_EQ(s.Tells({"submit", sweep}, alice).code, 0);
+  ASSERT_EQ(s.Tells({"submit", sweep}, bob).code, 0);
+  CliResult r = s.Tells({"cancel", "1"}, bob);
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("sweep 1 was submitted by alice: only its owner or an admin token may cancel it"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(s.Tells({"cancel", "2"}, bob).code, 0);
+  r = s.Tells({"export", "--out", s.dir() + "/copy.db"}, alice);
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("token has role client; this call needs role admin"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(s.dir() + "/copy.db"));
+  EXPECT_EQ(s.Tells({"cancel", "1"}, root).code, 0);
+  EXPECT_EQ(s.Tells({"export", "--out", s.dir() + "/copy.db"}, root).code, 0);
+  EXPECT_EQ(Query(s.db(), "SELECT id, owner FROM sweeps ORDER BY id"),
+            (std::vector<std::string>{"1|alice", "2|bob"}));
+  const std::string log = Slurp(s.dir() + "/coordinator.log");
+  for (const char* line : {"sweep 1 'mine' submitted by alice", "sweep 2 'mine' submitted by bob",
+                           "cancel of sweep 1 by bob refused", "sweep 2 cancelled by bob",
+                           "sweep 1 cancelled by root", "export started by root", "export refused"}) {
+    EXPECT_NE(log.find(line), std::string::npos) << line << "\n" << log;
+  }
+}
+
 }  // namespace
 }  // namespace tells::testing

@@ -111,5 +111,61 @@ TEST_F(SchedulerTest, ARestartedWorkerTakesUpItsRegistrationWithItsSecretOnly) {
   EXPECT_TRUE(*scheduler_->Complete(again.worker_id, l.job_id, l.lease_id, l.key, Run(l)));
 }
 
+constexpr const char* kTwoDocuments =
+    "name: first\ngame: nav5x5\nalice:\n  steps: 200\n---\nname: second\ngame: nav5x5\nalice:\n  steps: "
+    "300\n";
+
+TEST_F(SchedulerTest, TheSweepsOfAFileAreStoredAllOrNone) {
+  Submission in{kTwoDocuments, "two.yaml", 0, {}, "alice", "", absl::InfiniteFuture()};
+  const Submitted both = *scheduler_->Submit(in);
+  ASSERT_EQ(both.sweeps.size(), 2u);
+  EXPECT_EQ(both.sweeps[0].row.name, "first");
+  EXPECT_EQ(both.sweeps[1].row.name, "second");
+  EXPECT_EQ(both.sweeps[1].row.owner, "alice");
+  // A bad second document: nothing of the file is stored, and the error has its line.
+  in.yaml = std::string(kTwoDocuments) + "---\nname: third\ngame: nav5x5\nalice:\n  beta: .nan\n";
+  const auto refused = scheduler_->Submit(in);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("two.yaml:14:9: alice.beta"), std::string::npos)
+      << refused.status();
+  EXPECT_EQ(scheduler_->List().size(), 2u);
+  Restart();
+  EXPECT_EQ(scheduler_->List().size(), 2u);
+}
+
+TEST_F(SchedulerTest, ASubmitRetriedWithItsRequestIdReturnsTheFirstSweeps) {
+  Submission in{kTwoDocuments, "two.yaml", 0, {}, "alice", "req-1", absl::InfiniteFuture()};
+  const Submitted first = *scheduler_->Submit(in);
+  EXPECT_FALSE(first.retry);
+  const Submitted again = *scheduler_->Submit(in);
+  EXPECT_TRUE(again.retry);
+  ASSERT_EQ(again.sweeps.size(), 2u);
+  EXPECT_EQ(again.sweeps[0].row.id, first.sweeps[0].row.id);
+  EXPECT_EQ(again.sweeps[1].row.id, first.sweeps[1].row.id);
+  EXPECT_EQ(scheduler_->List().size(), 2u);
+  Restart();  // the request ids are stored with the sweeps
+  EXPECT_TRUE(scheduler_->Submit(in)->retry);
+  // Another owner's request id is its own: no probing for what others submitted.
+  in.owner = "bob";
+  EXPECT_FALSE(scheduler_->Submit(in)->retry);
+  EXPECT_EQ(scheduler_->List().size(), 4u);
+}
+
+TEST_F(SchedulerTest, ASubmitPastItsDeadlineStoresNothing) {
+  Submission in{"name: big\ngame: nav5x5\nalice:\n  seeds: 2000\n",
+                "big.yaml",
+                0,
+                {},
+                "",
+                "",
+                absl::Now() - absl::Seconds(1)};
+  const auto late = scheduler_->Submit(in);
+  EXPECT_EQ(late.status().code(), absl::StatusCode::kDeadlineExceeded) << late.status();
+  EXPECT_NE(late.status().message().find("nothing was stored"), std::string::npos);
+  EXPECT_TRUE(scheduler_->List().empty());
+  in.deadline = absl::Now() + absl::Seconds(60);
+  EXPECT_TRUE(scheduler_->Submit(in).ok());
+}
+
 }  // namespace
 }  // namespace tells
