@@ -149,6 +149,10 @@ int Serve(const Flags& f, const Auth& auth, Scheduler* scheduler, const sigset_t
     std::cerr << "tells-coordinator: cannot listen on " << f.listen << "\n";
     return 1;
   }
+  scheduler->SetOnDamaged([&server](const absl::Status& st) {
+    spdlog::error("{}; health is NOT_SERVING", std::string(st.message()));
+    server->GetHealthCheckService()->SetServingStatus(false);
+  });
   WritePortFile(f.port_file, port);
   spdlog::info("listening on {} (port {}), database {}, auth {}, tls {}", f.listen, port, f.db,
                auth.enabled() ? "on" : "off", f.tls_cert.empty() ? "off" : "on");

@@ -105,7 +105,17 @@ absl::Status Scheduler::ApplyLocked(Batch& batch) {
   }
   if (auto st = store_->Apply(batch); !st.ok()) {
     batch.jobs.resize(own);
-    return st;
+    if (st.code() != absl::StatusCode::kDataLoss) return st;
+    // The file is damaged: nothing more is leased (a job run now could not be recorded),
+    // and the callers keep what they sent (a worker spools its results) until it is restored.
+    const absl::Status damaged =
+        absl::UnavailableError(Cat("the coordinator's database is damaged (", st.message(),
+                                   "): it records and leases nothing until it is restored from a backup"));
+    if (damaged_.ok()) {
+      damaged_ = damaged;
+      if (on_damaged_) on_damaged_(damaged_);
+    }
+    return damaged;
   }
   dirty_.clear();
   batch.jobs.resize(own);
@@ -202,6 +212,11 @@ void Scheduler::RememberLease(Job& job) {
   if (job.row.lease_id == 0 || job.row.worker.empty()) return;
   if (job.past_leases.size() >= kPastLeases) job.past_leases.erase(job.past_leases.begin());
   job.past_leases.emplace_back(job.row.lease_id, job.row.worker);
+}
+
+void Scheduler::SetOnDamaged(std::function<void(const absl::Status&)> f) {
+  absl::MutexLock lock(&mu_);
+  on_damaged_ = std::move(f);
 }
 
 absl::Status Scheduler::Backup(const std::string& path) { return store_->Backup(path); }

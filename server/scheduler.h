@@ -210,6 +210,9 @@ class Scheduler {
   absl::StatusOr<std::vector<WorkerRow>> ForgetWorkers();
   // Called (outside the lock) whenever jobs may have become available to lease.
   void SetOnPending(std::function<void()> f);
+  // Called once, under the lock (it must not call the scheduler), when a write finds the
+  // database damaged: from then on nothing is leased, and writes fail with UNAVAILABLE.
+  void SetOnDamaged(std::function<void(const absl::Status&)> f);
 
   const SchedulerOptions& options() const { return options_; }
 
@@ -305,6 +308,8 @@ class Scheduler {
   int64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t drained_checkpoint_ms_ ABSL_GUARDED_BY(mu_) = 0;  // when TryLease last asked for a checkpoint
   std::function<void()> on_pending_ ABSL_GUARDED_BY(mu_);
+  absl::Status damaged_ ABSL_GUARDED_BY(mu_);  // not OK once a write found the database damaged
+  std::function<void(const absl::Status&)> on_damaged_ ABSL_GUARDED_BY(mu_);
   // Jobs whose lease changed in memory but not yet in the store. Leases are written
   // behind, with the next batch, or by Tick once the oldest has waited kWriteBehindMs:
   // losing one in a crash only makes the job pending again, and its worker re-attaches

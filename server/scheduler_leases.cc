@@ -53,6 +53,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
   if (wit == workers_.end())
     return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
   if (wit->second.leaving) return absl::FailedPreconditionError(Cat("worker ", worker_id, " is stopping"));
+  if (!damaged_.ok()) return damaged_;
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
   const std::vector<int64_t> picked =

@@ -1,5 +1,6 @@
 #include "server/sqlite_store.h"
 
+#include <algorithm>
 #include <filesystem>
 
 #include "common/base/status.h"
@@ -55,6 +56,27 @@ SqliteStore::~SqliteStore() {
   if (db_ != nullptr) sqlite3_close_v2(db_);  // the last connection: checkpoints and removes the WAL
 }
 
+namespace {
+
+// SQLite's own check of every page and index (without matching indexes to their tables),
+// before the coordinator trusts the file. A damaged file is not opened: carrying on would
+// fail some writes and not others.
+absl::Status QuickCheck(sqlite3* db, const std::string& path) {
+  Stmt q(db, "PRAGMA quick_check(5)");
+  std::vector<std::string> problems;
+  int rc = SQLITE_ROW;
+  while (q.ok() && (rc = sqlite3_step(q.get())) == SQLITE_ROW) problems.push_back(ColumnText(q.get(), 0));
+  if (q.ok() && rc == SQLITE_DONE && problems == std::vector<std::string>{"ok"}) return absl::OkStatus();
+  std::string found = problems.empty() ? std::string(sqlite3_errmsg(db)) : problems.front();
+  std::replace(found.begin(), found.end(), '\n', ' ');
+  return absl::DataLossError(Cat(path, ": the database is damaged (", found,
+                                 "); the coordinator does not start on it. Restore the last backup made with "
+                                 "`tells export` (copy it over this file and remove ",
+                                 path, "-wal), or save what can be read with `sqlite3 ", path, " .recover`"));
+}
+
+}  // namespace
+
 absl::Status SqliteStore::Open(const std::string& path, const SqliteOptions& options) {
   absl::MutexLock lock(&mu_);
   // A database made now holds nothing until its schema is in: it is made without waiting
@@ -74,6 +96,7 @@ absl::Status SqliteStore::Open(const std::string& path, const SqliteOptions& opt
   if (options.cache_mb > 0) {
     RETURN_IF_ERROR(SqliteExec(db_, Cat("PRAGMA cache_size=-", int64_t{1024} * options.cache_mb).c_str()));
   }
+  if (!fresh) RETURN_IF_ERROR(QuickCheck(db_, path));
   RETURN_IF_ERROR(MigrateSchema(db_, path));
   // From here on a commit survives the process (WAL), and a checkpoint waits for the disk,
   // so that it survives the machine too.

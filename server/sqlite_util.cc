@@ -18,9 +18,10 @@ void BindBlob(sqlite3_stmt* s, int i, const std::string& v) {
 }
 
 absl::Status SqliteError(sqlite3* db, const char* what) {
-  const int code = sqlite3_errcode(db);
+  const int code = sqlite3_errcode(db) & 0xff;
   const std::string msg = Cat("sqlite: ", what, ": ", sqlite3_errmsg(db));
   if (code == SQLITE_FULL) return absl::ResourceExhaustedError(msg);
+  if (code == SQLITE_CORRUPT || code == SQLITE_NOTADB) return absl::DataLossError(msg);
   if (code == SQLITE_BUSY || code == SQLITE_IOERR) return absl::UnavailableError(msg);
   return absl::InternalError(msg);
 }
@@ -30,7 +31,9 @@ absl::Status SqliteExec(sqlite3* db, const char* sql) {
   if (sqlite3_exec(db, sql, nullptr, nullptr, &err) != SQLITE_OK) {
     const std::string msg = err ? err : "unknown error";
     sqlite3_free(err);
-    if (sqlite3_errcode(db) == SQLITE_FULL) return absl::ResourceExhaustedError(Cat("sqlite: ", msg));
+    const int code = sqlite3_errcode(db) & 0xff;
+    if (code == SQLITE_FULL) return absl::ResourceExhaustedError(Cat("sqlite: ", msg));
+    if (code == SQLITE_CORRUPT || code == SQLITE_NOTADB) return absl::DataLossError(Cat("sqlite: ", msg));
     return absl::InternalError(Cat("sqlite: ", msg));
   }
   return absl::OkStatus();

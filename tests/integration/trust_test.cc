@@ -5,6 +5,7 @@
 
 #include <signal.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -260,6 +261,33 @@ TEST(Trust, RolesOwnersAndWhoDidWhat) {
                            "sweep 1 cancelled by root", "export started by root", "export refused"}) {
     EXPECT_NE(log.find(line), std::string::npos) << line << "\n" << log;
   }
+}
+
+// A damaged database is found when the coordinator opens it, which then refuses to start
+// and says how to restore (before, it served, refused every completion, and its workers
+// retrained the same jobs for ever).
+TEST(Trust, ACoordinatorRefusesToStartOnADamagedDatabase) {
+  Stack s("damaged");
+  s.StartCoordinator();
+  s.StartWorker("w", 2);
+  const std::string sweep = "name: s\ngame: nav5x5\nalice:\n  seeds: 20\n  steps: 200\n";
+  ASSERT_EQ(s.Tells({"submit", "--wait", s.Write("s.yaml", sweep)}).code, 0);
+  s.KillCoordinator(SIGTERM);  // a clean stop folds the journal into the file
+  const auto size = std::filesystem::file_size(s.db());
+  ASSERT_GT(size, 16384u);
+  {
+    std::fstream f(s.db(), std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(size / 2 / 4096 * 4096));
+    const std::string garbage(8192, '\x5a');
+    f.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  const std::string err = s.dir() + "/start.err";
+  const int rc = std::system(
+      (std::string(TELLS_COORDINATOR_BIN) + " --db " + s.db() + " --listen 127.0.0.1:0 2> " + err).c_str());
+  EXPECT_NE(rc, 0);
+  const std::string said = Slurp(err);
+  EXPECT_NE(said.find("the database is damaged"), std::string::npos) << said;
+  EXPECT_NE(said.find("tells export"), std::string::npos) << said;
 }
 
 }  // namespace

@@ -28,10 +28,11 @@ class FlakyStore final : public Store {
  public:
   explicit FlakyStore(Store* inner) : inner_(inner) {}
   int fail_next = 0;
+  absl::Status failure = absl::ResourceExhaustedError("disk full");
   absl::Status Apply(const Batch& b) override {
     if (fail_next > 0) {
       --fail_next;
-      return absl::ResourceExhaustedError("disk full");
+      return failure;
     }
     return inner_->Apply(b);
   }

@@ -167,5 +167,29 @@ TEST_F(SchedulerTest, ASubmitPastItsDeadlineStoresNothing) {
   EXPECT_TRUE(scheduler_->Submit(in).ok());
 }
 
+// A write that finds the database damaged stops leasing at once: a job run now could not
+// be recorded (before, every completion was refused and the job leased again for ever).
+// The refusals are UNAVAILABLE, which a worker keeps its results through.
+TEST_F(SchedulerTest, ADamagedDatabaseStopsLeasingAndRefusesWritesAsUnavailable) {
+  int damaged_calls = 0;
+  scheduler_->SetOnDamaged([&](const absl::Status&) { ++damaged_calls; });
+  const SweepInfo s = *scheduler_->Submit(kOneAlice + std::string("  seeds: 2\n"), "two.yaml", 0, {});
+  const std::string w = Worker();
+  const Lease l = (*scheduler_->TryLease(w, 1))[0];
+  flaky_.failure = absl::DataLossError("sqlite: write: database disk image is malformed");
+  flaky_.fail_next = 1;
+  const auto completed = scheduler_->Complete(w, l.job_id, l.lease_id, l.key, Run(l));
+  EXPECT_EQ(completed.status().code(), absl::StatusCode::kUnavailable) << completed.status();
+  EXPECT_NE(completed.status().message().find(
+                "database is damaged (sqlite: write: database disk image is malformed)"),
+            std::string::npos);
+  EXPECT_EQ(damaged_calls, 1);
+  const auto leased = scheduler_->TryLease(w, 1);  // the other job stays pending
+  EXPECT_EQ(leased.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(Count(s.row.id, JobState::kPending), 1);
+  EXPECT_EQ(Count(s.row.id, JobState::kDone), 0);
+  EXPECT_EQ(damaged_calls, 1);  // told once
+}
+
 }  // namespace
 }  // namespace tells
