@@ -28,7 +28,12 @@ std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {
 
 int ReportError(const std::string& what, const grpc::Status& st) {
   std::string msg = Printable(st.error_message());  // it may quote what a user typed
-  if (st.error_code() == grpc::StatusCode::UNAVAILABLE) msg = "coordinator unreachable (" + msg + ")";
+  if (st.error_code() == grpc::StatusCode::UNAVAILABLE) {
+    // What gRPC says of a plaintext call to a coordinator that serves TLS.
+    const bool tls_hint = msg.find("Socket closed") != std::string::npos;
+    msg = "coordinator unreachable (" + msg + ")" +
+          (tls_hint ? "; a coordinator serving TLS closes plaintext connections: pass --tls-ca" : "");
+  }
   if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) msg = "no answer before the deadline";
   std::cerr << "tells: " << what << ": " << msg << "\n";
   return st.error_code() == grpc::StatusCode::INVALID_ARGUMENT ? 2 : 1;

@@ -46,4 +46,4 @@ target_link_libraries(tells_job PUBLIC tells_game tells_result_proto nlohmann_js
 
 # How the CLI and the workers connect to the coordinator: plaintext or TLS credentials.
 add_library(tells_net net/channel.cc)
-target_link_libraries(tells_net PUBLIC gRPC::grpc++ tells_base PRIVATE tells_options)
+target_link_libraries(tells_net PUBLIC gRPC::grpc++ tells_base PRIVATE OpenSSL::Crypto tells_options)

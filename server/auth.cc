@@ -77,7 +77,9 @@ absl::StatusOr<Auth> Auth::FromText(const std::string& text, const std::string& 
 absl::StatusOr<Caller> Auth::Check(const std::optional<std::string>& token, AuthRole needed) const {
   if (!enabled_) return Caller{};
   if (!token.has_value() || token->empty()) {
-    return absl::UnauthenticatedError("missing token: pass --token or set TELLS_TOKEN");
+    return absl::UnauthenticatedError(
+        needed == AuthRole::kWorker ? "missing token: give tells-worker --auth-file FILE or set TELLS_TOKEN"
+                                    : "missing token: pass --token or set TELLS_TOKEN");
   }
   // Hashes are compared, each in full: the time taken says nothing of how close a guess was.
   const std::string digest = Sha256Hex(*token);

@@ -226,7 +226,7 @@ size_t Scheduler::LeasedJobs() {
   return leased_.size();
 }
 
-absl::Status Scheduler::Tick() {
+absl::Status Scheduler::Tick(std::vector<ExpiredLease>* expired) {
   bool requeued = false;
   {
     absl::MutexLock lock(&mu_);
@@ -243,7 +243,10 @@ absl::Status Scheduler::Tick() {
     const bool write_behind = !dirty_.empty() && now - dirty_since_ms_ >= kWriteBehindMs;
     if (batch.jobs.empty() && !write_behind) return absl::OkStatus();
     if (auto st = ApplyLocked(batch); !st.ok()) return st;
-    for (const auto& r : batch.jobs) SetJobLocked(jobs_.at(r.id), r);
+    for (const auto& r : batch.jobs) {
+      if (expired != nullptr) expired->push_back(ExpiredLease{r.id, r.worker});
+      SetJobLocked(jobs_.at(r.id), r);
+    }
     requeued = !batch.jobs.empty();
   }
   if (requeued) Notify();

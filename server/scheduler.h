@@ -131,6 +131,11 @@ struct Submitted {
   bool retry = false;             // the request id's first submit made them
 };
 
+struct ExpiredLease {
+  int64_t job_id = 0;
+  std::string worker_id;  // who held it
+};
+
 struct HeartbeatResult {
   std::vector<int64_t> cancel;
   std::vector<int64_t> requeued;  // leased to the worker, not held by it: the lease reply was lost
@@ -201,8 +206,8 @@ class Scheduler {
   absl::StatusOr<bool> Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                             const std::string& error, bool hand_back);
 
-  // Requeues expired leases. Call periodically.
-  absl::Status Tick();
+  // Requeues expired leases, and says which (if `expired` is given). Call periodically.
+  absl::Status Tick(std::vector<ExpiredLease>* expired = nullptr);
   // Writes the leases held only in memory (see dirty_): a coordinator that stops calls it
   // once no more results can arrive, so that its database shows every job it had leased.
   absl::Status Flush();

@@ -120,8 +120,12 @@ bool ServiceHub::ServeLocked(bool woken, bool watches_woken) {
 }
 
 void ServiceHub::TickScheduler(HubClock::time_point now, HubClock::time_point* last_forget) {
-  if (auto st = scheduler_->Tick(); !st.ok())
+  std::vector<ExpiredLease> expired;
+  if (auto st = scheduler_->Tick(&expired); !st.ok())
     spdlog::error("lease expiry failed: {}", std::string(st.message()));
+  for (const auto& e : expired) {
+    spdlog::warn("job {} requeued: its lease to {} expired without a heartbeat", e.job_id, e.worker_id);
+  }
   if (now - *last_forget < kForgetEvery) return;
   *last_forget = now;
   const auto gone = scheduler_->ForgetWorkers();

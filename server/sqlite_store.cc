@@ -75,10 +75,20 @@ absl::Status QuickCheck(sqlite3* db, const std::string& path) {
                                  path, "-wal), or save what can be read with `sqlite3 ", path, " .recover`"));
 }
 
+// An error of opening `path`, saying which file (a read-only one, a damaged one).
+absl::Status Named(const std::string& path, const absl::Status& st) {
+  if (st.ok() || st.message().rfind(path, 0) == 0) return st;
+  return absl::Status(st.code(), Cat(path, ": ", st.message()));
+}
+
 }  // namespace
 
 absl::Status SqliteStore::Open(const std::string& path, const SqliteOptions& options) {
   absl::MutexLock lock(&mu_);
+  return Named(path, OpenLocked(path, options));
+}
+
+absl::Status SqliteStore::OpenLocked(const std::string& path, const SqliteOptions& options) {
   // A database made now holds nothing until its schema is in: it is made without waiting
   // for the disk. A crash meanwhile loses nothing: at worst the file is made again.
   std::error_code ec;

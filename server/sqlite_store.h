@@ -59,6 +59,8 @@ class SqliteStore final : public Store {
     kUpsertWorker
   };
 
+  absl::Status OpenLocked(const std::string& path, const SqliteOptions& options)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Prepare() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status ApplyLocked(const Batch& b) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Binds arguments 1..n and steps once. Strings are bound in place, not copied: the

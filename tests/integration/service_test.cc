@@ -117,6 +117,8 @@ TEST(Service, KilledWorkerJobIsRequeuedAndResultsAreExactlyOnceAndIdentical) {
   EXPECT_EQ(Digests(s.db()), reference);  // every result once, byte-identical digests
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM jobs WHERE state = 4"), std::vector<std::string>{"4"});
   EXPECT_EQ(Query(s.db(), "SELECT SUM(attempts) FROM jobs"), std::vector<std::string>{"0"});  // not a failure
+  EXPECT_NE(Slurp(s.dir() + "/coordinator.log").find("its lease to victim-1 expired without a heartbeat"),
+            std::string::npos);
 }
 
 TEST(Service, KilledCoordinatorRestartsAndTheSweepFinishes) {
@@ -189,6 +191,13 @@ TEST(Service, BadTokensAndBadInputAreRefusedAndTheCoordinatorStaysUp) {
   r = s.Tells({"list"}, env);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(Query(s.db(), "SELECT COUNT(*) FROM sweeps"), std::vector<std::string>{"0"});
+  // A worker without a token is told what gives it one (it has no --token flag).
+  const pid_t tokenless = s.StartWorker("tokenless");
+  EXPECT_TRUE(WaitFor(
+      [&] { return Slurp(s.dir() + "/worker-tokenless.log").find("--auth-file") != std::string::npos; },
+      std::chrono::seconds(10)))
+      << Slurp(s.dir() + "/worker-tokenless.log");
+  s.KillWorker(tokenless, SIGTERM);
   s.StartWorker("tok", 2, {"--auth-file", s.Write("worker-token.txt", "worker-token-456\n")});
   r = s.Tells({"submit", "--wait", good}, env);
   EXPECT_EQ(r.code, 0) << r.out << r.err;
@@ -206,6 +215,9 @@ TEST(Service, TlsWithAServerCertificate) {
   // A plaintext client cannot talk to it; one that trusts the certificate can.
   const auto plain = s.Tells({"--timeout", "3", "list"});
   EXPECT_EQ(plain.code, 1) << plain.out;
+  EXPECT_NE(plain.err.find("a coordinator serving TLS closes plaintext connections: pass --tls-ca"),
+            std::string::npos)
+      << plain.err;
   s.StartWorker("tls", 1, {"--tls-ca", cert});
   const auto r = s.Tells({"--tls-ca", cert, "submit", "--wait",
                           s.Write("t.yaml", "name: t\ngame: nav5x5\nalice:\n  steps: 2000\n")});
@@ -248,6 +260,12 @@ TEST(Service, TlsWithClientCertificates) {
       s.Tells(with(trust, {"--tls-cert", d + "nope.pem", "--tls-key", d + "client.key", "list"}));
   EXPECT_EQ(missing.code, 2);
   EXPECT_NE(missing.err.find("nope.pem: cannot open file"), std::string::npos) << missing.err;
+  // A key that is not the certificate's is bad usage too, said as such.
+  const auto mismatched =
+      s.Tells(with(trust, {"--tls-cert", d + "client.pem", "--tls-key", d + "rogue.key", "list"}));
+  EXPECT_EQ(mismatched.code, 2);
+  EXPECT_NE(mismatched.err.find("rogue.key is not the private key of the certificate"), std::string::npos)
+      << mismatched.err;
   // With the CA's client certificate, the worker and the CLI get through.
   const std::vector<std::string> client = {"--tls-ca",       d + "ca.pem", "--tls-cert",
                                            d + "client.pem", "--tls-key",  d + "client.key"};
