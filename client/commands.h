@@ -29,6 +29,8 @@ int PrintCurves(Connection& c, int64_t job, const std::string& format);
 int PrintPolicy(Connection& c, int64_t job, const std::string& format);
 // all: also the `limit` most recently registered forgotten ones (0: the coordinator's 1,000).
 int Workers(Connection& c, bool all, int limit = 0);
+// Lets a quarantined worker be leased jobs again (an admin token's call).
+int ClearQuarantine(Connection& c, const std::string& worker_id);
 int Export(Connection& c, const std::string& out);
 
 struct LocalOptions {

@@ -50,6 +50,7 @@ struct Options {
   std::string doc_format = "json";
   bool all_workers = false;
   int workers_limit = 0;
+  std::string clear_worker;
   std::vector<std::string> report_sweeps;
   std::string report_dir;
   std::string out;
@@ -98,7 +99,12 @@ std::vector<Command> AddCoordinatorCommands(CLI::App& app, Options& o) {
       ->add_option("--limit", o.workers_limit,
                    "with --all: the most recently registered forgotten workers to list (default 1000)")
       ->check(CLI::Range(1, 1000000));
-  out.push_back({workers, [&o](Connection& c) { return Workers(c, o.all_workers, o.workers_limit); }});
+  workers->add_option("--clear", o.clear_worker,
+                      "let this quarantined worker be leased jobs again (admin), instead of listing");
+  out.push_back({workers, [&o](Connection& c) {
+                   return o.clear_worker.empty() ? Workers(c, o.all_workers, o.workers_limit)
+                                                 : ClearQuarantine(c, o.clear_worker);
+                 }});
   auto* report = app.add_subcommand("report", "figures and summary of a finished sweep");
   report->add_option("sweeps", o.report_sweeps, "sweep ids or names (one report over all)")->required();
   report->add_option("--out", o.report_dir, "directory for the figures and summary")->required();

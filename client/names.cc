@@ -59,6 +59,8 @@ std::string_view Name(v1::WorkerState s) {
       return "gone";
     case v1::WORKER_STATE_FORGOTTEN:
       return "forgotten";
+    case v1::WORKER_STATE_QUARANTINED:
+      return "quarantined";
     default:
       return "?";
   }

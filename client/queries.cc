@@ -8,6 +8,7 @@
 #include "client/names.h"
 #include "client/results_print.h"
 #include "client/tables.h"
+#include "common/base/printable.h"
 #include "common/base/strings.h"
 #include "common/job/result.h"
 #include "nlohmann/json.hpp"
@@ -93,6 +94,17 @@ int PrintPolicy(Connection& c, int64_t job, const std::string& format) {
   return 0;
 }
 
+int ClearQuarantine(Connection& c, const std::string& worker_id) {
+  v1::WorkerRef req;
+  req.set_worker_id(worker_id);
+  v1::WorkerInfo reply;
+  auto ctx = c.Context();
+  const grpc::Status st = c.stub().ClearQuarantine(ctx.get(), req, &reply);
+  if (!st.ok()) return ReportError("workers --clear", st);
+  std::cout << "worker " << Printable(reply.id()) << " may be leased jobs again\n";
+  return 0;
+}
+
 int Workers(Connection& c, bool all, int limit) {
   v1::WorkersReply reply;
   v1::WorkersRequest req;
@@ -102,11 +114,19 @@ int Workers(Connection& c, bool all, int limit) {
   const grpc::Status st = c.stub().Workers(ctx.get(), req, &reply);
   if (!st.ok()) return ReportError("workers", st);
   std::vector<std::vector<std::string>> rows;
+  bool quarantined = false;
   for (const auto& w : reply.workers()) {
     rows.push_back({w.id(), std::string(Name(w.state())), std::to_string(w.slots()),
-                    std::to_string(w.running()), std::to_string(w.completed())});
+                    std::to_string(w.running()), std::to_string(w.completed()), w.quarantine_reason()});
+    quarantined = quarantined || !w.quarantine_reason().empty();
   }
-  PrintTable({"worker", "state", "slots", "running", "completed"}, rows, std::cout);
+  std::vector<std::string> header = {"worker", "state", "slots", "running", "completed"};
+  if (quarantined) {
+    header.push_back("why");
+  } else {
+    for (auto& r : rows) r.pop_back();
+  }
+  PrintTable(header, rows, std::cout);
   if (reply.forgotten_left_out() > 0) {
     std::cerr << "tells: workers: " << reply.forgotten_left_out()
               << " forgotten workers registered earlier are not listed (--limit N lists more)\n";

@@ -48,6 +48,7 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   r.fields["job"] = std::to_string(j.id());
   r.fields["role"] = Name(j.role());
   r.fields["state"] = Name(j.state());
+  r.fields["verified"] = j.verified() ? "true" : "false";
   r.fields["alice_job"] = bob ? std::to_string(j.alice_job()) : "";
   r.fields["game"] = object ? JsonScalar(config.value("game", json(""))) : "";
   for (const FieldSpec& f : JobFields()) {
@@ -181,7 +182,7 @@ nlohmann::ordered_json TypedField(const std::string& name, const std::string& te
   const bool integer =
       name == "job" || name == "alice_job" || (f != nullptr && f->type == FieldType::kInteger);
   const bool number = f != nullptr && f->type == FieldType::kNumber;
-  if (f != nullptr && f->type == FieldType::kBool) return text == "true";
+  if ((f != nullptr && f->type == FieldType::kBool) || name == "verified") return text == "true";
   if (integer || number) {
     const json parsed = json::parse(text, nullptr, false);
     if (parsed.is_number()) return parsed;

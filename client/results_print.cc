@@ -54,6 +54,9 @@ std::vector<std::string> FieldColumns(const std::vector<JobResult>& rows) {
     if (std::find(fields.begin(), fields.end(), f) == fields.end()) fields.push_back(f);
   }
   for (const char* f : {"seed", "alice_job", "state"}) fields.emplace_back(f);
+  // Shown once the coordinator verifies results by replication (a second run agreed).
+  if (std::any_of(rows.begin(), rows.end(), [](const JobResult& r) { return r.field("verified") == "true"; }))
+    fields.emplace_back("verified");
   return fields;
 }
 

@@ -1,5 +1,5 @@
 # The coordinator: sweep expansion, scheduler, store, RPC layer.
-add_library(tells_server sweep.cc yaml_values.cc seed_splice.cc checked_result.cc lease_policy.cc scheduler.cc scheduler_sweeps.cc scheduler_leases.cc scheduler_results.cc scheduler_workers.cc sqlite_util.cc sqlite_schema.cc sqlite_checkpointer.cc sqlite_store.cc sqlite_reads.cc memory_store.cc auth.cc)
+add_library(tells_server sweep.cc yaml_values.cc seed_splice.cc checked_result.cc lease_policy.cc scheduler.cc scheduler_sweeps.cc scheduler_leases.cc scheduler_results.cc scheduler_verify.cc scheduler_workers.cc sqlite_util.cc sqlite_schema.cc sqlite_checkpointer.cc sqlite_store.cc sqlite_reads.cc memory_store.cc auth.cc)
 target_include_directories(tells_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_server PUBLIC tells_job yaml-cpp SQLite::SQLite3 PRIVATE tells_options)
 

@@ -105,6 +105,7 @@ void CompletionWriter::Write(std::vector<Item> items) {
     spdlog::error("internal error: {}", e.what());
     outcomes.assign(n, absl::InternalError(Cat("internal error: ", e.what())));
   }
+  for (const std::string& line : scheduler_->TakeVerifyEvents()) spdlog::info("{}", line);
   size_t next = 0;
   for (const Item& item : items) {
     const grpc::Status call_status = Answer(item, &outcomes[next]);

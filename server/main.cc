@@ -75,6 +75,10 @@ void AddFlags(CLI::App& app, Flags& f) {
   app.add_option("--max-sweep-jobs", f.scheduler.limits.max_jobs, "largest sweep accepted, in jobs")
       ->check(CLI::Range(1, 10000000));
   app.add_option("--max-message-mb", f.max_message_mb, "largest request accepted")->check(CLI::Range(1, 512));
+  app.add_option("--verify-fraction", f.scheduler.verify_fraction,
+                 "share of jobs run again on another worker, recorded only when two runs agree (the one a "
+                 "majority outvotes is quarantined); chosen by a draw from each job's key")
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--log-format", f.log_format, "text or json")->check(CLI::IsMember({"text", "json"}));
   app.add_option("--log-level", f.log_level, "debug, info, warn or error")
       ->check(CLI::IsMember({"debug", "info", "warn", "error"}));

@@ -67,6 +67,8 @@ v1::WorkerState ToProto(WorkerState s) {
       return v1::WORKER_STATE_GONE;
     case WorkerState::kForgotten:
       return v1::WORKER_STATE_FORGOTTEN;
+    case WorkerState::kQuarantined:
+      return v1::WORKER_STATE_QUARANTINED;
   }
   return v1::WORKER_STATE_UNSPECIFIED;
 }
@@ -106,8 +108,20 @@ void Fill(JobInfo&& in, v1::JobSummary* out) {
   out->set_worker(std::move(in.row.worker));
   out->set_progress(in.progress);
   out->set_error(std::move(in.row.error));
+  out->set_verified(in.row.verified);
   for (const auto& [k, v] : in.metrics) (*out->mutable_metrics())[k] = v;
   std::map<std::string, double>().swap(in.metrics);
+}
+
+void Fill(const WorkerInfo& w, v1::WorkerInfo* out) {
+  out->set_id(w.row.id);
+  out->set_name(w.row.name);
+  out->set_slots(w.row.slots);
+  out->set_running(w.running);
+  out->set_last_seen_unix_ms(w.row.last_seen_ms);
+  out->set_state(ToProto(w.state));
+  out->set_completed(w.row.completed);
+  out->set_quarantine_reason(w.row.quarantine_reason);
 }
 
 absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref) {

@@ -45,6 +45,8 @@ void Fill(JobInfo&& in, v1::JobSummary* out);
 void AddLeases(const std::vector<Lease>& leases, const std::string& worker_id,
                google::protobuf::RepeatedPtrField<v1::LeasedJob>* out);
 
+void Fill(const WorkerInfo& w, v1::WorkerInfo* out);
+
 // The sweep a reference names (by id, or by name: the latest of that name).
 absl::StatusOr<SweepInfo> Resolve(Scheduler* s, const v1::SweepRef& ref);
 // A page of a sweep's jobs into a Status reply (without metrics) or a Results reply

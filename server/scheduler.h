@@ -49,6 +49,10 @@ struct SchedulerOptions {
   // is lost or gone and holds no job; with none such, it is refused (RESOURCE_EXHAUSTED).
   size_t max_workers = 10000;
   SweepLimits limits;
+  // The share of jobs whose results are verified by replication: run again on another
+  // worker and recorded only when two runs agree (scheduler_verify.cc). Which jobs, is
+  // drawn from each job's key, so it is the same after a restart.
+  double verify_fraction = 0.0;
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
 
@@ -58,9 +62,10 @@ inline bool IsOver(SweepState s) {
 }
 enum class WorkerState {
   kAlive,
-  kLost,       // no heartbeat or call for three heartbeat intervals
-  kGone,       // said it is stopping
-  kForgotten,  // no longer tracked (SchedulerOptions::forget_workers_ms)
+  kLost,         // no heartbeat or call for three heartbeat intervals
+  kGone,         // said it is stopping
+  kForgotten,    // no longer tracked (SchedulerOptions::forget_workers_ms)
+  kQuarantined,  // its result was outvoted by two others: leased nothing until an admin clears it
 };
 
 struct SweepInfo {
@@ -162,6 +167,10 @@ class Scheduler {
   // tells.v1.Policy.
   absl::StatusOr<std::string> Curves(int64_t job_id);
   absl::StatusOr<std::string> Policy(int64_t job_id);
+  // Lets a quarantined worker be leased jobs again (an admin's call).
+  absl::StatusOr<WorkerInfo> ClearQuarantine(const std::string& worker_id);
+  // What verification by replication found since the last call, as log lines.
+  std::vector<std::string> TakeVerifyEvents();
   // The workers tracked; with `all`, the `forgotten_limit` most recently registered
   // forgotten ones too (read from the store), and `*forgotten_left_out` (if given) how
   // many older forgotten ones are not listed.
@@ -281,11 +290,41 @@ class Scheduler {
 
   // TryLease's parts (lease_policy.h): the asking worker's share, and the jobs it gets.
   ShareInputs ShareInputsLocked(const Worker& asking, int64_t now) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  std::vector<int64_t> PickJobsLocked(int n) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  std::vector<int64_t> PickJobsLocked(int n, const std::string& worker) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   // CompleteGroup's parts: a completion's rows added to the batch (or why not), and the
   // Bobs of the group's Alices unblocked; true if any was.
-  absl::Status AcceptLocked(Completion& c, int64_t now, Batch* batch) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  enum class Settled {
+    kRecorded,     // its result and the job's done row are in the batch
+    kNotRecorded,  // the job's row only: it runs again to verify the result, or failed to
+    kDropped,      // nothing: the worker ran this job for verification already
+  };
+  absl::StatusOr<Settled> AcceptLocked(Completion& c, int64_t now, Batch* batch)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The rows of an Alice's Bobs that have not finished, failed with her, added to the batch.
+  void AddFailedBobsLocked(int64_t alice_job, int64_t now, Batch* batch) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The result's row, and the job's done row, added to the batch.
+  void RecordLocked(const Job& job, Completion& c, bool verified, int64_t now, Batch* batch)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
+  // Verification by replication (scheduler_verify.cc). A run of a job chosen for it.
+  struct Run {
+    std::string worker;
+    CheckedResult result;
+  };
+  enum class Verdict { kRecord, kRunAgain, kNoAgreement, kDuplicate };
+  bool ChosenForVerifying(const JobRow& row) const;
+  // What a checked completion of a chosen job does: `*winner` is the run to record (for
+  // kRecord), `*outvoted` the workers whose runs disagreed with the majority.
+  Verdict VerifyLocked(const Job& job, const Completion& c, size_t* winner,
+                       std::vector<std::string>* outvoted) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Adds the rows a chosen job's completion changes; the outvoted workers go to
+  // staged_quarantine_.
+  Settled VerifyIntoBatchLocked(const Job& job, Completion& c, int64_t now, Batch* batch)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Whether `worker` ran `job` already (for verification): it is not leased it again.
+  bool RanLocked(int64_t job, const std::string& worker) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   bool UnblockBobsLocked(const std::vector<Completion>& group, const std::vector<size_t>& accepted,
                          int64_t now, std::vector<absl::StatusOr<bool>>* out)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -313,7 +352,15 @@ class Scheduler {
   int64_t next_worker_ ABSL_GUARDED_BY(mu_) = 1;
   int64_t drained_checkpoint_ms_ ABSL_GUARDED_BY(mu_) = 0;  // when TryLease last asked for a checkpoint
   std::function<void()> on_pending_ ABSL_GUARDED_BY(mu_);
-  absl::Status damaged_ ABSL_GUARDED_BY(mu_);  // not OK once a write found the database damaged
+  absl::Status damaged_ ABSL_GUARDED_BY(mu_);
+  // Runs of jobs chosen for verification that are not recorded yet, by job id; staged
+  // ones join once their batch is written. In memory only: after a restart a job starts
+  // its runs again.
+  std::unordered_map<int64_t, std::vector<Run>> runs_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::pair<int64_t, Run>> staged_runs_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, std::string> staged_quarantine_ ABSL_GUARDED_BY(mu_);  // worker -> why
+  std::vector<std::string> verify_events_
+      ABSL_GUARDED_BY(mu_);  // not OK once a write found the database damaged
   std::function<void(const absl::Status&)> on_damaged_ ABSL_GUARDED_BY(mu_);
   // Jobs whose lease changed in memory but not yet in the store. Leases are written
   // behind, with the next batch, or by Tick once the oldest has waited kWriteBehindMs:

@@ -27,7 +27,7 @@ ShareInputs Scheduler::ShareInputsLocked(const Worker& asking, int64_t now) cons
   return in;
 }
 
-std::vector<int64_t> Scheduler::PickJobsLocked(int n) const {
+std::vector<int64_t> Scheduler::PickJobsLocked(int n, const std::string& worker) const {
   std::vector<SweepLoad> loads;
   std::vector<std::set<int64_t>::const_iterator> next;  // each sweep's next pending job
   for (int64_t id : with_pending_) {
@@ -40,9 +40,12 @@ std::vector<int64_t> Scheduler::PickJobsLocked(int n) const {
   while (static_cast<int>(picked.size()) < n) {
     const size_t k = PickSweep(loads);
     if (k == kNoSweep) break;
-    picked.push_back(*next[k]++);  // a sweep's pending jobs in id order: Alices before their Bobs
-    loads[k].leased++;
+    // A job being verified goes to a worker that has not run it yet.
+    const int64_t job = *next[k]++;  // a sweep's pending jobs in id order: Alices before their Bobs
     loads[k].waiting--;
+    if (!runs_.empty() && RanLocked(job, worker)) continue;
+    picked.push_back(job);
+    loads[k].leased++;
   }
   return picked;
 }
@@ -54,10 +57,15 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     return absl::NotFoundError(Cat("unknown worker ", worker_id, ": register again"));
   if (wit->second.leaving) return absl::FailedPreconditionError(Cat("worker ", worker_id, " is stopping"));
   if (!damaged_.ok()) return damaged_;
+  if (wit->second.row.quarantined_ms != 0) {
+    return absl::FailedPreconditionError(Cat("worker ", worker_id, " is quarantined (",
+                                             wit->second.row.quarantine_reason,
+                                             "): it is leased nothing until an admin clears it"));
+  }
   const int64_t now = Now();
   wit->second.row.last_seen_ms = now;
   const std::vector<int64_t> picked =
-      PickJobsLocked(FairShare(max_jobs, ShareInputsLocked(wit->second, now)));
+      PickJobsLocked(FairShare(max_jobs, ShareInputsLocked(wit->second, now)), worker_id);
   if (picked.empty()) return std::vector<Lease>();
   std::vector<Lease> out;
   std::vector<JobRow> rows;

@@ -24,7 +24,7 @@ absl::StatusOr<Completion> Scheduler::ReadCompletion(const std::string& worker_i
   return Completion{worker_id, job_id, lease_id, *std::move(checked)};
 }
 
-absl::Status Scheduler::AcceptLocked(Completion& c, int64_t now, Batch* batch) {
+absl::StatusOr<Scheduler::Settled> Scheduler::AcceptLocked(Completion& c, int64_t now, Batch* batch) {
   const Job& job = jobs_.at(c.job_id);
   if (job.row.state == JobState::kBlocked) {
     return absl::FailedPreconditionError(Cat("job ", c.job_id, " was never leased"));
@@ -45,6 +45,17 @@ absl::Status Scheduler::AcceptLocked(Completion& c, int64_t now, Batch* batch) {
                                               ? "a Bob's result carries no policy"
                                               : "an Alice's result carries her policy"));
   }
+  auto wit = workers_.find(c.worker_id);
+  if (wit != workers_.end() && wit->second.row.quarantined_ms != 0) {
+    return absl::FailedPreconditionError(Cat(
+        "worker ", c.worker_id, " is quarantined: its results are not recorded until an admin clears it"));
+  }
+  if (ChosenForVerifying(job.row)) return VerifyIntoBatchLocked(job, c, now, batch);
+  RecordLocked(job, c, false, now, batch);
+  return Settled::kRecorded;
+}
+
+void Scheduler::RecordLocked(const Job& job, Completion& c, bool verified, int64_t now, Batch* batch) {
   ResultRow result{c.result.key, c.result.digest, std::move(c.result.metrics), std::move(c.result.curves), {},
                    now};
   if (!c.result.policy.empty()) {
@@ -56,21 +67,24 @@ absl::Status Scheduler::AcceptLocked(Completion& c, int64_t now, Batch* batch) {
   done.state = JobState::kDone;
   done.error.clear();
   done.updated_ms = now;
+  done.verified = verified;
   if (done.lease_id != c.lease_id) done.worker = c.worker_id;  // a late but valid result
   batch->jobs.push_back(std::move(done));
-  return absl::OkStatus();
 }
 
 std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completion> group) {
   std::vector<absl::StatusOr<bool>> out(group.size(), false);
-  bool unblocked = false;
+  bool changed = false;
   {
     absl::MutexLock lock(&mu_);
     const int64_t now = Now();
     Batch batch;
     std::vector<size_t> accepted;                 // indexes into group; batch.jobs[k] is accepted[k]'s row
+    std::vector<size_t> recorded;                 // those whose results are recorded
     std::map<std::string, int64_t> completed_by;  // worker id -> completions in this group
     std::set<int64_t> in_group;
+    staged_runs_.clear();
+    staged_quarantine_.clear();
     for (size_t i = 0; i < group.size(); ++i) {
       Completion& c = group[i];
       auto it = jobs_.find(c.job_id);
@@ -82,34 +96,54 @@ std::vector<absl::StatusOr<bool>> Scheduler::CompleteGroup(std::vector<Completio
       if (wit != workers_.end()) wit->second.row.last_seen_ms = now;
       // First valid completion wins: a job already finished (or cancelled) drops it.
       if (IsTerminal(it->second.row.state) || in_group.contains(c.job_id)) continue;
-      if (auto st = AcceptLocked(c, now, &batch); !st.ok()) {
-        out[i] = st;
+      auto settled = AcceptLocked(c, now, &batch);
+      if (!settled.ok()) {
+        out[i] = settled.status();
         continue;
       }
+      if (*settled == Settled::kDropped) continue;
       if (wit != workers_.end()) completed_by[c.worker_id]++;
       in_group.insert(c.job_id);
       accepted.push_back(i);
+      if (*settled == Settled::kRecorded) recorded.push_back(i);
     }
     if (accepted.empty()) return out;
-    for (const auto& [id, n] : completed_by) {
-      batch.workers.push_back(workers_.at(id).row);
-      batch.workers.back().completed += n;
+    for (const auto& [id, n] : completed_by) staged_quarantine_.try_emplace(id);  // every worker row once
+    for (const auto& [id, why] : staged_quarantine_) {
+      auto wit = workers_.find(id);
+      if (wit == workers_.end()) continue;
+      batch.workers.push_back(wit->second.row);
+      batch.workers.back().completed += completed_by.count(id) ? completed_by[id] : 0;
+      if (!why.empty()) {
+        batch.workers.back().quarantined_ms = now;
+        batch.workers.back().quarantine_reason = why;
+      }
     }
     if (auto st = ApplyLocked(batch); !st.ok()) {
       for (size_t i : accepted) out[i] = st;
       return out;
     }
-    for (const auto& [id, n] : completed_by) workers_.at(id).row.completed += n;
+    for (const WorkerRow& w : batch.workers) workers_.at(w.id).row = w;
+    for (auto& [job, run] : staged_runs_) runs_[job].push_back(std::move(run));
     for (size_t k = 0; k < accepted.size(); ++k) {  // ApplyLocked leaves the batch's own rows as they were
       SetJobLocked(jobs_.at(batch.jobs[k].id), std::move(batch.jobs[k]));
       out[accepted[k]] = true;
     }
-    unblocked = UnblockBobsLocked(group, accepted, now, &out);
+    for (size_t i : recorded) runs_.erase(group[i].job_id);
+    Batch failed_bobs;  // of Alices that failed verification; on a restart they are failed again
+    for (size_t i : accepted) {
+      if (jobs_.at(group[i].job_id).row.state == JobState::kFailed)
+        AddFailedBobsLocked(group[i].job_id, now, &failed_bobs);
+    }
+    if (!failed_bobs.jobs.empty() && ApplyLocked(failed_bobs).ok()) {
+      for (const auto& r : failed_bobs.jobs) SetJobLocked(jobs_.at(r.id), r);
+    }
+    changed = UnblockBobsLocked(group, recorded, now, &out) || recorded.size() < accepted.size();
     // Nothing left to run: the database may as well be made whole now, while clients read
     // their results, rather than when the coordinator closes it.
     if (leased_.empty() && with_pending_.empty()) store_->CheckpointSoon(true);
   }
-  if (unblocked) Notify();
+  if (changed) Notify();
   return out;
 }
 
@@ -151,6 +185,19 @@ bool Scheduler::UnblockBobsLocked(const std::vector<Completion>& group, const st
   return !unblock.jobs.empty();
 }
 
+void Scheduler::AddFailedBobsLocked(int64_t alice_job, int64_t now, Batch* batch) {
+  auto bobs = bobs_of_.find(alice_job);
+  if (bobs == bobs_of_.end()) return;
+  for (int64_t b : bobs->second) {
+    JobRow br = jobs_.at(b).row;
+    if (IsTerminal(br.state)) continue;
+    br.state = JobState::kFailed;
+    br.error = Cat("alice job ", alice_job, " failed");
+    br.updated_ms = now;
+    batch->jobs.push_back(std::move(br));
+  }
+}
+
 absl::StatusOr<bool> Scheduler::Fail(const std::string& worker_id, int64_t job_id, int64_t lease_id,
                                      const std::string& error, bool hand_back) {
   bool requeued = false;
@@ -175,19 +222,7 @@ absl::StatusOr<bool> Scheduler::Fail(const std::string& worker_id, int64_t job_i
       r.state = r.attempts >= options_.max_attempts ? JobState::kFailed : JobState::kPending;
     }
     batch.jobs.push_back(r);
-    if (r.state == JobState::kFailed) {
-      auto bobs = bobs_of_.find(job_id);
-      if (bobs != bobs_of_.end()) {
-        for (int64_t b : bobs->second) {
-          JobRow br = jobs_.at(b).row;
-          if (IsTerminal(br.state)) continue;
-          br.state = JobState::kFailed;
-          br.error = Cat("alice job ", job_id, " failed");
-          br.updated_ms = now;
-          batch.jobs.push_back(std::move(br));
-        }
-      }
-    }
+    if (r.state == JobState::kFailed) AddFailedBobsLocked(job_id, now, &batch);
     if (auto st = ApplyLocked(batch); !st.ok()) return st;
     for (const auto& row : batch.jobs) SetJobLocked(jobs_.at(row.id), row);
     requeued = r.state == JobState::kPending;

@@ -22,9 +22,10 @@ absl::StatusOr<std::vector<WorkerInfo>> Scheduler::Workers(bool all, size_t forg
   absl::MutexLock lock(&mu_);
   const int64_t now = Now();
   auto tracked = [&](const Worker& w) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    const WorkerState state = w.leaving            ? WorkerState::kGone
-                              : LostLocked(w, now) ? WorkerState::kLost
-                                                   : WorkerState::kAlive;
+    const WorkerState state = w.row.quarantined_ms != 0 ? WorkerState::kQuarantined
+                              : w.leaving               ? WorkerState::kGone
+                              : LostLocked(w, now)      ? WorkerState::kLost
+                                                        : WorkerState::kAlive;
     return WorkerInfo{w.row, static_cast<int>(w.running.size()), state};
   };
   if (!all) {

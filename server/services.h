@@ -38,6 +38,8 @@ class TellsService final : public tells::v1::Tells::CallbackService {
                                    v1::PolicyReply* reply) override;
   grpc::ServerUnaryReactor* Workers(grpc::CallbackServerContext* ctx, const v1::WorkersRequest* req,
                                     v1::WorkersReply* reply) override;
+  grpc::ServerUnaryReactor* ClearQuarantine(grpc::CallbackServerContext* ctx, const v1::WorkerRef* req,
+                                            v1::WorkerInfo* reply) override;
   grpc::ServerWriteReactor<v1::ExportChunk>* Export(grpc::CallbackServerContext* ctx,
                                                     const v1::ExportRequest* req) override;
 

@@ -49,7 +49,7 @@ absl::StatusOr<Snapshot> SqliteStore::Load() {
   {
     Stmt q(db_,
            "SELECT id, sweep_id, role, IFNULL(alice_job, 0), key, state, attempts, lease_id, worker, "
-           "lease_expiry_ms, reused, error, updated_ms FROM jobs ORDER BY id");
+           "lease_expiry_ms, reused, error, updated_ms, verified FROM jobs ORDER BY id");
     while (sqlite3_step(q.get()) == SQLITE_ROW) {
       JobRow r;
       r.id = sqlite3_column_int64(q.get(), 0);
@@ -64,6 +64,7 @@ absl::StatusOr<Snapshot> SqliteStore::Load() {
       r.lease_expiry_ms = sqlite3_column_int64(q.get(), 9);
       r.reused = sqlite3_column_int(q.get(), 10) != 0;
       r.error = ColumnText(q.get(), 11);
+      r.verified = sqlite3_column_int(q.get(), 13) != 0;
       r.updated_ms = sqlite3_column_int64(q.get(), 12);
       snap.jobs.push_back(std::move(r));
     }
@@ -224,6 +225,8 @@ absl::StatusOr<std::vector<WorkerRow>> SqliteStore::WorkersLocked(int64_t skip_f
     r.completed = sqlite3_column_int64(q.get(), 5);
     r.forgotten_ms = sqlite3_column_int64(q.get(), 6);
     r.secret_sha256 = ColumnText(q.get(), 7);
+    r.quarantined_ms = sqlite3_column_int64(q.get(), 8);
+    r.quarantine_reason = ColumnText(q.get(), 9);
     out.push_back(std::move(r));
   }
   if (rc != SQLITE_DONE) return SqliteError(db_, "reading workers");

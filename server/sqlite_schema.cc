@@ -100,10 +100,15 @@ ALTER TABLE results ADD COLUMN curves BLOB NOT NULL DEFAULT x'';
 ALTER TABLE policies ADD COLUMN policy BLOB NOT NULL DEFAULT x'';
 )sql",
     // 5: a worker's identity is bound to its registration (the SHA-256 of the secret it
-    // was given); a sweep has the owner that submitted it and the client's request id,
-    // so that a retried submit finds the sweep its first try made.
+    // was given), and a worker whose result two others contradicted is quarantined; a
+    // sweep has the owner that submitted it and the client's request id, so that a
+    // retried submit finds the sweep its first try made; a job's result may be verified
+    // by a second run on another worker.
     R"sql(
 ALTER TABLE workers ADD COLUMN secret_sha256 TEXT NOT NULL DEFAULT '';
+ALTER TABLE workers ADD COLUMN quarantined_ms INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE workers ADD COLUMN quarantine_reason TEXT NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN verified INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 ALTER TABLE sweeps ADD COLUMN request_id TEXT NOT NULL DEFAULT '';
 )sql",
@@ -145,7 +150,8 @@ CREATE TABLE jobs(
   lease_expiry_ms INTEGER NOT NULL,
   reused INTEGER NOT NULL,
   error TEXT NOT NULL,
-  updated_ms INTEGER NOT NULL);
+  updated_ms INTEGER NOT NULL,
+  verified INTEGER NOT NULL DEFAULT 0);
 CREATE INDEX jobs_by_sweep ON jobs(sweep_id);
 CREATE INDEX jobs_by_key ON jobs(key);
 CREATE TABLE workers(
@@ -156,7 +162,9 @@ CREATE TABLE workers(
   last_seen_ms INTEGER NOT NULL,
   completed INTEGER NOT NULL,
   forgotten_ms INTEGER NOT NULL DEFAULT 0,
-  secret_sha256 TEXT NOT NULL DEFAULT '');
+  secret_sha256 TEXT NOT NULL DEFAULT '',
+  quarantined_ms INTEGER NOT NULL DEFAULT 0,
+  quarantine_reason TEXT NOT NULL DEFAULT '');
 CREATE TABLE results(
   id INTEGER PRIMARY KEY,
   key TEXT NOT NULL UNIQUE,

@@ -26,11 +26,13 @@ constexpr const char* kWrites[] = {
     "(?, ?, ?, ?, ?, ?, ?, ?, ?) "
     "ON CONFLICT(id) DO UPDATE SET priority = excluded.priority, cancelled = excluded.cancelled",
     "INSERT INTO jobs(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker, "
-    "lease_expiry_ms, reused, error, updated_ms) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-    "?) "
+    "lease_expiry_ms, reused, error, updated_ms, verified) VALUES (?, ?, ?, NULLIF(?, 0), ?, ?, ?, ?, ?, ?, "
+    "?, "
+    "?, ?, ?, ?) "
     "ON CONFLICT(id) DO UPDATE SET state = excluded.state, attempts = excluded.attempts, "
     "lease_id = excluded.lease_id, worker = excluded.worker, lease_expiry_ms = excluded.lease_expiry_ms, "
-    "reused = excluded.reused, error = excluded.error, updated_ms = excluded.updated_ms",
+    "reused = excluded.reused, error = excluded.error, updated_ms = excluded.updated_ms, "
+    "verified = excluded.verified",
     // A job's key changes rarely (a Bob's, once his Alice's policy is known): set only then.
     // A key in the upsert's SET would rewrite its jobs_by_key entry, a random leaf of that
     // index, with every lease and completion, even when the key is the same.
@@ -175,7 +177,7 @@ absl::Status SqliteStore::ApplyLocked(const Batch& b) {
     const int64_t last_insert = sqlite3_last_insert_rowid(db_);
     RETURN_IF_ERROR(Run(kUpsertJob, r.id, r.sweep_id, std::string(RoleName(r.role)), r.alice_job,
                         r.config_json, r.key, static_cast<int32_t>(r.state), r.attempts, r.lease_id, r.worker,
-                        r.lease_expiry_ms, r.reused, r.error, r.updated_ms));
+                        r.lease_expiry_ms, r.reused, r.error, r.updated_ms, r.verified));
     // A row just inserted has its key; an upsert that updated leaves the last inserted
     // rowid as it was (so when it was this job's already, the key is set to be sure).
     const bool inserted = last_insert != r.id && sqlite3_last_insert_rowid(db_) == r.id;
@@ -183,7 +185,7 @@ absl::Status SqliteStore::ApplyLocked(const Batch& b) {
   }
   for (const auto& r : b.workers) {
     RETURN_IF_ERROR(Run(kUpsertWorker, r.id, r.name, r.slots, r.registered_ms, r.last_seen_ms, r.completed,
-                        r.forgotten_ms, r.secret_sha256));
+                        r.forgotten_ms, r.secret_sha256, r.quarantined_ms, r.quarantine_reason));
   }
   return absl::OkStatus();
 }

@@ -59,6 +59,7 @@ struct JobRow {
   bool reused = false;  // satisfied from the result cache
   std::string error;
   int64_t updated_ms = 0;
+  bool verified = false;  // a second run on another worker gave the same digest
 };
 
 struct ResultRow {
@@ -77,8 +78,10 @@ struct WorkerRow {
   int64_t registered_ms = 0;
   int64_t last_seen_ms = 0;
   int64_t completed = 0;
-  int64_t forgotten_ms = 0;   // when the coordinator stopped tracking it (0: it tracks it)
-  std::string secret_sha256;  // of the secret its registration was given
+  int64_t forgotten_ms = 0;    // when the coordinator stopped tracking it (0: it tracks it)
+  std::string secret_sha256;   // of the secret its registration was given
+  int64_t quarantined_ms = 0;  // when two runs contradicted its result (0: it is not); leased nothing
+  std::string quarantine_reason;
 };
 
 // One atomic change.

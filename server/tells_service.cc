@@ -207,16 +207,19 @@ grpc::ServerUnaryReactor* TellsService::Workers(grpc::CallbackServerContext* ctx
         req->all(), req->limit() > 0 ? static_cast<size_t>(req->limit()) : kForgottenListed, &left_out);
     if (!workers.ok()) return ToGrpc(workers.status());
     reply->set_forgotten_left_out(left_out);
-    for (const auto& w : *workers) {
-      auto* out = reply->add_workers();
-      out->set_id(w.row.id);
-      out->set_name(w.row.name);
-      out->set_slots(w.row.slots);
-      out->set_running(w.running);
-      out->set_last_seen_unix_ms(w.row.last_seen_ms);
-      out->set_state(ToProto(w.state));
-      out->set_completed(w.row.completed);
-    }
+    for (const auto& w : *workers) Fill(w, reply->add_workers());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::ServerUnaryReactor* TellsService::ClearQuarantine(grpc::CallbackServerContext* ctx,
+                                                        const v1::WorkerRef* req, v1::WorkerInfo* reply) {
+  return Unary(ctx, auth_, AuthRole::kAdmin, [&](const Caller& caller) -> grpc::Status {
+    if (auto st = CheckWorkerId(req->worker_id()); !st.ok()) return st;
+    auto w = scheduler_->ClearQuarantine(req->worker_id());
+    if (!w.ok()) return ToGrpc(w.status());
+    spdlog::info("worker {} cleared of its quarantine by {}", req->worker_id(), Who(caller));
+    Fill(*w, reply);
     return grpc::Status::OK;
   });
 }

@@ -312,7 +312,7 @@ TEST(RpcMutation, RandomRequestsToEveryCallAreAnsweredAndChangeNothingTheyShould
     ASSERT_NE(sd, nullptr) << service;
     for (int i = 0; i < sd->method_count(); ++i) methods.push_back(sd->method(i));
   }
-  ASSERT_EQ(methods.size(), 16u);
+  ASSERT_EQ(methods.size(), 17u);
 
   // Four callers at once, as a coordinator serves them, each with its own seed and
   // share of the rounds. TELLS_MUTATION_ROUNDS and TELLS_MUTATION_SEED search longer or

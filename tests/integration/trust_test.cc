@@ -20,6 +20,7 @@
 #include "tells/v1/tells.pb.h"
 #include "tests/integration/harness.h"
 #include "tests/integration/service_helpers.h"
+#include "worker/job/run.h"
 
 namespace tells::testing {
 namespace {
@@ -288,6 +289,61 @@ TEST(Trust, ACoordinatorRefusesToStartOnADamagedDatabase) {
   const std::string said = Slurp(err);
   EXPECT_NE(said.find("the database is damaged"), std::string::npos) << said;
   EXPECT_NE(said.find("tells export"), std::string::npos) << said;
+}
+
+// Verification by replication catches a worker built to lie: it trains its job for real
+// and sends a result with one number changed, signed anew. Two honest workers run the job
+// again; the majority is recorded, and the liar is quarantined until an admin clears it.
+TEST(Trust, ReplicationCatchesALyingWorker) {
+  Stack s("liar");
+  s.StartCoordinator({"--verify-fraction", "1", "--heartbeat-ms", "300"});
+  ASSERT_EQ(
+      s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 20000\n")}).code, 0);
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  TestWorker liar;
+  const v1::LeaseReply leased = RegisterAndLease(stub.get(), "liar", 1, &liar);
+  ASSERT_EQ(leased.jobs_size(), 1);
+  const v1::LeasedJob& job = leased.jobs(0);
+  auto spec = ParseJobText(job.job_json(), "job", ".");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  v1::Result lie = *RunJob(*spec);
+  for (auto& m : *lie.mutable_metrics()) {
+    if (m.name() == "exact_reward") m.set_value(0.5);
+  }
+  SignResult(&lie);
+  v1::CompleteRequest complete;
+  liar.Name(&complete);
+  complete.set_job_id(job.job_id());
+  complete.set_lease_id(job.lease_id());
+  complete.set_key(job.key());
+  *complete.mutable_result() = lie;
+  v1::CompleteReply accepted;
+  ASSERT_TRUE(stub->Complete(CallContext(std::chrono::seconds(20)).get(), complete, &accepted).ok());
+  s.StartWorker("honest1");
+  s.StartWorker("honest2");
+  ASSERT_TRUE(WaitFor(
+      [&] { return Query(s.db(), "SELECT state, verified FROM jobs") == std::vector<std::string>{"4|1"}; },
+      std::chrono::seconds(60)))
+      << Slurp(s.dir() + "/coordinator.log");
+  const CliResult results = s.Tells({"results", "one", "--format", "json"});
+  ASSERT_EQ(results.code, 0) << results.err;
+  const auto rows = nlohmann::json::parse(results.out);
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0]["verified"], true);
+  EXPECT_NE(rows[0]["metrics"]["exact_reward"], 0.5);
+  const CliResult workers = s.Tells({"workers"});
+  const size_t row = workers.out.find(liar.id + " ");
+  ASSERT_NE(row, std::string::npos) << workers.out;
+  EXPECT_EQ(workers.out.substr(row, workers.out.find('\n', row) - row).find("quarantined"),
+            liar.id.size() + 5)
+      << workers.out;
+  EXPECT_NE(workers.out.find("disagreed with two other workers'"), std::string::npos) << workers.out;
+  const std::string log = Slurp(s.dir() + "/coordinator.log");
+  EXPECT_NE(log.find("worker " + liar.id + " quarantined"), std::string::npos) << log;
+  // Cleared by an admin (without an auth file, every caller is one), it may lease again.
+  const CliResult cleared = s.Tells({"workers", "--clear", liar.id});
+  EXPECT_EQ(cleared.code, 0) << cleared.err;
+  EXPECT_EQ(s.Tells({"workers"}).out.find("quarantined"), std::string::npos);
 }
 
 }  // namespace

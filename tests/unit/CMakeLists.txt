@@ -1,6 +1,6 @@
 include(GoogleTest)
 set(TELLS_UNIT_TESTS rng_test det_math_test game_test alice_loss_test exact_test alice_test bob_grad_test bob_test job_test)
-set(TELLS_SERVER_TESTS store_test sqlite_store_test sweep_test scheduler_test scheduler_writes_test scheduler_trust_test auth_test lease_policy_test mutation_test)
+set(TELLS_SERVER_TESTS store_test sqlite_store_test sweep_test scheduler_test scheduler_writes_test scheduler_trust_test scheduler_verify_test auth_test lease_policy_test mutation_test)
 foreach(t ${TELLS_SERVER_TESTS})
   add_executable(${t} ${t}.cc)
   target_link_libraries(${t} PRIVATE tells_server tells_job_run GTest::gtest_main tells_options)

@@ -76,6 +76,7 @@ class SchedulerTest : public ::testing::Test {
     o.max_attempts = 2;
     o.forget_workers_ms = forget_ms_;
     o.max_workers = max_workers_;
+    o.verify_fraction = verify_fraction_;
     o.now_ms = [this] { return now_; };
     scheduler_ = *Scheduler::Create(&flaky_, o);
   }
@@ -109,6 +110,7 @@ class SchedulerTest : public ::testing::Test {
   int64_t now_ = 1000000;
   int64_t forget_ms_ = 60000;
   size_t max_workers_ = 10000;
+  double verify_fraction_ = 0.0;
   std::unique_ptr<Store> memory_ = NewMemoryStore();
   FlakyStore flaky_{memory_.get()};
   std::unique_ptr<Scheduler> scheduler_;
