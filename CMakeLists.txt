@@ -13,6 +13,7 @@ endif()
 
 option(TELLS_BUILD_TESTS "Build the test suites" ON)
 option(TELLS_BUILD_BENCH "Build the benchmarks" ON)
+option(TELLS_BUILD_FUZZ "Build the parsers' fuzz targets for libFuzzer (clang; tests/fuzz/run.sh)" OFF)
 option(TELLS_STATIC_DEPS "Link gRPC, protobuf, abseil, OpenSSL, SQLite and yaml-cpp from their static archives (the container image does)" OFF)
 set(TELLS_SANITIZE "" CACHE STRING "Build everything with these sanitizers, e.g. address,undefined (empty: none)")
 
@@ -58,7 +59,9 @@ add_subdirectory(worker)
 add_subdirectory(server)
 add_subdirectory(client)
 
-if(TELLS_BUILD_TESTS)
+if(TELLS_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
+elseif(TELLS_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED CONFIG)
   add_subdirectory(tests)

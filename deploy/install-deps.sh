@@ -14,7 +14,7 @@ libgtest-dev libgmock-dev libbenchmark-dev gnuplot-nox"
 # What the checks need (formatting, lint, rendering the Kubernetes manifests); the
 # container build sets TELLS_DEPS_MINIMAL=1 to skip them.
 if [ -z "${TELLS_DEPS_MINIMAL:-}" ]; then
-  PKGS="$PKGS clang-format clang-tidy"
+  PKGS="$PKGS clang-format clang-tidy clang"  # clang: libFuzzer, for tests/fuzz/run.sh
   # Any kubectl with kustomize will do; Debian's is kubernetes-client.
   command -v kubectl >/dev/null 2>&1 || PKGS="$PKGS kubernetes-client"
 fi

@@ -79,6 +79,9 @@ void AddFlags(CLI::App& app, Flags& f) {
                  "share of jobs run again on another worker, recorded only when two runs agree (the one a "
                  "majority outvotes is quarantined); chosen by a draw from each job's key")
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--verify-seed", f.scheduler.verify_seed,
+                 "seed of the draw of jobs to verify (default: a random one at every start; keep it secret "
+                 "from workers)");
   app.add_option("--log-format", f.log_format, "text or json")->check(CLI::IsMember({"text", "json"}));
   app.add_option("--log-level", f.log_level, "debug, info, warn or error")
       ->check(CLI::IsMember({"debug", "info", "warn", "error"}));

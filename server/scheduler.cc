@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 
+#include "common/base/secrets.h"
 #include "common/base/status.h"
 #include "common/base/strings.h"
 
@@ -19,6 +20,7 @@ int64_t SystemNowMs() {
 
 absl::StatusOr<std::unique_ptr<Scheduler>> Scheduler::Create(Store* store, SchedulerOptions options) {
   if (!options.now_ms) options.now_ms = SystemNowMs;
+  if (options.verify_seed.empty()) options.verify_seed = RandomHex(16);
   std::unique_ptr<Scheduler> s(new Scheduler(store, std::move(options)));
   if (auto st = s->Load(); !st.ok()) return st;
   return s;

@@ -51,8 +51,10 @@ struct SchedulerOptions {
   SweepLimits limits;
   // The share of jobs whose results are verified by replication: run again on another
   // worker and recorded only when two runs agree (scheduler_verify.cc). Which jobs, is
-  // drawn from each job's key, so it is the same after a restart.
+  // drawn from each job's key and this seed, which workers do not know (so a liar cannot
+  // tell which of its jobs are checked); empty: a random one at every start.
   double verify_fraction = 0.0;
+  std::string verify_seed;
   std::function<int64_t()> now_ms;  // injectable clock; default: the system clock
 };
 

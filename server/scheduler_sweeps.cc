@@ -104,11 +104,11 @@ absl::StatusOr<Submitted> Scheduler::Submit(const Submission& in) {
   SweepLimits limits = options_.limits;
   limits.deadline = in.deadline;
   std::vector<SweepPlan> plans;
-  size_t jobs = 0;
+  size_t all_jobs = 0;
   for (const std::string& doc : docs) {
     ASSIGN_OR_RETURN(SweepPlan plan, ExpandSweep(doc, in.source, in.files, limits));
-    jobs += plan.size();
-    if (jobs > limits.max_jobs) {
+    all_jobs += plan.size();
+    if (all_jobs > limits.max_jobs) {
       return absl::InvalidArgumentError(
           Cat(in.source, ": its sweeps expand to more than the limit of ", limits.max_jobs, " jobs in all"));
     }
@@ -134,7 +134,11 @@ absl::StatusOr<Submitted> Scheduler::Submit(const Submission& in) {
     // they need the Alices in memory.
     RETURN_IF_ERROR(ApplyLocked(batch));
     next_sweep_id_ = ids.back() + 1;
-    for (const SweepRow& row : batch.sweeps) sweeps_.emplace(row.id, Sweep{row});
+    for (const SweepRow& row : batch.sweeps) {
+      Sweep sweep;
+      sweep.row = row;
+      sweeps_.emplace(row.id, std::move(sweep));
+    }
     if (!in.request_id.empty()) by_request_[RequestKey(in)] = ids;
     std::vector<int64_t> bobs;
     for (const auto& r : batch.jobs) {

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdlib>
 
+#include "common/base/sha256.h"
 #include "common/base/strings.h"
 #include "server/scheduler.h"
 
@@ -15,18 +16,17 @@ namespace {
 
 constexpr size_t kMaxRuns = 5;
 
-// A uniform draw in [0, 1) from a job's key (a SHA-256 in hex): the same for every
-// coordinator and after every restart.
-double DrawOf(const std::string& key) {
-  if (key.size() < 13) return 1.0;
-  return static_cast<double>(std::strtoull(key.substr(0, 13).c_str(), nullptr, 16)) /
+// A uniform draw in [0, 1) from a job's key and the seed: 52 bits of their SHA-256.
+double DrawOf(const std::string& seed, const std::string& key) {
+  const std::string h = Sha256Hex(seed, key);
+  return static_cast<double>(std::strtoull(h.substr(0, 13).c_str(), nullptr, 16)) /
          static_cast<double>(1ull << 52);
 }
 
 }  // namespace
 
 bool Scheduler::ChosenForVerifying(const JobRow& row) const {
-  return options_.verify_fraction > 0 && DrawOf(row.key) < options_.verify_fraction;
+  return options_.verify_fraction > 0 && DrawOf(options_.verify_seed, row.key) < options_.verify_fraction;
 }
 
 bool Scheduler::RanLocked(int64_t job, const std::string& worker) const {

@@ -1,4 +1,5 @@
 add_subdirectory(unit)
+add_subdirectory(fuzz)
 include(GoogleTest)
 add_subdirectory(integration)
 add_subdirectory(deploy)

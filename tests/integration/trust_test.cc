@@ -81,6 +81,8 @@ TEST(Trust, AForgedResultInAWorkersSpoolIsRefused) {
 
 // Binding results to leases and workers keeps a restarted worker's spool good: it takes
 // up its registration again, and its spooled result answers the lease it was made for.
+// (The job trains for a few seconds: its lease is written, and the coordinator killed,
+// before it ends.)
 TEST(Trust, ARestartedWorkerDeliversItsSpoolUnderItsRegistration) {
   Stack s("resume");
   const std::vector<std::string> flags = {"--lease-ms", "30000", "--heartbeat-ms", "300"};
@@ -88,7 +90,7 @@ TEST(Trust, ARestartedWorkerDeliversItsSpoolUnderItsRegistration) {
   const int port = s.port();
   const pid_t first = s.StartWorker("w");
   ASSERT_EQ(
-      s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 3000000\n")}).code,
+      s.Tells({"submit", s.Write("one.yaml", "name: one\ngame: nav5x5\nalice:\n  steps: 8000000\n")}).code,
       0);
   ASSERT_TRUE(
       WaitFor([&] { return Query(s.db(), "SELECT state FROM jobs") == std::vector<std::string>{"3"}; },

@@ -77,6 +77,7 @@ class SchedulerTest : public ::testing::Test {
     o.forget_workers_ms = forget_ms_;
     o.max_workers = max_workers_;
     o.verify_fraction = verify_fraction_;
+    o.verify_seed = "test-seed";
     o.now_ms = [this] { return now_; };
     scheduler_ = *Scheduler::Create(&flaky_, o);
   }

@@ -2,6 +2,8 @@
 // different workers agree; a worker whose result two others contradict is quarantined.
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "tests/unit/scheduler_fixture.h"
 
 namespace tells {
@@ -95,7 +97,7 @@ TEST_F(VerifyTest, TheSameWorkerCannotVerifyItsOwnResult) {
   EXPECT_EQ(Count(1, JobState::kPending), 1);
 }
 
-TEST_F(VerifyTest, WhichJobsAreVerifiedIsDrawnFromTheirKeys) {
+TEST_F(VerifyTest, WhichJobsAreVerifiedIsDrawnFromTheirKeysAndASeed) {
   verify_fraction_ = 0.3;
   Restart();
   const SweepInfo s = *scheduler_->Submit("name: many\ngame: nav5x5\nalice:\n  seeds: 200\n  steps: 100\n",
@@ -111,6 +113,29 @@ TEST_F(VerifyTest, WhichJobsAreVerifiedIsDrawnFromTheirKeys) {
   int verified = 0;
   for (const auto& j : *scheduler_->Jobs(s.row.id, false)) verified += j.row.verified ? 1 : 0;
   EXPECT_EQ(verified, waiting);
+  // Another seed draws other jobs: a worker that knows the keys cannot tell which.
+  auto waiting_after_one_worker = [&](Scheduler& sched) {
+    const SweepInfo t =
+        *sched.Submit("name: many\ngame: nav5x5\nalice:\n  seeds: 40\n  steps: 100\n", "m", 0, {});
+    const std::string w = sched.Register("one", 1)->worker_id;
+    for (auto leases = *sched.TryLease(w, 4); !leases.empty(); leases = *sched.TryLease(w, 4)) {
+      for (const auto& l : leases) EXPECT_TRUE(sched.Complete(w, l.job_id, l.lease_id, l.key, Run(l)).ok());
+    }
+    std::set<int64_t> out;
+    for (const auto& j : *sched.Jobs(t.row.id, false)) {
+      if (j.row.state == JobState::kPending) out.insert(j.row.id);
+    }
+    return out;
+  };
+  std::unique_ptr<Store> store_a = NewMemoryStore(), store_b = NewMemoryStore();
+  SchedulerOptions o;
+  o.verify_fraction = 0.3;
+  o.now_ms = [this] { return now_; };
+  o.verify_seed = "seed-a";
+  auto a_sched = *Scheduler::Create(store_a.get(), o);
+  o.verify_seed = "seed-b";
+  auto b_sched = *Scheduler::Create(store_b.get(), o);
+  EXPECT_NE(waiting_after_one_worker(*a_sched), waiting_after_one_worker(*b_sched));
 }
 
 }  // namespace
