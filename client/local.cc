@@ -256,7 +256,7 @@ int Local(const LocalOptions& o) {
     return 1;
   }
   std::vector<int64_t> sweep_ids;
-  int rc = Submit(stack.session(), SubmitOptions{o.file, 0, false}, &sweep_ids);
+  int rc = Submit(stack.session(), SubmitOptions{o.file, 0, false, ""}, &sweep_ids);
   for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
     rc = stack.RunSweep(sweep_ids[i], i + 1 == sweep_ids.size());
   }

@@ -122,7 +122,7 @@ int Workers(Connection& c, bool all, int limit) {
   }
   std::vector<std::string> header = {"worker", "state", "slots", "running", "completed"};
   if (quarantined) {
-    header.push_back("why");
+    header.emplace_back("why");
   } else {
     for (auto& r : rows) r.pop_back();
   }

@@ -36,10 +36,10 @@ absl::StatusOr<std::string> ReadMapFile(const std::string& game, const std::stri
     return MapError(sweep_file, game, "a map file is named by a path relative to the sweep file's folder");
   }
   for (const auto& part : rel) {
-    if (part == "..")
+    if (part == "..") {
       return MapError(sweep_file, game,
-                      "'..' is not allowed: map files are read from the sweep "
-                      "file's folder and below");
+                      "'..' is not allowed: map files are read from the sweep file's folder and below");
+    }
   }
   std::error_code ec;
   const fs::path folder = fs::canonical(fs::absolute(fs::path(sweep_file)).parent_path(), ec);

@@ -9,7 +9,7 @@ namespace {
 
 // Cells hold texts users typed (names, errors): nothing in them reaches the terminal raw.
 std::string CsvEscape(const std::string& raw) {
-  const std::string s = Printable(raw);
+  std::string s = Printable(raw);
   if (s.find_first_of(",\"") == std::string::npos) return s;
   std::string out = "\"";
   for (char c : s) {

@@ -58,7 +58,9 @@ absl::Status Scheduler::Load() {
     }
     if (r.alice_job != 0) bobs_of_[r.alice_job].push_back(r.id);
     const int64_t id = r.id;
-    jobs_.emplace(id, Job{std::move(r), 0.0});
+    Job job;
+    job.row = std::move(r);
+    jobs_.emplace(id, std::move(job));
   }
   // Forgotten workers are not loaded; their numbers are still never given again.
   next_worker_ = std::max(next_worker_, snap->max_worker_number + 1);
@@ -110,7 +112,7 @@ absl::Status Scheduler::ApplyLocked(Batch& batch) {
     if (st.code() != absl::StatusCode::kDataLoss) return st;
     // The file is damaged: nothing more is leased (a job run now could not be recorded),
     // and the callers keep what they sent (a worker spools its results) until it is restored.
-    const absl::Status damaged =
+    absl::Status damaged =
         absl::UnavailableError(Cat("the coordinator's database is damaged (", st.message(),
                                    "): it records and leases nothing until it is restored from a backup"));
     if (damaged_.ok()) {

@@ -71,6 +71,17 @@ TEST(Trust, AForgedResultInAWorkersSpoolIsRefused) {
       << Slurp(s.dir() + "/coordinator.log");
   const std::string log = Slurp(s.dir() + "/coordinator.log");
   EXPECT_NE(log.find("lease 424242 is not one it was given"), std::string::npos) << log;
+  // Nor can a worker token speak for a worker it is not: a heartbeat under the real
+  // worker's id, without its registration's secret, is refused.
+  auto stub = v1::Workers::NewStub(grpc::CreateChannel(s.address(), grpc::InsecureChannelCredentials()));
+  v1::HeartbeatRequest impostor;
+  impostor.set_worker_id("mallory-1");
+  impostor.set_worker_secret("0123456789abcdef0123456789abcdef");
+  v1::HeartbeatReply ignored;
+  const grpc::Status refused =
+      stub->Heartbeat(CallContext(std::chrono::seconds(20)).get(), impostor, &ignored);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::UNAUTHENTICATED) << refused.error_message();
+  EXPECT_NE(refused.error_message().find("the worker secret is not its registration's"), std::string::npos);
   const auto reward = Query(s.db(), "SELECT value FROM metrics WHERE name = 'exact_reward'");
   ASSERT_EQ(reward.size(), 1u);
   EXPECT_NE(reward[0], "0.123456");

@@ -111,7 +111,8 @@ TEST_F(VerifyTest, WhichJobsAreVerifiedIsDrawnFromTheirKeysAndASeed) {
   Drain(b);
   EXPECT_EQ(Count(s.row.id, JobState::kDone), 200);
   int verified = 0;
-  for (const auto& j : *scheduler_->Jobs(s.row.id, false)) verified += j.row.verified ? 1 : 0;
+  const std::vector<JobInfo> jobs = *scheduler_->Jobs(s.row.id, false);
+  for (const auto& j : jobs) verified += j.row.verified ? 1 : 0;
   EXPECT_EQ(verified, waiting);
   // Another seed draws other jobs: a worker that knows the keys cannot tell which.
   auto waiting_after_one_worker = [&](Scheduler& sched) {
@@ -122,7 +123,8 @@ TEST_F(VerifyTest, WhichJobsAreVerifiedIsDrawnFromTheirKeysAndASeed) {
       for (const auto& l : leases) EXPECT_TRUE(sched.Complete(w, l.job_id, l.lease_id, l.key, Run(l)).ok());
     }
     std::set<int64_t> out;
-    for (const auto& j : *sched.Jobs(t.row.id, false)) {
+    const std::vector<JobInfo> listed = *sched.Jobs(t.row.id, false);
+    for (const auto& j : listed) {
       if (j.row.state == JobState::kPending) out.insert(j.row.id);
     }
     return out;

@@ -30,7 +30,7 @@ inline uint64_t WalFrames(const std::string& db_path) {
 
 inline Batch SweepWithJobs(int64_t sweep, int64_t first_job, int n) {
   Batch b;
-  b.sweeps.push_back(SweepRow{sweep, "s", "s.yaml", "name: s", 0, false, 1000});
+  b.sweeps.push_back(SweepRow{sweep, "s", "s.yaml", "name: s", 0, false, 1000, "", ""});
   b.jobs.resize(n);
   for (int i = 0; i < n; ++i) {
     JobRow& j = b.jobs[i];

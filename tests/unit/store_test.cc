@@ -42,7 +42,7 @@ class StoreContract : public ::testing::TestWithParam<std::string> {
 TEST_P(StoreContract, AppliesAndLoadsEverything) {
   ASSERT_TRUE(store_->Apply(SweepWithJobs(1, 1, 3)).ok());
   Batch b;
-  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0});
+  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0, 0, "", 0, ""});
   ASSERT_TRUE(store_->Apply(b).ok());
   Reopen();
   auto snap = *store_->Load();
@@ -58,11 +58,11 @@ TEST_P(StoreContract, AppliesAndLoadsEverything) {
 
 TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
   Batch b;
-  b.workers.push_back(WorkerRow{"w-2", "w", 1, 30, 40, 5});
-  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0});
+  b.workers.push_back(WorkerRow{"w-2", "w", 1, 30, 40, 5, 0, "", 0, ""});
+  b.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 20, 0, 0, "", 0, ""});
   ASSERT_TRUE(store_->Apply(b).ok());
   Batch forget;
-  forget.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 25, 3, 9000});
+  forget.workers.push_back(WorkerRow{"w-1", "w", 2, 10, 25, 3, 9000, "", 0, ""});
   ASSERT_TRUE(store_->Apply(forget).ok());
   Reopen();
   const auto listed = store_->GetWorkers(100);
@@ -78,8 +78,8 @@ TEST_P(StoreContract, AForgottenWorkerIsKeptWithWhenItWasForgotten) {
   // The snapshot leaves the forgotten one out but counts its number, so that a restarted
   // coordinator neither holds the rows of every worker ever registered nor hands it out.
   Batch later;
-  later.workers.push_back(WorkerRow{"w-7", "w", 1, 50, 60, 0, 9500});
-  later.workers.push_back(WorkerRow{"odd-name-x", "odd-name-x", 1, 55, 60, 0});
+  later.workers.push_back(WorkerRow{"w-7", "w", 1, 50, 60, 0, 9500, "", 0, ""});
+  later.workers.push_back(WorkerRow{"odd-name-x", "odd-name-x", 1, 55, 60, 0, 0, "", 0, ""});
   ASSERT_TRUE(store_->Apply(later).ok());
   const auto snap = store_->Load();
   ASSERT_TRUE(snap.ok());
@@ -96,7 +96,8 @@ TEST_P(StoreContract, WorkersListTheTrackedOnesAndTheLatestForgottenOnes) {
   for (int i = 1; i <= 6; ++i) {
     // w-1..w-6 registered at 10..60; w-2, w-3, w-5 and w-6 forgotten.
     const bool forgotten = i != 1 && i != 4;
-    b.workers.push_back(WorkerRow{Cat("w-", i), "w", 1, 10 * i, 10 * i + 5, 0, forgotten ? 1000 : 0});
+    b.workers.push_back(
+        WorkerRow{Cat("w-", i), "w", 1, 10 * i, 10 * i + 5, 0, forgotten ? 1000 : 0, "", 0, ""});
   }
   ASSERT_TRUE(store_->Apply(b).ok());
   auto ids = [&](size_t limit, int64_t* left_out) {
