@@ -1,7 +1,7 @@
 // The results database's schema: its version in PRAGMA user_version, and the migrations
 // that take a file written by an earlier coordinator to the present one.
 //
-// Tables (docs/design.md, "Database"): sweeps, jobs (config_json, key, state 1-6 as
+// Tables (docs/architecture.md, "Database"): sweeps, jobs (config_json, key, state 1-6 as
 // store.h's JobState, lease and attempts), workers, results (one per job key: digest,
 // curves as a serialized tells.v1.Curves, policy_digest), metrics (result, name, value)
 // and policies (digest, a serialized tells.v1.Policy).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Checks that the libraries' dependencies run one way (docs/design.md, "Layout"):
+# Checks that the libraries' dependencies run one way (docs/architecture.md, "Layout"):
 #   common/base <- common/game <- common/job;  common/base <- common/net
 #   worker/train (the trainer) <- the rest of worker/
 #   server/ and client/ use common/ and the protocol, never worker/ (nor each other)
