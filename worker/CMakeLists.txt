@@ -7,6 +7,8 @@ add_library(tells_train
   train/alice.cc
   train/bob_net.cc
   train/bob.cc
+  train/joint.cc
+  train/observer.cc
   train/curves.cc
   train/info_estimate.cc)
 target_link_libraries(tells_train

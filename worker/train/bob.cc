@@ -14,19 +14,12 @@ namespace {
 constexpr int A = kNumActions;
 
 // One joint episode's trajectory (Bob's side) and outcome. Buffers are sized once.
-struct JointEpisode {
+struct JointEpisode : JointOutcome {
   explicit JointEpisode(int cap) : inputs(cap), bob_states(cap), bob_actions(cap), bob_rewards(cap) {}
   std::vector<int> inputs;  // Alice's (state, action) index seen by Bob at each step
   std::vector<int> bob_states;
   std::vector<int> bob_actions;
   std::vector<double> bob_rewards;
-  int bob_length = 0;
-  int alice_length = 0;
-  double bob_reward = 0.0;
-  double alice_reward = 0.0;
-  bool bob_success = false;
-  bool alice_success = false;
-  bool alice_master = false;
 };
 
 class JointPlayer {
@@ -93,50 +86,6 @@ class JointPlayer {
   const BobNet<float>& net_;
   int cap_;
   std::vector<float> work_;
-};
-
-bool BobBeatsOrTies(const JointEpisode& e) {
-  return e.bob_success && (!e.alice_success || e.bob_length <= e.alice_length);
-}
-bool AliceBeatsBob(const JointEpisode& e) {
-  return e.alice_success && (!e.bob_success || e.alice_length < e.bob_length);
-}
-
-double StepsPerReward(double steps, double reward) {
-  return reward > steps / kMaxStepsPerReward ? steps / reward : kMaxStepsPerReward;
-}
-
-class StatsAccumulator {
- public:
-  void Add(const JointEpisode& e) {
-    ++n_;
-    bob_len_ += e.bob_length;
-    bob_rew_ += e.bob_reward;
-    alice_len_ += e.alice_length;
-    alice_rew_ += e.alice_reward;
-    beats_or_ties_ += BobBeatsOrTies(e) ? 1 : 0;
-    alice_beats_ += AliceBeatsBob(e) ? 1 : 0;
-    master_ += e.alice_master ? 1 : 0;
-  }
-  JointStats Get() const {
-    JointStats s;
-    const double n = static_cast<double>(std::max<int64_t>(n_, 1));
-    s.normalized_length = std::min(
-        kMaxStepsPerReward, StepsPerReward(bob_len_, bob_rew_) / StepsPerReward(alice_len_, alice_rew_));
-    s.bob_beats_or_ties = beats_or_ties_ / n;
-    s.alice_beats_bob = alice_beats_ / n;
-    s.bob_reward = bob_rew_ / n;
-    s.bob_length = bob_len_ / n;
-    s.alice_reward = alice_rew_ / n;
-    s.alice_length = alice_len_ / n;
-    s.master_key_rate = master_ / n;
-    return s;
-  }
-
- private:
-  int64_t n_ = 0;
-  double bob_len_ = 0, bob_rew_ = 0, alice_len_ = 0, alice_rew_ = 0;
-  double beats_or_ties_ = 0, alice_beats_ = 0, master_ = 0;
 };
 
 // The training's per-episode series, from which the curves are made.
@@ -228,7 +177,7 @@ absl::StatusOr<BobResult> TrainBob(const Game& game, std::span<const double> ali
   out.steps_taken = k;
   out.episodes = static_cast<int64_t>(series.step.size());
   Rng eval_rng(c.seed, 3);
-  StatsAccumulator stats;
+  JointStatsAccumulator stats;
   for (int i = 0; i < c.eval_episodes; ++i) {
     player.Play(params.data(), eval_rng, &ep);
     stats.Add(ep);

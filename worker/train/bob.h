@@ -19,6 +19,7 @@
 #include "common/game/game.h"
 #include "worker/train/control.h"
 #include "worker/train/curves.h"
+#include "worker/train/joint.h"
 
 namespace tells {
 
@@ -41,21 +42,6 @@ struct BobConfig {
   int length_window = 500;  // running-mean windows of the curves (the paper's)
   int win_window = 1000;
 };
-
-// Joint-episode statistics over a set of episodes.
-struct JointStats {
-  double normalized_length = 0.0;  // (Bob steps per unit reward) / (Alice's), capped
-  double bob_beats_or_ties = 0.0;
-  double alice_beats_bob = 0.0;
-  double bob_reward = 0.0;
-  double bob_length = 0.0;
-  double alice_reward = 0.0;
-  double alice_length = 0.0;
-  double master_key_rate = 0.0;  // Alice picked the master key
-};
-
-// Steps per unit reward above this are reported as this (a Bob that never scores).
-inline constexpr double kMaxStepsPerReward = 1000.0;
 
 struct BobResult {
   int64_t steps_taken = 0;
