@@ -1,5 +1,5 @@
 # The `tells` CLI: talks to a coordinator over gRPC; `tells local` runs a whole stack.
-add_library(tells_client connection.cc commands.cc sweep_upload.cc fetch.cc queries.cc fields.cc names.cc results.cc results_print.cc tables.cc process.cc local.cc report.cc report_figures.cc report_summary.cc report_claims.cc)
+add_library(tells_client connection.cc commands.cc sweep_upload.cc fetch.cc queries.cc fields.cc names.cc results.cc results_print.cc tables.cc process.cc local.cc report.cc report_figures.cc report_summary.cc report_claims.cc report_observer.cc)
 target_include_directories(tells_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_client PUBLIC tells_proto tells_net tells_job nlohmann_json::nlohmann_json yaml-cpp
                       PRIVATE tells_options)

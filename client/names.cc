@@ -8,6 +8,8 @@ std::string_view Name(v1::Role r) {
       return "alice";
     case v1::ROLE_BOB:
       return "bob";
+    case v1::ROLE_OBSERVER:
+      return "observer";
     default:
       return "?";
   }

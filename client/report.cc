@@ -99,6 +99,7 @@ int Reporter::Run(const std::vector<std::string>& sweeps) {
   rc |= Figure1();
   rc |= Figure2();
   rc |= Figure3();
+  rc |= Figure4();
   Summary();
   std::cout << "report written to " << out_ << (rc ? " (some figures failed: is gnuplot installed?)" : "")
             << "\n";
@@ -132,6 +133,17 @@ void Reporter::Collect() {
     if (a.best == nullptr ||
         j.metrics().at("normalized_length") < a.best->metrics().at("normalized_length")) {
       a.best = &j;
+    }
+  }
+  for (const auto& j : results_.jobs()) {
+    if (j.role() != v1::ROLE_OBSERVER || j.state() != v1::JOB_STATE_DONE || !index.contains(j.alice_job()))
+      continue;
+    Alice& a = alices_[index[j.alice_job()]];
+    if (a.observer != nullptr) continue;
+    a.observer = &j;
+    for (const auto& [name, value] : j.metrics()) {
+      if (name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_"))
+        a.m[name] = value;
     }
   }
   std::set<std::string> iir;

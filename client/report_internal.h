@@ -1,6 +1,6 @@
 // The parts of `tells report` (report.h): what it reads, and the class whose methods
 // make the figures (report_figures.cc) and the summary with the paper's claims
-// (report_summary.cc, report_claims.cc).
+// (report_summary.cc, report_claims.cc) and the observer's pages (report_observer.cc).
 #pragma once
 
 #include <cmath>
@@ -46,6 +46,7 @@ struct Alice {
   std::map<std::string, double> m;
   std::vector<const v1::JobSummary*> bobs;  // finished
   const v1::JobSummary* best = nullptr;     // lowest normalized_length
+  const v1::JobSummary* observer = nullptr;  // her first finished observer, whose metrics m also holds
   json config;
 };
 
@@ -91,6 +92,7 @@ class Reporter {
                      std::vector<std::string>* panels);
   int Figure2();
   int Figure3();
+  int Figure4();
   double FirstMoveBits(const Alice& a);
   void Summary();
   Row SummaryRow(const GroupKey& key, const std::vector<const Alice*>& list);
@@ -105,6 +107,9 @@ class Reporter {
   static std::string Verdict(std::initializer_list<const Row*> groups, bool bobs, bool known, bool ok);
   void NavClaims(const std::vector<Row>& rows, std::ostream& md);
   void KeydoorClaims(const std::vector<Row>& rows, std::ostream& md);
+  void WriteObserverCsv(const std::vector<Row>& rows) const;
+  void ObserverSection(const std::vector<Row>& rows, std::ostream& md);
+  void ObserverClaims(const std::vector<Row>& rows, std::ostream& md);
 
   Connection& c_;
   std::string out_;

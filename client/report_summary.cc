@@ -51,6 +51,20 @@ const std::vector<std::string>& SummaryMetrics() {
   return metrics;
 }
 
+// An Alice's observer readings and reference Bobs, and her trained Bobs beside them.
+void AddObserverValues(const Alice& a, std::map<std::string, std::vector<double>>* values) {
+  if (a.observer == nullptr) return;
+  for (const char* m : {"observer_steps_to_90", "observer_never_90", "observer_read_before_end",
+                        "bayes_normalized_length", "oracle_normalized_length", "bayes_alice_beats_bob",
+                        "oracle_alice_beats_bob"}) {
+    if (a.m.contains(m)) (*values)[m].push_back(a.m.at(m));
+  }
+  if (a.bobs.empty() || !a.m.contains("bayes_normalized_length")) return;
+  double nl = 0.0;
+  for (const auto* b : a.bobs) nl += b->metrics().at("normalized_length");
+  (*values)["bob_over_bayes"].push_back(nl / static_cast<double>(a.bobs.size()) / a.m.at("bayes_normalized_length"));
+}
+
 }  // namespace
 
 Reporter::Row Reporter::SummaryRow(const GroupKey& key, const std::vector<const Alice*>& list) {
@@ -89,6 +103,7 @@ Reporter::Row Reporter::SummaryRow(const GroupKey& key, const std::vector<const 
       values["bob_mean_bob_beats_or_ties"].push_back(bot / n);
     }
     if (key.game != "keydoor") first.push_back(FirstMoveBits(*a));
+    AddObserverValues(*a, &values);
   }
   for (const auto& [m, v] : values) r.stats[m] = MeanStd(v);
   if (!master.empty()) r.master_share = MeanStd(master).first;
@@ -138,9 +153,9 @@ void Reporter::WriteMarkdown(const std::vector<Row>& rows) {
   }
   md << "\n## The paper's claims\n\n";
   Claims(rows, md);
-  md << "\nFigures: fig1_policies, fig2_best, fig2_mean, fig3_keydoor (.png and .svg) where the sweep has "
-        "the "
-        "data.\n";
+  ObserverSection(rows, md);
+  md << "\nFigures: fig1_policies, fig2_best, fig2_mean, fig3_keydoor, fig4_observer (.png and .svg) where "
+        "the sweep has the data.\n";
 }
 
 void Reporter::Summary() {

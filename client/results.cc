@@ -28,7 +28,20 @@ bool IsValueField(const FieldSpec& f) {
 // A field's default for a role as a row shows it; "" where it depends on a map's text.
 std::string DefaultOf(const FieldSpec& f, Role role, const std::string& game) {
   if (f.default_from_game) return Game::IsBuiltin(game) ? Cat((*Game::Builtin(game))->max_steps()) : "";
-  return JsonScalar(json(FieldJson(f, role == Role::kAlice ? f.alice_default : f.bob_default)));
+  return JsonScalar(json(FieldJson(f, DefaultValue(f, role))));
+}
+
+// A follower's row shows the fields only Alices have as his Alice's ("" without her).
+void ShowAliceFields(const JobResult* alice, Role role, JobResult* row) {
+  for (const FieldSpec& f : JobFields()) {
+    if (IsValueField(f) && f.alice && !HasField(f, role)) {
+      row->fields[std::string(f.name)] = alice == nullptr ? "" : alice->field(std::string(f.name));
+    }
+  }
+}
+
+bool IsObserverMetric(const std::string& name) {
+  return name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_");
 }
 
 }  // namespace
@@ -43,13 +56,14 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   JobResult r;
   const json config = json::parse(j.config_json(), nullptr, false);
   const bool object = config.is_object();
-  const bool bob = j.role() == v1::ROLE_BOB;
-  const Role role = bob ? Role::kBob : Role::kAlice;
+  const bool follower = j.role() == v1::ROLE_BOB || j.role() == v1::ROLE_OBSERVER;
+  const Role role = j.role() == v1::ROLE_BOB ? Role::kBob
+                                              : (j.role() == v1::ROLE_OBSERVER ? Role::kObserver : Role::kAlice);
   r.fields["job"] = std::to_string(j.id());
   r.fields["role"] = Name(j.role());
   r.fields["state"] = Name(j.state());
   r.fields["verified"] = j.verified() ? "true" : "false";
-  r.fields["alice_job"] = bob ? std::to_string(j.alice_job()) : "";
+  r.fields["alice_job"] = follower ? std::to_string(j.alice_job()) : "";
   r.fields["game"] = object ? JsonScalar(config.value("game", json(""))) : "";
   for (const FieldSpec& f : JobFields()) {
     if (!IsValueField(f) || !HasField(f, role)) continue;
@@ -58,8 +72,8 @@ void RowBuilder::Add(const v1::JobSummary& j) {
         object && config.contains(name) ? JsonScalar(config[name]) : DefaultOf(f, role, r.fields["game"]);
   }
   r.metrics.insert(j.metrics().begin(), j.metrics().end());
-  if (bob) {
-    bobs_[j.alice_job()].push_back(rows_.size());
+  if (follower) {
+    (role == Role::kBob ? bobs_ : observers_)[j.alice_job()].push_back(rows_.size());
   } else {
     alices_[j.id()] = rows_.size();
   }
@@ -71,14 +85,7 @@ std::vector<JobResult> RowBuilder::Take() {
     auto it = alices_.find(alice);
     // Her Bobs show her own fields (empty where she is not among the jobs); her row, their
     // best (lowest normalized_length) and mean.
-    for (size_t b : list) {
-      for (const FieldSpec& f : JobFields()) {
-        if (IsValueField(f) && f.alice && !f.bob) {
-          rows_[b].fields[std::string(f.name)] =
-              it == alices_.end() ? "" : rows_[it->second].field(std::string(f.name));
-        }
-      }
-    }
+    for (size_t b : list) ShowAliceFields(it == alices_.end() ? nullptr : &rows_[it->second], Role::kBob, &rows_[b]);
     if (it == alices_.end()) continue;
     JobResult& r = rows_[it->second];
     std::vector<const JobResult*> done;
@@ -97,8 +104,30 @@ std::vector<JobResult> RowBuilder::Take() {
       if (best->metrics.contains(m)) r.metrics[Cat("bob_best_", m)] = best->metrics.at(m);
     }
   }
+  for (auto& [alice, list] : observers_) {
+    auto it = alices_.find(alice);
+    for (size_t o : list) {
+      ShowAliceFields(it == alices_.end() ? nullptr : &rows_[it->second], Role::kObserver, &rows_[o]);
+    }
+    if (it == alices_.end()) continue;
+    std::map<std::string, std::pair<double, int>> sums;
+    for (size_t o : list) {
+      if (!rows_[o].done()) continue;
+      for (const auto& [m, v] : rows_[o].metrics) {
+        if (!IsObserverMetric(m)) continue;
+        sums[m].first += v;
+        ++sums[m].second;
+      }
+    }
+    JobResult& r = rows_[it->second];
+    for (const auto& [m, sum] : sums) r.metrics[m] = sum.first / sum.second;
+    if (r.metrics.contains("bob_mean_normalized_length") && r.metrics.contains("bayes_normalized_length")) {
+      r.metrics["bob_over_bayes"] = r.metrics["bob_mean_normalized_length"] / r.metrics["bayes_normalized_length"];
+    }
+  }
   alices_.clear();
   bobs_.clear();
+  observers_.clear();
   return std::exchange(rows_, {});
 }
 
@@ -114,7 +143,7 @@ std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
     if (!IsValueField(f) || f.field == Field::kSeed || f.field == Field::kRole) continue;
     const std::string name(f.name);
     bool varies = false;
-    for (const char* role : {"alice", "bob"}) {
+    for (const char* role : {"alice", "bob", "observer"}) {
       std::set<std::string> seen;
       for (const auto& r : rows) {
         if (r.field("role") == role && !r.field(name).empty()) seen.insert(r.field(name));  // "": unknown

@@ -1,11 +1,13 @@
 // A sweep's jobs as result rows, and their aggregates by group.
 //
-// A row holds the job's fields as text: job, role, state, alice_job (a Bob's), game and
-// every field of the job schema its role has (defaults filled in where the stored job
-// leaves them out), and its metrics. A Bob's row also shows the fields only Alices have
-// (regularizer, beta, info_in_return, base_policy, ...) as his Alice's. Every Alice row
-// carries her Bobs' summary: bob_best_<metric> from the Bob with the lowest final
-// normalized_length, bob_mean_<metric> over all her finished Bobs.
+// A row holds the job's fields as text: job, role, state, alice_job (a Bob's or an
+// observer's), game and every field of the job schema its role has (defaults filled in
+// where the stored job leaves them out), and its metrics. A Bob's or an observer's row also
+// shows the fields only Alices have (regularizer, beta, info_in_return, base_policy, ...)
+// as his Alice's. Every Alice row carries her Bobs' summary: bob_best_<metric> from the
+// Bob with the lowest final normalized_length, bob_mean_<metric> over all her finished
+// Bobs; and her observer's observer_*, oracle_* and bayes_* metrics (the mean where she
+// has several), with bob_over_bayes = bob_mean_normalized_length / bayes_normalized_length.
 #pragma once
 
 #include <map>
@@ -37,6 +39,7 @@ class RowBuilder {
   std::vector<JobResult> rows_;
   std::map<int64_t, size_t> alices_;             // Alice job id -> her row
   std::map<int64_t, std::vector<size_t>> bobs_;  // Alice job id -> her Bobs' rows, in order
+  std::map<int64_t, std::vector<size_t>> observers_;
 };
 
 std::vector<JobResult> BuildRows(const v1::ResultsReply& reply);

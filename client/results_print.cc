@@ -25,7 +25,11 @@ const std::vector<std::string>& PreferredMetrics() {
                                              "bob_best_normalized_length",
                                              "bob_best_bob_beats_or_ties",
                                              "bob_mean_normalized_length",
-                                             "bob_mean_bob_beats_or_ties"};
+                                             "bob_mean_bob_beats_or_ties",
+                                             "observer_steps_to_90",
+                                             "bayes_normalized_length",
+                                             "oracle_normalized_length",
+                                             "bob_over_bayes"};
   return m;
 }
 
@@ -71,7 +75,7 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
     for (const auto& r : rows) {
       ojson o;
       for (const auto& f : fields) {
-        if (f == "alice_job" && r.field("role") != "bob") continue;
+        if (f == "alice_job" && r.field("role") == "alice") continue;
         o[f] = TypedField(f, r.field(f));
         if (f == "role") o["game"] = r.field("game");
       }

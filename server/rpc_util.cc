@@ -41,6 +41,18 @@ grpc::Status Bounded(const grpc::Status& st) {
   return grpc::Status(st.error_code(), Cat(m.substr(0, cut), "... (", m.size(), " bytes in all)"));
 }
 
+v1::Role ToProto(Role r) {
+  switch (r) {
+    case Role::kAlice:
+      return v1::ROLE_ALICE;
+    case Role::kBob:
+      return v1::ROLE_BOB;
+    case Role::kObserver:
+      return v1::ROLE_OBSERVER;
+  }
+  return v1::ROLE_UNSPECIFIED;
+}
+
 v1::JobState ToProto(JobState s) { return static_cast<v1::JobState>(static_cast<int>(s)); }
 v1::SweepState ToProto(SweepState s) {
   switch (s) {
@@ -99,7 +111,7 @@ void Fill(const SweepInfo& in, v1::SweepSummary* out) {
 void Fill(JobInfo&& in, v1::JobSummary* out) {
   out->set_id(in.row.id);
   out->set_sweep_id(in.row.sweep_id);
-  out->set_role(in.row.role == Role::kAlice ? v1::ROLE_ALICE : v1::ROLE_BOB);
+  out->set_role(ToProto(in.row.role));
   out->set_state(ToProto(in.row.state));
   out->set_key(std::move(in.row.key));
   out->set_config_json(std::move(in.row.config_json));

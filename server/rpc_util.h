@@ -38,6 +38,7 @@ grpc::Status ToGrpc(const absl::Status& s);
 v1::JobState ToProto(JobState s);
 v1::SweepState ToProto(SweepState s);
 v1::WorkerState ToProto(WorkerState s);
+v1::Role ToProto(Role r);
 void Fill(const SweepInfo& in, v1::SweepSummary* out);
 // Takes the job's strings (a page of thousands is held only once, in the reply).
 void Fill(JobInfo&& in, v1::JobSummary* out);

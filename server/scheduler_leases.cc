@@ -74,7 +74,7 @@ absl::StatusOr<std::vector<Lease>> Scheduler::TryLease(const std::string& worker
     Job& job = jobs_.at(picked[k]);
     // Unguessable, so that a result cannot name a lease it was not given.
     Lease lease{job.row.id, RandomId(), std::move(configs[k]), job.row.key, {}};
-    if (job.row.role == Role::kBob) {
+    if (job.row.role != Role::kAlice) {
       ASSIGN_OR_RETURN(lease.alice_policy, AlicePolicyOfLocked(job));
     }
     RememberLease(job);

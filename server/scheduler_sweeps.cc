@@ -46,11 +46,13 @@ absl::Status Scheduler::SweepBatchLocked(SweepPlan& plan, const std::string& yam
     }
     batch->jobs.push_back(std::move(r));
   }
-  for (auto& b : plan.bobs) {
-    JobRow r = row(Role::kBob, std::move(b.config_json));
-    r.alice_job = first_job + static_cast<int64_t>(b.alice);
-    r.state = JobState::kBlocked;
-    batch->jobs.push_back(std::move(r));
+  for (Role role : {Role::kBob, Role::kObserver}) {
+    for (auto& b : role == Role::kBob ? plan.bobs : plan.observers) {
+      JobRow r = row(role, std::move(b.config_json));
+      r.alice_job = first_job + static_cast<int64_t>(b.alice);
+      r.state = JobState::kBlocked;
+      batch->jobs.push_back(std::move(r));
+    }
   }
   plan = SweepPlan();  // its documents were moved into the batch; the rest goes now
   return absl::OkStatus();
@@ -142,7 +144,7 @@ absl::StatusOr<Submitted> Scheduler::Submit(const Submission& in) {
     if (!in.request_id.empty()) by_request_[RequestKey(in)] = ids;
     std::vector<int64_t> bobs;
     for (const auto& r : batch.jobs) {
-      if (r.role == Role::kBob) bobs.push_back(r.id);
+      if (r.role != Role::kAlice) bobs.push_back(r.id);
     }
     AddJobsLocked(batch.jobs);
     // Bobs of Alices that were already done: keyed now, reusing their results too.
@@ -290,7 +292,8 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   if (it == jobs_.end()) return absl::NotFoundError(Cat("no job ", job_id));
   const Job& j = it->second;
   if (j.row.role != Role::kAlice)
-    return absl::InvalidArgumentError(Cat("job ", job_id, " is a bob; policies are Alice's"));
+    return absl::InvalidArgumentError(
+        Cat("job ", job_id, " is ", j.row.role == Role::kBob ? "a bob" : "an observer", "; policies are Alice's"));
   if (j.row.state != JobState::kDone) {
     return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(j.row.state)));
   }

@@ -112,6 +112,36 @@ ALTER TABLE jobs ADD COLUMN verified INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE sweeps ADD COLUMN owner TEXT NOT NULL DEFAULT '';
 ALTER TABLE sweeps ADD COLUMN request_id TEXT NOT NULL DEFAULT '';
 )sql",
+    // 6: a job may be an observer's. SQLite cannot change a CHECK constraint in place, so
+    // the jobs table is made again, rows in id order (an Alice before those who follow her);
+    // its reference to itself names the new table, which the rename carries along.
+    R"sql(
+PRAGMA defer_foreign_keys = ON;
+CREATE TABLE jobs_v6(
+  id INTEGER PRIMARY KEY,
+  sweep_id INTEGER NOT NULL REFERENCES sweeps(id),
+  role TEXT NOT NULL CHECK (role IN ('alice', 'bob', 'observer')),
+  alice_job INTEGER REFERENCES jobs_v6(id),
+  config_json TEXT NOT NULL,
+  key TEXT NOT NULL,
+  state INTEGER NOT NULL CHECK (state BETWEEN 1 AND 6),
+  attempts INTEGER NOT NULL,
+  lease_id INTEGER NOT NULL,
+  worker TEXT NOT NULL,
+  lease_expiry_ms INTEGER NOT NULL,
+  reused INTEGER NOT NULL,
+  error TEXT NOT NULL,
+  updated_ms INTEGER NOT NULL,
+  verified INTEGER NOT NULL DEFAULT 0);
+INSERT INTO jobs_v6(id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker,
+                    lease_expiry_ms, reused, error, updated_ms, verified)
+  SELECT id, sweep_id, role, alice_job, config_json, key, state, attempts, lease_id, worker,
+         lease_expiry_ms, reused, error, updated_ms, verified FROM jobs ORDER BY id;
+DROP TABLE jobs;
+ALTER TABLE jobs_v6 RENAME TO jobs;
+CREATE INDEX jobs_by_sweep ON jobs(sweep_id);
+CREATE INDEX jobs_by_key ON jobs(key);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(sizeof(kMigrations) / sizeof(kMigrations[0]));
 
@@ -139,7 +169,7 @@ CREATE TABLE policies(
 CREATE TABLE jobs(
   id INTEGER PRIMARY KEY,
   sweep_id INTEGER NOT NULL REFERENCES sweeps(id),
-  role TEXT NOT NULL CHECK (role IN ('alice', 'bob')),
+  role TEXT NOT NULL CHECK (role IN ('alice', 'bob', 'observer')),
   alice_job INTEGER REFERENCES jobs(id),
   config_json TEXT NOT NULL,
   key TEXT NOT NULL,

@@ -69,13 +69,15 @@ class Expander {
 
   absl::StatusOr<SweepPlan> Run(const YAML::Node& root) {
     SweepPlan plan;
-    std::optional<YAML::Node> alice_node, bob_node;
-    RETURN_IF_ERROR(ReadTop(root, &plan, &alice_node, &bob_node));
-    Section alice, bob;
+    std::optional<YAML::Node> alice_node, bob_node, observer_node;
+    RETURN_IF_ERROR(ReadTop(root, &plan, &alice_node, &bob_node, &observer_node));
+    Section alice, bob, observer;
     RETURN_IF_ERROR(ReadSection(*alice_node, Role::kAlice, &alice));
     if (alice.seeds.empty()) alice.seeds.emplace_back(json(1), *alice_node);
     if (bob_node) RETURN_IF_ERROR(ReadSection(*bob_node, Role::kBob, &bob));
-    const double total = static_cast<double>(alice.jobs()) * (1.0 + static_cast<double>(bob.jobs()));
+    RETURN_IF_ERROR(ReadObserver(observer_node, &observer));
+    const double total = static_cast<double>(alice.jobs()) *
+                         (1.0 + static_cast<double>(bob.jobs()) + static_cast<double>(observer.jobs()));
     if (total > static_cast<double>(limits_.max_jobs)) {
       return FailAt(source_, root, "sweep",
                     Cat("expands to ", static_cast<int64_t>(total), " jobs, more than the limit of ",
@@ -83,10 +85,12 @@ class Expander {
     }
     plan.alices.reserve(alice.jobs());
     plan.bobs.reserve(alice.jobs() * bob.jobs());
-    const std::vector<std::string> bob_configs = BobConfigs(bob);
+    plan.observers.reserve(alice.jobs() * observer.jobs());
+    const std::vector<std::string> bob_configs = FollowerConfigs(bob, Role::kBob);
+    const std::vector<std::string> observer_configs = FollowerConfigs(observer, Role::kObserver);
     for (const auto& config : Grid(alice.axes)) {
       RETURN_IF_ERROR(InTime());
-      RETURN_IF_ERROR(AddAlices(config, alice.seeds, bob_configs, &plan));
+      RETURN_IF_ERROR(AddAlices(config, alice.seeds, bob_configs, observer_configs, &plan));
     }
     return plan;
   }
@@ -99,7 +103,7 @@ class Expander {
 
  private:
   absl::Status ReadTop(const YAML::Node& root, SweepPlan* plan, std::optional<YAML::Node>* alice,
-                       std::optional<YAML::Node>* bob) {
+                       std::optional<YAML::Node>* bob, std::optional<YAML::Node>* observer) {
     if (!root.IsMap())
       return FailAt(source_, root, "sweep", "expected a mapping with name, game, alice and bob");
     // A node iterator's -> gives a temporary: names and values are read from the pair the
@@ -120,10 +124,11 @@ class Expander {
           return FailAt(source_, v, "priority", "expected an integer in [-1000, 1000]");
         }
         plan->priority = static_cast<int32_t>(p.get<int64_t>());
-      } else if (key == "alice" || key == "bob") {
-        *(key == "alice" ? alice : bob) = v;
+      } else if (key == "alice" || key == "bob" || key == "observer") {
+        *(key == "alice" ? alice : (key == "bob" ? bob : observer)) = v;
       } else {
-        return FailAt(source_, member.first, key, "unknown field (known: name, game, priority, alice, bob)");
+        return FailAt(source_, member.first, key,
+                      "unknown field (known: name, game, priority, alice, bob, observer)");
       }
     }
     if (plan->name.empty()) return FailAt(source_, root, "name", "required");
@@ -186,6 +191,22 @@ class Expander {
     return absl::OkStatus();
   }
 
+  // Observers are asked for like Bobs: none without the section, one (seed 1) per Alice
+  // with `observer: true` or a mapping that sets no per_alice.
+  absl::Status ReadObserver(const std::optional<YAML::Node>& node, Section* out) {
+    if (!node) return absl::OkStatus();
+    if (node->IsScalar()) {
+      const json on = ScalarToJson(*node);
+      if (!on.is_boolean())
+        return FailAt(source_, *node, "observer", "expected true, false or a mapping of observer fields");
+      if (on.get<bool>()) out->seeds.emplace_back(json(1), *node);
+      return absl::OkStatus();
+    }
+    RETURN_IF_ERROR(ReadSection(*node, Role::kObserver, out));
+    if (out->seeds.empty()) out->seeds.emplace_back(json(1), *node);
+    return absl::OkStatus();
+  }
+
   // A scalar is one value, a list a grid axis.
   absl::Status ReadValues(const YAML::Node& v, const std::string& field, Values* values) {
     if (v.IsScalar()) {
@@ -231,13 +252,13 @@ class Expander {
     return absl::OkStatus();
   }
 
-  // A Bob's document does not depend on his Alice: each is made once.
-  std::vector<std::string> BobConfigs(const Section& bob) const {
+  // A Bob's (or an observer's) document does not depend on his Alice: each is made once.
+  std::vector<std::string> FollowerConfigs(const Section& section, Role role) const {
     std::vector<std::string> out;
-    out.reserve(bob.jobs());
-    for (const auto& config : Grid(bob.axes)) {
-      for (const auto& [seed, node] : bob.seeds) {
-        json b = BaseJob(Role::kBob);
+    out.reserve(section.jobs());
+    for (const auto& config : Grid(section.axes)) {
+      for (const auto& [seed, node] : section.seeds) {
+        json b = BaseJob(role);
         for (const auto& [k, v] : config.items()) b[k] = v;
         b["seed"] = seed;
         out.push_back(Fitted(b));
@@ -246,11 +267,11 @@ class Expander {
     return out;
   }
 
-  // The Alices of one grid point, a seed each, and each Alice's Bobs. They are parsed
+  // The Alices of one grid point, a seed each, and each Alice's Bobs and observers. They are parsed
   // once: a seed changes nothing in the normalised job but itself, so the others'
   // documents and keys are the first's with the seed's digits in its place.
   absl::Status AddAlices(const json& config, const Values& seeds, const std::vector<std::string>& bob_configs,
-                         SweepPlan* plan) {
+                         const std::vector<std::string>& observer_configs, SweepPlan* plan) {
     std::optional<JobSpec> first;
     std::optional<SeedSplice> splice;
     size_t made = 0;
@@ -271,6 +292,7 @@ class Expander {
         plan->alices.push_back(PlannedAlice{Fitted(first->normalized), first->key});
       }
       for (const auto& b : bob_configs) plan->bobs.push_back(PlannedBob{plan->alices.size() - 1, b});
+      for (const auto& o : observer_configs) plan->observers.push_back(PlannedBob{plan->alices.size() - 1, o});
     }
     return absl::OkStatus();
   }

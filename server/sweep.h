@@ -12,6 +12,8 @@
 //   bob:                         # optional: no Bobs without it
 //     per_alice: 10              # Bob seeds 1..10 for every Alice
 //     steps: 200000              # any Bob hyper-parameter, scalar or list
+//   observer:                    # optional: no observers without it; `observer: true`
+//     eval_episodes: 10000       # or a mapping gives every Alice one (seed 1)
 //
 // Every problem is reported as `file:line:col: field: reason` before anything is stored.
 #pragma once
@@ -31,6 +33,7 @@ struct PlannedAlice {
   std::string config_json;  // normalised job document
   std::string key;
 };
+// A job that follows an Alice: a Bob or an observer.
 struct PlannedBob {
   size_t alice;             // index into SweepPlan::alices
   std::string config_json;  // job document without the Alice policy (added when she is done)
@@ -40,7 +43,8 @@ struct SweepPlan {
   int32_t priority = 0;
   std::vector<PlannedAlice> alices;
   std::vector<PlannedBob> bobs;
-  size_t size() const { return alices.size() + bobs.size(); }
+  std::vector<PlannedBob> observers;
+  size_t size() const { return alices.size() + bobs.size() + observers.size(); }
 };
 
 struct SweepLimits {

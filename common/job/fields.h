@@ -64,11 +64,13 @@ struct FieldSpec {
   std::string_view name;
   bool alice;  // which roles have the field
   bool bob;
+  bool observer;
   FieldType type;
   Normal normal;
   bool in_sweep;  // a sweep's alice: or bob: section may set it (a grid axis when a list)
-  // kInteger, kNumber, kBool (0 or 1): the default for each role; kChoice: an index into
-  // choices. default_from_game: the game's own value (its map's max_steps) instead.
+  // kInteger, kNumber, kBool (0 or 1): the default for each role (an observer's is Bob's:
+  // it plays reference Bobs); kChoice: an index into choices. default_from_game: the
+  // game's own value (its map's max_steps) instead.
   double alice_default;
   double bob_default;
   bool default_from_game;
@@ -85,7 +87,10 @@ std::span<const FieldSpec> JobFields();
 const FieldSpec& FieldOf(Field f);
 // The field of that name, or nullptr.
 const FieldSpec* FindField(std::string_view name);
-inline bool HasField(const FieldSpec& f, Role r) { return r == Role::kAlice ? f.alice : f.bob; }
+inline bool HasField(const FieldSpec& f, Role r) {
+  return r == Role::kAlice ? f.alice : (r == Role::kBob ? f.bob : f.observer);
+}
+inline double DefaultValue(const FieldSpec& f, Role r) { return r == Role::kAlice ? f.alice_default : f.bob_default; }
 
 // Reads one value of a field from JSON, checking type and range: the value as a double
 // (an integer, a number, 0 or 1 for a boolean, the choice's index), or why not

@@ -75,7 +75,7 @@ absl::Status ReadValues(const json& j, std::string_view source, JobSpec* spec) {
     const auto it = j.find(f.name);
     if (it == j.end()) {
       value = f.default_from_game ? spec->game->max_steps()
-                                  : (spec->role == Role::kAlice ? f.alice_default : f.bob_default);
+                                  : DefaultValue(f, spec->role);
       continue;
     }
     auto read = ReadFieldValue(f, *it);
@@ -85,14 +85,14 @@ absl::Status ReadValues(const json& j, std::string_view source, JobSpec* spec) {
   return absl::OkStatus();
 }
 
-absl::Status ReadBobPolicy(const json& j, std::string_view source, const std::filesystem::path& base_dir,
+absl::Status ReadAlicePolicy(const json& j, std::string_view source, const std::filesystem::path& base_dir,
                            const AlicePolicy* given, JobSpec* spec) {
   const bool inline_policy = j.contains("alice_policy");
   const bool file_policy = j.contains("alice_policy_file");
   if (given != nullptr) {
     if (inline_policy || file_policy) {
       return Invalid(source, inline_policy ? "alice_policy" : "alice_policy_file",
-                     "this Bob is given his Alice's policy; the job must not carry one");
+                     Cat("this ", RoleName(spec->role), " is given its Alice's policy; the job must not carry one"));
     }
     if (auto st = CheckPolicyShape(given->pi, *spec->game); !st.ok())
       return Invalid(source, "alice_policy", MessageOf(st));
@@ -101,7 +101,7 @@ absl::Status ReadBobPolicy(const json& j, std::string_view source, const std::fi
   }
   if (inline_policy == file_policy) {
     return Invalid(source, "alice_policy",
-                   "a bob job needs exactly one of alice_policy and alice_policy_file");
+                   Cat("a ", RoleName(spec->role), " job needs exactly one of alice_policy and alice_policy_file"));
   }
   json from_file;
   if (file_policy) {
@@ -141,7 +141,7 @@ ojson Normalize(const json& j, const JobSpec& spec) {
     }
     if (f.normal == Normal::kAlways ||
         (f.normal == Normal::kUnlessDefault &&
-         value != (spec.role == Role::kAlice ? f.alice_default : f.bob_default))) {
+         value != DefaultValue(f, spec.role))) {
       n[f.name] = FieldJson(f, value);
     }
   }
@@ -171,7 +171,7 @@ absl::StatusOr<JobSpec> ParseJob(const json& j, std::string_view source,
   RETURN_IF_ERROR(CheckKnownFields(j, spec.role, source));
   ASSIGN_OR_RETURN(spec.game, LoadGame(j, source, base_dir));
   RETURN_IF_ERROR(ReadValues(j, source, &spec));
-  if (spec.role == Role::kBob) RETURN_IF_ERROR(ReadBobPolicy(j, source, base_dir, policy, &spec));
+  if (spec.role != Role::kAlice) RETURN_IF_ERROR(ReadAlicePolicy(j, source, base_dir, policy, &spec));
   spec.normalized = Normalize(j, spec);
   spec.key = JobKey(spec.normalized);
   return spec;

@@ -19,8 +19,8 @@ constexpr double kMaxSteps = 1e9 + kMaxLength;
 // Information about one of at most kMaxGoals goals, in bits, with room for rounding.
 const double kMaxBits = std::log2(kMaxGoals) + 1e-6;
 
-const std::array<MetricSpec, 23>& Table() {
-  static const std::array<MetricSpec, 23> table = {{
+const std::array<MetricSpec, 39>& Table() {
+  static const std::array<MetricSpec, 39> table = {{
       {"mean_reward", kMinReward, 1},
       {"mean_length", 0, kMaxLength},
       {"i_action_bits", 0, kMaxBits},
@@ -44,6 +44,23 @@ const std::array<MetricSpec, 23>& Table() {
       {"bob_length", 0, kMaxLength},
       {"alice_reward", kMinReward, 1},
       {"alice_length", 0, kMaxLength},
+      // An observer's: its readings of Alice and its two reference Bobs.
+      {"observer_bits_end", 0, kMaxBits},
+      {"observer_steps_to_90", 0, kMaxLength},
+      {"observer_steps_to_90_se", 0, kMaxLength},
+      {"observer_never_90", 0, 1},
+      {"observer_read_before_end", 0, 1},
+      {"oracle_normalized_length", 0, 1000},
+      {"oracle_bob_beats_or_ties", 0, 1},
+      {"oracle_alice_beats_bob", 0, 1},
+      {"oracle_bob_length", 0, kMaxLength},
+      {"oracle_bob_reward", kMinReward, 1},
+      {"bayes_normalized_length", 0, 1000},
+      {"bayes_bob_beats_or_ties", 0, 1},
+      {"bayes_alice_beats_bob", 0, 1},
+      {"bayes_bob_length", 0, kMaxLength},
+      {"bayes_bob_reward", kMinReward, 1},
+      {"bayes_over_oracle", 0, 1e6},
   }};
   return table;
 }

@@ -63,7 +63,7 @@ TEST(Job, InvalidValuesAreRejectedWithTheField) {
             std::string::npos);
   EXPECT_EQ(Error(json{{"game", "nav5x5"}}), "job.json: role: required");
   EXPECT_EQ(Error(json{{"role", "carol"}, {"game", "nav5x5"}}),
-            "job.json: role: expected alice or bob, got \"carol\"");
+            "job.json: role: expected alice, bob or observer, got \"carol\"");
   EXPECT_EQ(Error(json::array()), "job.json: a job must be a JSON object");
 }
 

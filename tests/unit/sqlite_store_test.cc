@@ -37,7 +37,7 @@ TEST(SqliteStore, SchemaVersionAndPragmas) {
   { auto s = *OpenSqliteStore(path); }
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"5"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"6"});
   EXPECT_EQ(Column(db, "PRAGMA journal_mode"), std::vector<std::string>{"wal"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   // A file from a newer coordinator is refused rather than damaged.
@@ -213,7 +213,7 @@ TEST(SqliteStore, AVersion1DatabaseIsMigratedWithEveryResultAndMetric) {
   again.reset();
 
   ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"5"});
+  EXPECT_EQ(Column(db, "PRAGMA user_version"), std::vector<std::string>{"6"});
   EXPECT_EQ(Column(db, "PRAGMA integrity_check"), std::vector<std::string>{"ok"});
   EXPECT_TRUE(Column(db, "PRAGMA foreign_key_check").empty());
   EXPECT_EQ(Column(db, "SELECT \"table\" FROM pragma_foreign_key_list('metrics')"),

@@ -146,7 +146,7 @@ TEST(Sweep, ExplicitSeedsAndNoBobs) {
 
 TEST(Sweep, ErrorsNameFileLineColumnAndField) {
   EXPECT_EQ(Error("name: x\ngame: nav5x5\ncolour: red\nalice:\n  beta: 0\n"),
-            "s.yaml:3:1: colour: unknown field (known: name, game, priority, alice, bob)");
+            "s.yaml:3:1: colour: unknown field (known: name, game, priority, alice, bob, observer)");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  betta: 0\n").substr(0, 41),
             "s.yaml:4:3: alice.betta: unknown field (k");
   EXPECT_EQ(Error("name: x\ngame: nav5x5\nalice:\n  beta: high\n"),

@@ -33,7 +33,7 @@ JobSpec DefaultJob(Role role) {
   const GamePtr game = *Game::Builtin("nav5x5");
   AlicePolicy uniform;  // a Bob needs one; his defaults do not depend on it
   uniform.pi.assign(static_cast<size_t>(game->num_goals()) * game->num_states() * kNumActions, 0.2);
-  return *ParseJob(j, "defaults", ".", role == Role::kBob ? &uniform : nullptr);
+  return *ParseJob(j, "defaults", ".", role != Role::kAlice ? &uniform : nullptr);
 }
 
 }  // namespace
@@ -55,6 +55,15 @@ BobConfig BobConfigOf(const JobSpec& job) {
   SetCommon(job, c);
   c.hidden = static_cast<int>(job.Integer(Field::kHidden));
   c.eval_episodes = static_cast<int>(job.Integer(Field::kEvalEpisodes));
+  return c;
+}
+
+ObserverConfig ObserverConfigOf(const JobSpec& job) {
+  ObserverConfig c;
+  c.seed = static_cast<uint64_t>(job.Integer(Field::kSeed));
+  c.episodes = static_cast<int>(job.Integer(Field::kEvalEpisodes));
+  c.max_episode_steps = static_cast<int>(job.Integer(Field::kMaxEpisodeSteps));
+  c.gamma = job.Number(Field::kGamma);
   return c;
 }
 

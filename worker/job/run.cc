@@ -76,13 +76,62 @@ absl::Status RunBob(const JobSpec& job, const RunControl* control, v1::Result* r
   return absl::OkStatus();
 }
 
+void AddJointStats(v1::Result* r, std::string_view prefix, const JointStats& s) {
+  AddMetric(r, Cat(prefix, "normalized_length"), s.normalized_length);
+  AddMetric(r, Cat(prefix, "bob_beats_or_ties"), s.bob_beats_or_ties);
+  AddMetric(r, Cat(prefix, "alice_beats_bob"), s.alice_beats_bob);
+  AddMetric(r, Cat(prefix, "bob_length"), s.bob_length);
+  AddMetric(r, Cat(prefix, "bob_reward"), s.bob_reward);
+}
+
+absl::Status RunObserver(const JobSpec& job, const RunControl* control, v1::Result* r) {
+  const Game& game = *job.game;
+  const ObserverConfig config = ObserverConfigOf(job);
+  const ObserverResult o = EvaluateObserver(game, job.alice_policy.pi, config);
+  AddMetric(r, "observer_bits_end", o.bits.back());
+  AddMetric(r, "observer_steps_to_90", o.steps_to_90);
+  AddMetric(r, "observer_steps_to_90_se", o.steps_to_90_se);
+  AddMetric(r, "observer_never_90", o.never_90);
+  AddMetric(r, "observer_read_before_end", o.read_before_end);
+  AddJointStats(r, "oracle_", o.oracle);
+  AddJointStats(r, "bayes_", o.bayes);
+  AddMetric(r, "bayes_over_oracle", o.bayes.normalized_length / o.oracle.normalized_length);
+  AddMetric(r, "alice_reward", o.bayes.alice_reward);
+  AddMetric(r, "alice_length", o.bayes.alice_length);
+  if (game.master_holding() >= 0) AddMetric(r, "master_key_rate", o.bayes.master_key_rate);
+  AddMetric(r, "episodes", static_cast<double>(config.episodes));
+  Curves curves;
+  std::vector<double> step(o.bits.size());
+  for (size_t t = 0; t < step.size(); ++t) step[t] = static_cast<double>(t);
+  curves.emplace_back("step", std::move(step));
+  curves.emplace_back("observer_bits", o.bits);
+  curves.emplace_back("observer_bits_se", o.bits_se);
+  curves.emplace_back("observer_p_true", o.p_true);
+  curves.emplace_back("observer_p_true_se", o.p_true_se);
+  AddCurves(r, curves);
+  if (control != nullptr && control->progress && !control->progress(1.0))
+    return absl::CancelledError("observer cancelled");
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<v1::Result> RunJob(const JobSpec& job, const RunControl* control) {
   v1::Result r;
   r.set_job_json(job.normalized.dump());
   r.set_key(job.key);
-  auto st = job.role == Role::kAlice ? RunAlice(job, control, &r) : RunBob(job, control, &r);
+  absl::Status st;
+  switch (job.role) {
+    case Role::kAlice:
+      st = RunAlice(job, control, &r);
+      break;
+    case Role::kBob:
+      st = RunBob(job, control, &r);
+      break;
+    case Role::kObserver:
+      st = RunObserver(job, control, &r);
+      break;
+  }
   if (!st.ok()) return st;
   for (const v1::Metric& m : r.metrics()) {
     if (!std::isfinite(m.value())) return absl::InternalError(Cat("metric ", m.name(), " is not finite"));
