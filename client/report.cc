@@ -145,6 +145,7 @@ void Reporter::Collect() {
       if (name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_"))
         a.m[name] = value;
     }
+    if (j.metrics().contains("alice_length")) a.m["observer_alice_length"] = j.metrics().at("alice_length");
   }
   std::set<std::string> iir;
   for (const auto& a : alices_) iir.insert(a.key.info_in_return ? "t" : "f");

@@ -159,20 +159,25 @@ void Reporter::ObserverClaims(const std::vector<Row>& rows, std::ostream& md) {
   for (const bool iir : {true, false}) {
     const Row* h = Find(rows, "keydoor", "action", -1, iir);
     if (h == nullptr) continue;
-    std::vector<double> early;
+    std::vector<double> early, lead;
     for (const auto& a : alices_) {
       if (a.key.game != "keydoor" || a.key.info_in_return != iir || a.key.beta >= 0) continue;
       if (!a.m.contains("observer_read_before_end") || !a.m.contains("exact_master_key_rate") ||
           a.m.at("exact_master_key_rate") <= 0.5)
         continue;
       early.push_back(a.m.at("observer_read_before_end"));
+      if (a.m.contains("observer_alice_length"))
+        lead.push_back(a.m.at("observer_alice_length") - a.m.at("observer_steps_to_90"));
     }
     const double e = MeanStd(early).first;
+    // Her episode's length less the step the observer is sure at (her length when never).
     md << "- beyond the paper: keydoor, "
        << (iir ? "info in the return" : "local KL gradient only")
        << ": master-key Alices keep the observer below 90% until they reach the door (share of episodes "
           "in which it is sure before her last step, at most 10%): "
-       << Num(e) << " (n=" << early.size() << "): " << Verdict({h}, false, !early.empty(), e <= 0.1) << "\n";
+       << Num(e) << " (n=" << early.size() << "; it is sure " << Num(MeanStd(lead).first, 2)
+       << " of her steps before her end, on average): " << Verdict({h}, false, !early.empty(), e <= 0.1)
+       << "\n";
   }
 }
 

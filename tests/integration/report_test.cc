@@ -39,7 +39,8 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
   const std::map<std::string, std::pair<uint32_t, uint32_t>> figures = {{"fig1_policies", {1560, 640}},
                                                                         {"fig2_best", {2080, 720}},
                                                                         {"fig2_mean", {2080, 720}},
-                                                                        {"fig3_keydoor", {1400, 560}}};
+                                                                        {"fig3_keydoor", {1400, 560}},
+                                                                        {"fig4_observer", {2080, 760}}};
   for (const auto& [name, size] : figures) {
     EXPECT_EQ(PngSize(Slurp(fs::path(out) / (name + ".png"))), size) << name;
     const std::string svg = Slurp(fs::path(out) / (name + ".svg"));
@@ -58,6 +59,11 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
         "keydoor,action,false,0.25,2,", "keydoor,action,false,0,2,", "keydoor,action,false,-0.25,2,"}) {
     EXPECT_NE(csv.find(std::string("\n") + row), std::string::npos) << row << "\n" << csv;
   }
+  // The observer's table: one row per group too, each with the Bayes and oracle Bobs.
+  const std::string observer = Slurp(fs::path(out) / "observer.csv");
+  EXPECT_NE(observer.find("bayes_normalized_length_mean"), std::string::npos) << observer;
+  EXPECT_NE(observer.find("\nnav5x5,state,true,-0.025,2,"), std::string::npos) << observer;
+  EXPECT_NE(observer.find("\nkeydoor,action,false,0.25,2,"), std::string::npos) << observer;
   const std::string md = Slurp(fs::path(out) / "summary.md");
   EXPECT_NE(md.find("| nav5x5 | action | yes | +0.025 | 2 |"), std::string::npos) << md;
   EXPECT_NE(md.find("## The paper's claims"), std::string::npos);
@@ -65,7 +71,9 @@ TEST(Report, QuickSweepThroughLocalAndReport) {
        {"action information orders with beta", "state information orders with beta",
         "signals the goal with her first move", "hiding makes Bob slower than sharing",
         "hiding raises how often Alice beats Bob", "about half of the hiding Alices take the master key",
-        "Bob beats or ties ~100%", "against master-key Alices"}) {
+        "Bob beats or ties ~100%", "against master-key Alices",
+        "hiding Alices reveal their goal to the ideal observer later",
+        "the Bayes Bob is slower against hiding Alices", "master-key Alices keep the observer below 90%"}) {
     EXPECT_NE(md.find(claim), std::string::npos) << claim;
   }
   EXPECT_EQ(md.find("nan"), std::string::npos) << md;

@@ -75,6 +75,27 @@ void ExpectEachAliceIsWhatParsingItAloneGives(const SweepPlan& plan) {
 
 // Jobs that differ only in their seed are parsed once and re-keyed: each must be exactly
 // what parsing it alone gives.
+TEST(Sweep, ObserversAreAskedForLikeBobs) {
+  const std::string base = "name: x\ngame: nav5x5\nalice:\n  beta: [0.1, -0.1]\n  seeds: 3\n";
+  EXPECT_TRUE(Expand(base)->observers.empty());
+  EXPECT_TRUE(Expand(base + "observer: false\n")->observers.empty());
+  auto one = Expand(base + "observer: true\n");
+  ASSERT_TRUE(one.ok()) << one.status();
+  ASSERT_EQ(one->observers.size(), 6u);
+  EXPECT_EQ(one->size(), 12u);
+  const auto job = nlohmann::json::parse(one->observers[5].config_json);
+  EXPECT_EQ(job["role"], "observer");
+  EXPECT_EQ(job["seed"], 1);
+  EXPECT_EQ(one->observers[5].alice, 5u);
+  auto grid = Expand(base + "observer:\n  per_alice: 2\n  eval_episodes: [1000, 2000]\n");
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  EXPECT_EQ(grid->observers.size(), 24u);
+  EXPECT_EQ(Error(base + "observer:\n  steps: 5\n").find("s.yaml:7:3: observer.steps: unknown field"), 0u);
+  EXPECT_NE(Error(base + "observer: [1]\n").find("observer: expected a mapping"), std::string::npos);
+  // Counted against the limit like every job.
+  EXPECT_NE(Error(base + "observer:\n  per_alice: 5\n", 30).find("expands to 36 jobs"), std::string::npos);
+}
+
 TEST(Sweep, EverySeedsJobIsWhatParsingItAloneGives) {
   auto plan = Expand(R"(name: seeds
 game: keydoor
