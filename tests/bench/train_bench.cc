@@ -8,6 +8,7 @@
 #include "worker/job/run.h"
 #include "worker/train/alice.h"
 #include "worker/train/bob.h"
+#include "worker/train/observer.h"
 
 namespace tells {
 namespace {
@@ -92,6 +93,29 @@ void BM_ExactEvalKeydoor(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(EvaluateExact(*g, pi, 100));
 }
 BENCHMARK(BM_ExactEvalKeydoor)->Unit(benchmark::kMicrosecond);
+
+// An observer job's work for one Alice (10,000 episodes, the default): a hiding Alice of
+// each paper game, and a goal-blind uniform one, whose every episode runs to the cap.
+void RunObserver(benchmark::State& state, const char* game_name, bool trained) {
+  const GamePtr g = *Game::Builtin(game_name);
+  std::vector<double> pi(static_cast<size_t>(g->num_goals()) * g->num_states() * kNumActions, 0.2);
+  if (trained) {
+    AliceConfig ac = DefaultAliceConfig();
+    ac.beta = std::string(game_name) == "keydoor" ? -0.25 : -0.025;
+    ac.info_in_return = std::string(game_name) != "keydoor";
+    ac.seed = 1;
+    ac.steps = std::string(game_name) == "keydoor" ? 250000 : 100000;
+    pi = TrainAlice(*g, ac)->policy;
+  }
+  const ObserverConfig c{.seed = 1, .episodes = 10000, .max_episode_steps = 100, .gamma = 0.8};
+  for (auto _ : state) benchmark::DoNotOptimize(EvaluateObserver(*g, pi, c));
+}
+void BM_ObserverNavHiding(benchmark::State& s) { RunObserver(s, "nav5x5", true); }
+void BM_ObserverKeydoorHiding(benchmark::State& s) { RunObserver(s, "keydoor", true); }
+void BM_ObserverNavUniform(benchmark::State& s) { RunObserver(s, "nav5x5", false); }
+BENCHMARK(BM_ObserverNavHiding)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ObserverKeydoorHiding)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ObserverNavUniform)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace tells
