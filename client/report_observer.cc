@@ -35,6 +35,13 @@ const std::vector<std::pair<std::string, std::string>>& ObserverColumns() {
   return columns;
 }
 
+// A statement of our own holds or does not; the paper's claims are reproduced or not.
+std::string AsStatement(std::string verdict) {
+  if (verdict == "**reproduced**") return "**holds**";
+  if (verdict == "**not reproduced**") return "**does not hold**";
+  return verdict;
+}
+
 }  // namespace
 
 // Figure 4: p(true goal) and I(G; prefix) over Alice's steps, mean ± std over Alices by beta.
@@ -149,12 +156,12 @@ void Reporter::ObserverClaims(const std::vector<Row>& rows, std::ostream& md) {
     md << "- beyond the paper: nav5x5, " << reg
        << ": hiding Alices reveal their goal to the ideal observer later than sharing ones (steps to 90%): "
        << Num(th) << " (β<0) vs " << Num(ts) << " (β>0): "
-       << Verdict({s, h}, false, !std::isnan(ts) && !std::isnan(th), th > ts) << "\n";
+       << AsStatement(Verdict({s, h}, false, !std::isnan(ts) && !std::isnan(th), th > ts)) << "\n";
     const double bs = Mean(s, "bayes_normalized_length"), bh = Mean(h, "bayes_normalized_length");
     md << "- beyond the paper: nav5x5, " << reg
        << ": the Bayes Bob is slower against hiding Alices than against sharing ones: normalized length "
        << Num(bh) << " (β<0) vs " << Num(bs) << " (β>0): "
-       << Verdict({s, h}, false, !std::isnan(bs) && !std::isnan(bh), bh > bs) << "\n";
+       << AsStatement(Verdict({s, h}, false, !std::isnan(bs) && !std::isnan(bh), bh > bs)) << "\n";
   }
   for (const bool iir : {true, false}) {
     const Row* h = Find(rows, "keydoor", "action", -1, iir);
@@ -176,7 +183,7 @@ void Reporter::ObserverClaims(const std::vector<Row>& rows, std::ostream& md) {
        << ": master-key Alices keep the observer below 90% until they reach the door (share of episodes "
           "in which it is sure before her last step, at most 10%): "
        << Num(e) << " (n=" << early.size() << "; it is sure " << Num(MeanStd(lead).first, 2)
-       << " of her steps before her end, on average): " << Verdict({h}, false, !early.empty(), e <= 0.1)
+       << " of her steps before her end, on average): " << AsStatement(Verdict({h}, false, !early.empty(), e <= 0.1))
        << "\n";
   }
 }
