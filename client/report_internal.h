@@ -44,8 +44,8 @@ struct Alice {
   GroupKey key;
   int64_t seed = 0;
   std::map<std::string, double> m;
-  std::vector<const v1::JobSummary*> bobs;  // finished
-  const v1::JobSummary* best = nullptr;     // lowest normalized_length
+  std::vector<const v1::JobSummary*> bobs;   // finished
+  const v1::JobSummary* best = nullptr;      // lowest normalized_length
   const v1::JobSummary* observer = nullptr;  // her first finished observer, whose metrics m also holds
   json config;
 };

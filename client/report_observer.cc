@@ -82,14 +82,16 @@ int Reporter::Figure4() {
         std::ofstream d(file);
         for (size_t t = 0; t < kMaxObservedSteps; ++t) {
           std::vector<double> v;
+          v.reserve(curves.size());
           for (const auto& c : curves) v.push_back(c[t]);
           const auto [mean, sd] = MeanStd(v);
           d << t << " " << mean << " " << sd << "\n";
         }
         const std::string color = Color(key.beta);
-        plot << (plot.tellp() > 0 ? ", " : "plot ") << "'" << file << "' u 1:($2-$3):($2+$3) w filledcurves lc rgb '"
-             << color << "' notitle, '' u 1:2 w lp lw 2 pt 7 ps 0.5 lc rgb '" << color << "' title 'β="
-             << BetaLabel(key.beta) << "'";
+        plot << (plot.tellp() > 0 ? ", " : "plot ") << "'" << file
+             << "' u 1:($2-$3):($2+$3) w filledcurves lc rgb '" << color
+             << "' notitle, '' u 1:2 w lp lw 2 pt 7 ps 0.5 lc rgb '" << color
+             << "' title 'β=" << BetaLabel(key.beta) << "'";
       }
       gp << "set title '" << panels[p] << "'\n"
          << (row == 0 ? "set ylabel 'p(true goal | her moves)'\nset yrange [0.4:1.02]\n"
@@ -119,7 +121,8 @@ void Reporter::WriteObserverCsv(const std::vector<Row>& rows) const {
 }
 
 void Reporter::ObserverSection(const std::vector<Row>& rows, std::ostream& md) {
-  if (std::none_of(rows.begin(), rows.end(), [](const Row& r) { return r.stats.contains("observer_steps_to_90"); }))
+  if (std::none_of(rows.begin(), rows.end(),
+                   [](const Row& r) { return r.stats.contains("observer_steps_to_90"); }))
     return;
   WriteObserverCsv(rows);
   md << "\n## Beyond the paper: an ideal observer of Alice\n\n"
@@ -155,13 +158,15 @@ void Reporter::ObserverClaims(const std::vector<Row>& rows, std::ostream& md) {
     const double ts = Mean(s, "observer_steps_to_90"), th = Mean(h, "observer_steps_to_90");
     md << "- beyond the paper: nav5x5, " << reg
        << ": hiding Alices reveal their goal to the ideal observer later than sharing ones (steps to 90%): "
-       << Num(th) << " (β<0) vs " << Num(ts) << " (β>0): "
-       << AsStatement(Verdict({s, h}, false, !std::isnan(ts) && !std::isnan(th), th > ts)) << "\n";
+       << Num(th) << " (β<0) vs " << Num(ts)
+       << " (β>0): " << AsStatement(Verdict({s, h}, false, !std::isnan(ts) && !std::isnan(th), th > ts))
+       << "\n";
     const double bs = Mean(s, "bayes_normalized_length"), bh = Mean(h, "bayes_normalized_length");
     md << "- beyond the paper: nav5x5, " << reg
        << ": the Bayes Bob is slower against hiding Alices than against sharing ones: normalized length "
-       << Num(bh) << " (β<0) vs " << Num(bs) << " (β>0): "
-       << AsStatement(Verdict({s, h}, false, !std::isnan(bs) && !std::isnan(bh), bh > bs)) << "\n";
+       << Num(bh) << " (β<0) vs " << Num(bs)
+       << " (β>0): " << AsStatement(Verdict({s, h}, false, !std::isnan(bs) && !std::isnan(bh), bh > bs))
+       << "\n";
   }
   for (const bool iir : {true, false}) {
     const Row* h = Find(rows, "keydoor", "action", -1, iir);
@@ -178,13 +183,12 @@ void Reporter::ObserverClaims(const std::vector<Row>& rows, std::ostream& md) {
     }
     const double e = MeanStd(early).first;
     // Her episode's length less the step the observer is sure at (her length when never).
-    md << "- beyond the paper: keydoor, "
-       << (iir ? "info in the return" : "local KL gradient only")
+    md << "- beyond the paper: keydoor, " << (iir ? "info in the return" : "local KL gradient only")
        << ": master-key Alices keep the observer below 90% until they reach the door (share of episodes "
           "in which it is sure before her last step, at most 10%): "
        << Num(e) << " (n=" << early.size() << "; it is sure " << Num(MeanStd(lead).first, 2)
-       << " of her steps before her end, on average): " << AsStatement(Verdict({h}, false, !early.empty(), e <= 0.1))
-       << "\n";
+       << " of her steps before her end, on average): "
+       << AsStatement(Verdict({h}, false, !early.empty(), e <= 0.1)) << "\n";
   }
 }
 

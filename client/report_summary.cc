@@ -54,15 +54,16 @@ const std::vector<std::string>& SummaryMetrics() {
 // An Alice's observer readings and reference Bobs, and her trained Bobs beside them.
 void AddObserverValues(const Alice& a, std::map<std::string, std::vector<double>>* values) {
   if (a.observer == nullptr) return;
-  for (const char* m : {"observer_steps_to_90", "observer_never_90", "observer_read_before_end",
-                        "bayes_normalized_length", "oracle_normalized_length", "bayes_alice_beats_bob",
-                        "oracle_alice_beats_bob"}) {
+  for (const char* m :
+       {"observer_steps_to_90", "observer_never_90", "observer_read_before_end", "bayes_normalized_length",
+        "oracle_normalized_length", "bayes_alice_beats_bob", "oracle_alice_beats_bob"}) {
     if (a.m.contains(m)) (*values)[m].push_back(a.m.at(m));
   }
   if (a.bobs.empty() || !a.m.contains("bayes_normalized_length")) return;
   double nl = 0.0;
   for (const auto* b : a.bobs) nl += b->metrics().at("normalized_length");
-  (*values)["bob_over_bayes"].push_back(nl / static_cast<double>(a.bobs.size()) / a.m.at("bayes_normalized_length"));
+  (*values)["bob_over_bayes"].push_back(nl / static_cast<double>(a.bobs.size()) /
+                                        a.m.at("bayes_normalized_length"));
 }
 
 }  // namespace

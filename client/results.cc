@@ -57,8 +57,9 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   const json config = json::parse(j.config_json(), nullptr, false);
   const bool object = config.is_object();
   const bool follower = j.role() == v1::ROLE_BOB || j.role() == v1::ROLE_OBSERVER;
-  const Role role = j.role() == v1::ROLE_BOB ? Role::kBob
-                                              : (j.role() == v1::ROLE_OBSERVER ? Role::kObserver : Role::kAlice);
+  const Role role = j.role() == v1::ROLE_BOB
+                        ? Role::kBob
+                        : (j.role() == v1::ROLE_OBSERVER ? Role::kObserver : Role::kAlice);
   r.fields["job"] = std::to_string(j.id());
   r.fields["role"] = Name(j.role());
   r.fields["state"] = Name(j.state());
@@ -85,7 +86,8 @@ std::vector<JobResult> RowBuilder::Take() {
     auto it = alices_.find(alice);
     // Her Bobs show her own fields (empty where she is not among the jobs); her row, their
     // best (lowest normalized_length) and mean.
-    for (size_t b : list) ShowAliceFields(it == alices_.end() ? nullptr : &rows_[it->second], Role::kBob, &rows_[b]);
+    for (size_t b : list)
+      ShowAliceFields(it == alices_.end() ? nullptr : &rows_[it->second], Role::kBob, &rows_[b]);
     if (it == alices_.end()) continue;
     JobResult& r = rows_[it->second];
     std::vector<const JobResult*> done;
@@ -122,7 +124,8 @@ std::vector<JobResult> RowBuilder::Take() {
     JobResult& r = rows_[it->second];
     for (const auto& [m, sum] : sums) r.metrics[m] = sum.first / sum.second;
     if (r.metrics.contains("bob_mean_normalized_length") && r.metrics.contains("bayes_normalized_length")) {
-      r.metrics["bob_over_bayes"] = r.metrics["bob_mean_normalized_length"] / r.metrics["bayes_normalized_length"];
+      r.metrics["bob_over_bayes"] =
+          r.metrics["bob_mean_normalized_length"] / r.metrics["bayes_normalized_length"];
     }
   }
   alices_.clear();

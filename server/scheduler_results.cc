@@ -40,10 +40,10 @@ absl::StatusOr<Scheduler::Settled> Scheduler::AcceptLocked(Completion& c, int64_
         Cat("job ", c.job_id, ": result key ", c.result.key, " is not the job's key ", job.row.key));
   }
   if (c.result.policy.empty() != (job.row.role != Role::kAlice)) {
-    return absl::InvalidArgumentError(Cat("job ", c.job_id, ": ",
-                                          job.row.role != Role::kAlice
-                                              ? Cat("a ", RoleName(job.row.role), "'s result carries no policy")
-                                              : "an Alice's result carries her policy"));
+    return absl::InvalidArgumentError(
+        Cat("job ", c.job_id, ": ",
+            job.row.role != Role::kAlice ? Cat("a ", RoleName(job.row.role), "'s result carries no policy")
+                                         : "an Alice's result carries her policy"));
   }
   auto wit = workers_.find(c.worker_id);
   if (wit != workers_.end() && wit->second.row.quarantined_ms != 0) {

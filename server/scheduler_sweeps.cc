@@ -291,9 +291,11 @@ absl::StatusOr<std::string> Scheduler::Policy(int64_t job_id) {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return absl::NotFoundError(Cat("no job ", job_id));
   const Job& j = it->second;
-  if (j.row.role != Role::kAlice)
-    return absl::InvalidArgumentError(
-        Cat("job ", job_id, " is ", j.row.role == Role::kBob ? "a bob" : "an observer", "; policies are Alice's"));
+  if (j.row.role != Role::kAlice) {
+    return absl::InvalidArgumentError(Cat("job ", job_id, " is ",
+                                          j.row.role == Role::kBob ? "a bob" : "an observer",
+                                          "; policies are Alice's"));
+  }
   if (j.row.state != JobState::kDone) {
     return absl::FailedPreconditionError(Cat("job ", job_id, " is ", JobStateName(j.row.state)));
   }

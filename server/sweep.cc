@@ -292,7 +292,8 @@ class Expander {
         plan->alices.push_back(PlannedAlice{Fitted(first->normalized), first->key});
       }
       for (const auto& b : bob_configs) plan->bobs.push_back(PlannedBob{plan->alices.size() - 1, b});
-      for (const auto& o : observer_configs) plan->observers.push_back(PlannedBob{plan->alices.size() - 1, o});
+      for (const auto& o : observer_configs)
+        plan->observers.push_back(PlannedBob{plan->alices.size() - 1, o});
     }
     return absl::OkStatus();
   }

@@ -90,7 +90,9 @@ const FieldSpec* FindField(std::string_view name);
 inline bool HasField(const FieldSpec& f, Role r) {
   return r == Role::kAlice ? f.alice : (r == Role::kBob ? f.bob : f.observer);
 }
-inline double DefaultValue(const FieldSpec& f, Role r) { return r == Role::kAlice ? f.alice_default : f.bob_default; }
+inline double DefaultValue(const FieldSpec& f, Role r) {
+  return r == Role::kAlice ? f.alice_default : f.bob_default;
+}
 
 // Reads one value of a field from JSON, checking type and range: the value as a double
 // (an integer, a number, 0 or 1 for a boolean, the choice's index), or why not

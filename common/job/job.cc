@@ -74,8 +74,7 @@ absl::Status ReadValues(const json& j, std::string_view source, JobSpec* spec) {
     double& value = spec->values[static_cast<int>(f.field)];
     const auto it = j.find(f.name);
     if (it == j.end()) {
-      value = f.default_from_game ? spec->game->max_steps()
-                                  : DefaultValue(f, spec->role);
+      value = f.default_from_game ? spec->game->max_steps() : DefaultValue(f, spec->role);
       continue;
     }
     auto read = ReadFieldValue(f, *it);
@@ -86,13 +85,14 @@ absl::Status ReadValues(const json& j, std::string_view source, JobSpec* spec) {
 }
 
 absl::Status ReadAlicePolicy(const json& j, std::string_view source, const std::filesystem::path& base_dir,
-                           const AlicePolicy* given, JobSpec* spec) {
+                             const AlicePolicy* given, JobSpec* spec) {
   const bool inline_policy = j.contains("alice_policy");
   const bool file_policy = j.contains("alice_policy_file");
   if (given != nullptr) {
     if (inline_policy || file_policy) {
-      return Invalid(source, inline_policy ? "alice_policy" : "alice_policy_file",
-                     Cat("this ", RoleName(spec->role), " is given its Alice's policy; the job must not carry one"));
+      return Invalid(
+          source, inline_policy ? "alice_policy" : "alice_policy_file",
+          Cat("this ", RoleName(spec->role), " is given its Alice's policy; the job must not carry one"));
     }
     if (auto st = CheckPolicyShape(given->pi, *spec->game); !st.ok())
       return Invalid(source, "alice_policy", MessageOf(st));
@@ -100,8 +100,9 @@ absl::Status ReadAlicePolicy(const json& j, std::string_view source, const std::
     return absl::OkStatus();
   }
   if (inline_policy == file_policy) {
-    return Invalid(source, "alice_policy",
-                   Cat("a ", RoleName(spec->role), " job needs exactly one of alice_policy and alice_policy_file"));
+    return Invalid(
+        source, "alice_policy",
+        Cat("a ", RoleName(spec->role), " job needs exactly one of alice_policy and alice_policy_file"));
   }
   json from_file;
   if (file_policy) {
@@ -140,8 +141,7 @@ ojson Normalize(const json& j, const JobSpec& spec) {
         break;
     }
     if (f.normal == Normal::kAlways ||
-        (f.normal == Normal::kUnlessDefault &&
-         value != DefaultValue(f, spec.role))) {
+        (f.normal == Normal::kUnlessDefault && value != DefaultValue(f, spec.role))) {
       n[f.name] = FieldJson(f, value);
     }
   }

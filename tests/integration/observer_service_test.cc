@@ -26,14 +26,16 @@ TEST(Observer, AFinishedSweepGainsObserversWithoutRetrainingAnyone) {
   ASSERT_EQ(before.size(), 6u);
 
   // The same sweep asking for observers: its 6 jobs are reused, 2 observers are new.
-  const std::string with = s.Write("observed.yaml", std::string(kSmall) + "observer:\n  eval_episodes: 4000\n");
+  const std::string with =
+      s.Write("observed.yaml", std::string(kSmall) + "observer:\n  eval_episodes: 4000\n");
   const auto submit = s.Tells({"submit", "--wait", with});
   ASSERT_EQ(submit.code, 0) << submit.out << submit.err;
   EXPECT_NE(submit.out.find("8 jobs (6 reused"), std::string::npos) << submit.out;
   EXPECT_NE(submit.out.find("done 8/8"), std::string::npos) << submit.out;
   std::vector<std::string> after = Digests(s.db());
   ASSERT_EQ(after.size(), 8u);
-  for (const std::string& row : before) EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << row;
+  for (const std::string& row : before)
+    EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << row;
 
   const auto results = s.Tells({"results", "2", "--format", "json"});
   ASSERT_EQ(results.code, 0) << results.err;
@@ -57,13 +59,17 @@ TEST(Observer, AFinishedSweepGainsObserversWithoutRetrainingAnyone) {
     // The observer again, here, from his Alice's stored policy: the same numbers.
     const auto policy = s.Tells({"policy", std::to_string(alice), "--format", "json"});
     ASSERT_EQ(policy.code, 0) << policy.err;
-    const json job = {{"role", "observer"}, {"game", "nav5x5"}, {"seed", 1}, {"eval_episodes", 4000},
+    const json job = {{"role", "observer"},
+                      {"game", "nav5x5"},
+                      {"seed", 1},
+                      {"eval_episodes", 4000},
                       {"alice_policy", json::parse(policy.out)}};
     auto spec = ParseJob(job, "observer", ".");
     ASSERT_TRUE(spec.ok()) << spec.status();
     auto local = RunJob(*spec);
     ASSERT_TRUE(local.ok()) << local.status();
-    for (const auto& metric : local->metrics()) EXPECT_EQ(m[metric.name()].get<double>(), metric.value()) << metric.name();
+    for (const auto& metric : local->metrics())
+      EXPECT_EQ(m[metric.name()].get<double>(), metric.value()) << metric.name();
   }
   EXPECT_EQ(observers, 2);
 

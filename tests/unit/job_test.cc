@@ -130,8 +130,11 @@ TEST(Job, SameJobSameBytesAlsoOnTwoThreadsAtOnce) {
               {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", result["policy"]}};
   const JobSpec bob_spec = *ParseJob(bob, "b", ".");
   const std::string bob_first = Bytes(*RunJob(bob_spec));
-  const json observer = {{"role", "observer"}, {"game", "nav5x5"}, {"seed", 2},
-                         {"eval_episodes", 3000}, {"alice_policy", result["policy"]}};
+  const json observer = {{"role", "observer"},
+                         {"game", "nav5x5"},
+                         {"seed", 2},
+                         {"eval_episodes", 3000},
+                         {"alice_policy", result["policy"]}};
   const JobSpec observer_spec = *ParseJob(observer, "o", ".");
   const std::string observer_first = Bytes(*RunJob(observer_spec));
   std::string t1, t2, t3, t4;
@@ -162,9 +165,13 @@ TEST(Job, ThisTrainingVersionWritesTheseBytes) {
                     {"steps", 5000}, {"eval_episodes", 500}, {"alice_policy", AsJson(alice)["policy"]}};
   EXPECT_EQ(RunJob(*ParseJob(bob, "b", "."))->digest(),
             "0a41bf1f4d58f42104f009f211163ce7cad93bf20a72b86598d25023718005bc");
-  const json observer = {{"role", "observer"}, {"game", "nav5x5"}, {"seed", 2},
-                         {"eval_episodes", 3000}, {"alice_policy", AsJson(alice)["policy"]}};
-  EXPECT_EQ(RunJob(*ParseJob(observer, "o", "."))->digest(), "adca67244644fc340201495b5fda1e940dbee415b823d61dc1313a4715ba34d5");
+  const json observer = {{"role", "observer"},
+                         {"game", "nav5x5"},
+                         {"seed", 2},
+                         {"eval_episodes", 3000},
+                         {"alice_policy", AsJson(alice)["policy"]}};
+  EXPECT_EQ(RunJob(*ParseJob(observer, "o", "."))->digest(),
+            "adca67244644fc340201495b5fda1e940dbee415b823d61dc1313a4715ba34d5");
   // The digest is that of the message without it, and the message checks.
   v1::Result without = alice;
   without.clear_digest();

@@ -103,7 +103,9 @@ class BruteForce {
   double steps_ = 0.0;
 };
 
-ObserverConfig Config(int cap, int episodes = 10000) { return {.seed = 7, .episodes = episodes, .max_episode_steps = cap, .gamma = 0.99}; }
+ObserverConfig Config(int cap, int episodes = 10000) {
+  return {.seed = 7, .episodes = episodes, .max_episode_steps = cap, .gamma = 0.99};
+}
 
 TEST(Observer, PosteriorCurvesAgreeWithEveryPrefixEnumerated) {
   const GamePtr g = TinyGame();

@@ -29,8 +29,8 @@ void JointStatsAccumulator::Add(const JointOutcome& e) {
 JointStats JointStatsAccumulator::Get() const {
   JointStats s;
   const double n = static_cast<double>(std::max<int64_t>(n_, 1));
-  s.normalized_length = std::min(
-      kMaxStepsPerReward, StepsPerReward(bob_len_, bob_rew_) / StepsPerReward(alice_len_, alice_rew_));
+  s.normalized_length = std::min(kMaxStepsPerReward,
+                                 StepsPerReward(bob_len_, bob_rew_) / StepsPerReward(alice_len_, alice_rew_));
   s.bob_beats_or_ties = beats_or_ties_ / n;
   s.alice_beats_bob = alice_beats_ / n;
   s.bob_reward = bob_rew_ / n;
