@@ -15,6 +15,7 @@ libgtest-dev libgmock-dev libbenchmark-dev gnuplot-nox"
 # container build sets TELLS_DEPS_MINIMAL=1 to skip them.
 if [ -z "${TELLS_DEPS_MINIMAL:-}" ]; then
   PKGS="$PKGS clang-format clang-tidy clang"  # clang: libFuzzer, for tests/fuzz/run.sh
+  PKGS="$PKGS slurmctld slurmd slurm-client munge"  # a one-node Slurm for tests/slurm.sh
   # Any kubectl with kustomize will do; Debian's is kubernetes-client.
   command -v kubectl >/dev/null 2>&1 || PKGS="$PKGS kubernetes-client"
 fi

@@ -1,7 +1,7 @@
 find_package(benchmark REQUIRED CONFIG)
 add_executable(train_bench train_bench.cc)
 target_link_libraries(train_bench PRIVATE tells_job_run benchmark::benchmark tells_options)
-add_executable(service_bench service_bench.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
+add_executable(service_bench service_bench.cc sim_fleet.cc ${PROJECT_SOURCE_DIR}/client/process.cc)
 target_include_directories(service_bench PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(service_bench PRIVATE tells_proto tells_job nlohmann_json::nlohmann_json tells_options)
 target_compile_definitions(service_bench PRIVATE TELLS_COORDINATOR_BIN="$<TARGET_FILE:tells-coordinator>")

@@ -12,3 +12,5 @@ alice:
 bob:
   per_alice: 10
   steps: 200000
+# The ideal observer and two untrained Bobs for every Alice (docs/model.md).
+observer: true

@@ -10,6 +10,9 @@ alice:
 bob:
   per_alice: 10
   steps: 200000
+# The ideal observer and two untrained Bobs for every Alice (docs/model.md).
+observer: true
+
 ---
 name: paper-keydoor
 game: keydoor
@@ -22,3 +25,5 @@ alice:
 bob:
   per_alice: 10
   steps: 200000
+# The ideal observer and two untrained Bobs for every Alice (docs/model.md).
+observer: true

@@ -12,6 +12,9 @@ bob:
   per_alice: 2
   steps: 60000
   eval_episodes: 2000
+# The ideal observer and two untrained Bobs for every Alice (docs/model.md).
+observer: true
+
 ---
 name: quick-keydoor
 game: keydoor
@@ -25,3 +28,5 @@ bob:
   per_alice: 1
   steps: 60000
   eval_episodes: 2000
+# The ideal observer and two untrained Bobs for every Alice (docs/model.md).
+observer: true
