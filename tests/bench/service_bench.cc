@@ -51,6 +51,7 @@ SimStats RunFleet(const std::string& address, int workers, const SimOptions& opt
   for (auto& s : each) {
     all.lease_ms.insert(all.lease_ms.end(), s.lease_ms.begin(), s.lease_ms.end());
     all.heartbeat_ms.insert(all.heartbeat_ms.end(), s.heartbeat_ms.begin(), s.heartbeat_ms.end());
+    all.first_lease_ms.insert(all.first_lease_ms.end(), s.first_lease_ms.begin(), s.first_lease_ms.end());
     all.registered += s.registered;
   }
   return all;
@@ -59,23 +60,32 @@ SimStats RunFleet(const std::string& address, int workers, const SimOptions& opt
 // A fleet of `workers` held for `seconds` on jobs of [lo, hi] ms.
 void FleetRound(const std::string& dir, int workers, int lo, int hi, int seconds) {
   Coordinator c = Start(dir, dir + "/fleet" + std::to_string(workers) + ".db");
-  SubmitAlices(grpc::CreateChannel(c.address, grpc::InsecureChannelCredentials()), workers * seconds * 2);
+  // About a job a second a worker (jobs average 1.05 s), in sweeps of at most 100,000 seeds.
+  auto channel = grpc::CreateChannel(c.address, grpc::InsecureChannelCredentials());
+  for (int left = workers * (seconds + 10); left > 0; left -= 100000)
+    SubmitAlices(channel, std::min(left, 100000));
   std::atomic<int> completed{0};
   SimOptions opts;
   opts.job_ms_lo = lo;
   opts.job_ms_hi = hi;
-  opts.until = Clock::now() + std::chrono::seconds(seconds);
+  opts.measure_from = Clock::now() + std::chrono::seconds(5);
+  opts.until = opts.measure_from + std::chrono::seconds(seconds);
   const double cpu0 = CpuSeconds(c.pid);
+  const double sim_cpu0 = CpuSeconds(getpid());
   const auto t0 = Clock::now();
   const SimStats s = RunFleet(c.address, workers, opts, &completed);
   const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
   const double cpu = CpuSeconds(c.pid) - cpu0;
+  const double sim_cpu = CpuSeconds(getpid()) - sim_cpu0;
   std::printf(
-      "fleet %d (%d registered), jobs %d-%d ms, %.0f s: %.0f completions/s; lease p50 %.2f ms p99 %.2f ms; "
-      "heartbeat p99 %.2f ms (%zu); coordinator CPU %.0f%% of a core, RSS %.1f MB (peak %.1f MB)\n",
+      "fleet %d (%d registered), jobs %d-%d ms, %.0f s: %.0f completions/s; lease p50 %.2f p90 %.2f "
+      "p99 %.2f ms; heartbeat p99 %.2f ms (%zu); coordinator CPU %.0f%% of a core, RSS %.1f MB (peak %.1f "
+      "MB); simulator CPU %.0f%%; the fleet's first leases, all at once: p50 %.1f max %.1f ms\n",
       workers, s.registered, lo, hi, wall, completed.load() / wall, Percentile(s.lease_ms, 0.5),
-      Percentile(s.lease_ms, 0.99), Percentile(s.heartbeat_ms, 0.99), s.heartbeat_ms.size(),
-      100.0 * cpu / wall, StatusKb(c.pid, "VmRSS:") / 1024.0, StatusKb(c.pid, "VmHWM:") / 1024.0);
+      Percentile(s.lease_ms, 0.9), Percentile(s.lease_ms, 0.99), Percentile(s.heartbeat_ms, 0.99),
+      s.heartbeat_ms.size(), 100.0 * cpu / wall, StatusKb(c.pid, "VmRSS:") / 1024.0,
+      StatusKb(c.pid, "VmHWM:") / 1024.0, 100.0 * sim_cpu / wall, Percentile(s.first_lease_ms, 0.5),
+      Percentile(s.first_lease_ms, 1.0));
   std::fflush(stdout);
   tells::Stop(c.pid, 10000);
 }

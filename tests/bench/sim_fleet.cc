@@ -52,7 +52,7 @@ double MsSince(Clock::time_point t0) {
 // Trains for `ms`, heartbeating when one is due (every `every_ms`, as a worker's own
 // thread does, whatever its jobs' lengths). False if a call failed.
 bool Train(v1::Workers::Stub& stub, const v1::RegisterReply& reg, const v1::LeasedJob& job, int ms,
-           Clock::time_point* next_heartbeat, SimStats* out) {
+           const SimOptions& opts, Clock::time_point* next_heartbeat, SimStats* out) {
   const auto end = Clock::now() + std::chrono::milliseconds(ms);
   while (true) {
     std::this_thread::sleep_until(std::min(end, *next_heartbeat));
@@ -70,7 +70,7 @@ bool Train(v1::Workers::Stub& stub, const v1::RegisterReply& reg, const v1::Leas
     const auto t0 = Clock::now();
     auto ctx = Ctx(30);
     if (!stub.Heartbeat(ctx.get(), hb, &reply).ok()) return false;
-    out->heartbeat_ms.push_back(MsSince(t0));
+    if (t0 >= opts.measure_from) out->heartbeat_ms.push_back(MsSince(t0));
   }
 }
 
@@ -188,9 +188,13 @@ void RunSimWorker(const std::string& address, int w, const SimOptions& opts, std
     auto lctx = Ctx(30);
     if (!stub->Lease(lctx.get(), lr, &lease).ok()) break;
     if (lease.jobs_size() == 0) continue;
-    out->lease_ms.push_back(MsSince(t0));
+    if (out->first_lease_ms.empty()) {
+      out->first_lease_ms.push_back(MsSince(t0));
+    } else if (t0 >= opts.measure_from) {
+      out->lease_ms.push_back(MsSince(t0));
+    }
     for (const auto& j : lease.jobs()) {
-      if (opts.job_ms_hi > 0 && !Train(*stub, reg, j, job_ms(draw), &next_heartbeat, out)) return;
+      if (opts.job_ms_hi > 0 && !Train(*stub, reg, j, job_ms(draw), opts, &next_heartbeat, out)) return;
       v1::CompleteRequest cr;
       cr.set_worker_id(reg.worker_id());
       cr.set_worker_secret(reg.worker_secret());

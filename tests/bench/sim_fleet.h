@@ -40,11 +40,15 @@ struct SimOptions {
   int job_ms_hi = 0;
   int jobs = 0;               // stop once this many completions are in
   Clock::time_point until{};  // or at this time (when set)
+  // Latencies count from here on (when set): the fleet's first leases all arrive at once,
+  // as no real fleet's do, and are kept apart (first_lease_ms).
+  Clock::time_point measure_from{};
 };
 
 struct SimStats {
-  std::vector<double> lease_ms;      // granted leases
-  std::vector<double> heartbeat_ms;  // every heartbeat sent while training
+  std::vector<double> lease_ms;        // granted leases
+  std::vector<double> first_lease_ms;  // each worker's first
+  std::vector<double> heartbeat_ms;    // every heartbeat sent while training
   int registered = 0;
 };
 
