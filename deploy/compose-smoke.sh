@@ -5,12 +5,16 @@
 #
 # On machines without a Docker engine, run deploy/podman-setup.sh first and
 # export DOCKER_HOST=unix:///run/podman/podman.sock (the script does that when it finds the socket).
+# TELLS_IMAGE=prebuilt makes the image from the programs in build/ (deploy/Dockerfile.prebuilt)
+# instead of compiling them in deploy/Dockerfile's build stage, as CI does. Exit 2: no
+# container engine answers.
 set -eu
 cd "$(dirname "$0")/.."
 [ -z "${DOCKER_HOST:-}" ] && [ -S /run/podman/podman.sock ] && export DOCKER_HOST=unix:///run/podman/podman.sock
 if docker compose version >/dev/null 2>&1; then DC="docker compose"; else DC="docker-compose"; fi
 TELLS=${TELLS:-build/client/tells}
 [ -x "$TELLS" ] || { echo "compose-smoke: build the client first ($TELLS)"; exit 1; }
+docker version >/dev/null 2>&1 || { echo "compose-smoke: no container engine answers (DOCKER_HOST=${DOCKER_HOST:-unset})"; exit 2; }
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -26,7 +30,14 @@ compose() { $DC -p tells -f deploy/compose.yaml "$@"; }
 fail() { echo "compose-smoke: FAIL: $*"; compose logs --tail 50 || true; compose down -v || true; exit 1; }
 
 echo "== build and up"
-compose up -d --build --scale worker=1 || fail "up"
+build=--build
+if [ "${TELLS_IMAGE:-}" = prebuilt ]; then
+  mkdir "$work/image"
+  cp build/server/tells-coordinator build/worker/tells-worker build/client/tells "$work/image/"
+  docker build -q -f deploy/Dockerfile.prebuilt -t tells:latest "$work/image" >/dev/null || fail "image from build/"
+  build=""
+fi
+compose up -d $build --scale worker=1 || fail "up"
 for i in $(seq 1 60); do "$TELLS" list >/dev/null 2>&1 && break; sleep 2; done
 "$TELLS" list >/dev/null || fail "coordinator not answering on $TELLS_COORDINATOR"
 
@@ -34,12 +45,12 @@ echo "== submit the quick sweep, scale 1 -> 3 while it runs"
 "$TELLS" submit deploy/sweeps/quick.yaml || fail "submit"
 sleep 5
 compose up -d --no-recreate --scale worker=3 || fail "scale up"
-"$TELLS" watch quick-nav || fail "quick-nav did not finish"
-"$TELLS" watch quick-keydoor || fail "quick-keydoor did not finish"
+timeout 600 "$TELLS" watch quick-nav || fail "quick-nav did not finish within 10 minutes"
+timeout 600 "$TELLS" watch quick-keydoor || fail "quick-keydoor did not finish within 10 minutes"
 "$TELLS" workers
 [ "$("$TELLS" workers | grep -c alive)" -ge 3 ] || fail "expected 3 live workers"
 "$TELLS" results quick-nav --format csv > "$work/before.csv" || fail "results"
-[ "$(grep -c ',done,' "$work/before.csv")" -eq 36 ] || fail "expected 36 finished quick-nav jobs"
+[ "$(grep -c ',done,' "$work/before.csv")" -eq 48 ] || fail "expected 48 finished quick-nav jobs"
 compose up -d --no-recreate --scale worker=1 || fail "scale down"
 
 echo "== down and up: the data survives"

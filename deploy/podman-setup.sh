@@ -18,10 +18,12 @@ need=""
 for tool in podman docker-compose debootstrap; do
   command -v "$tool" >/dev/null 2>&1 || need="$need $tool"
 done
+# Containers find each other by service name through CNI's dnsname plugin.
+[ -x /usr/lib/cni/dnsname ] || need="$need dnsname"
 if [ -n "$need" ]; then
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends podman docker-compose runc debootstrap catatonit \
-    uidmap slirp4netns fuse-overlayfs >/dev/null
+    uidmap slirp4netns fuse-overlayfs golang-github-containernetworking-plugin-dnsname >/dev/null
 fi
 
 # runc and cgroupfs: what works in a container or VM without systemd; the limits are the
