@@ -135,6 +135,53 @@ double EntropyBitsOf(const double* p, int n) {
   return h;
 }
 
+// What the observer reads over episodes: its posterior curves, and when it is sure.
+class Readings {
+ public:
+  explicit Readings(int cap) : entropy_(cap + 1), p_true_(cap + 1) {}
+
+  void Add(const AliceEpisode& ep, int num_goals) {
+    longest_ = std::max(longest_, ep.length);
+    int first_sure = -1;
+    for (int t = 0; t <= ep.length; ++t) {
+      const double* p = ep.posterior.data() + static_cast<size_t>(t) * num_goals;
+      const double h = EntropyBitsOf(p, num_goals);
+      if (t < ep.length) {
+        entropy_.Add(t, h);
+        p_true_.Add(t, p[ep.goal]);
+      } else {
+        entropy_.AddFrom(t, h);
+        p_true_.AddFrom(t, p[ep.goal]);
+      }
+      if (first_sure < 0 && p[ep.goal] >= kSure) first_sure = t;
+    }
+    read_early_ += first_sure >= 0 && first_sure < ep.length ? 1.0 : 0.0;
+    const double steps = first_sure >= 0 ? first_sure : ep.length;
+    steps_sum_ += steps;
+    steps_sq_ += steps * steps;
+    never_ += first_sure < 0 ? 1.0 : 0.0;
+  }
+
+  // Over n episodes, into `out`, for K goals.
+  void Get(int n, int num_goals, ObserverResult* out) const {
+    std::vector<double> h_mean, h_se;
+    entropy_.Get(n, longest_ + 1, &h_mean, &h_se);
+    const double prior_bits = std::log2(static_cast<double>(num_goals));
+    out->bits.resize(h_mean.size());
+    for (size_t t = 0; t < h_mean.size(); ++t) out->bits[t] = prior_bits - h_mean[t];
+    out->bits_se = h_se;
+    p_true_.Get(n, longest_ + 1, &out->p_true, &out->p_true_se);
+    SeriesMoments::MeanAndError(steps_sum_, steps_sq_, n, &out->steps_to_90, &out->steps_to_90_se);
+    out->never_90 = never_ / n;
+    out->read_before_end = read_early_ / n;
+  }
+
+ private:
+  SeriesMoments entropy_, p_true_;
+  double steps_sum_ = 0.0, steps_sq_ = 0.0, never_ = 0.0, read_early_ = 0.0;
+  int longest_ = 0;
+};
+
 }  // namespace
 
 GoalPosterior::GoalPosterior(int num_goals) : p_(num_goals, 1.0 / num_goals) {}
@@ -189,10 +236,7 @@ ObserverResult EvaluateObserver(const Game& game, std::span<const double> pi, co
   Rng rng(c.seed, 1);
   Rng oracle_ties(c.seed, 2);
   Rng bayes_ties(c.seed, 2);
-  SeriesMoments entropy(cap + 1);
-  SeriesMoments p_true(cap + 1);
-  double steps_sum = 0.0, steps_sq = 0.0, never = 0.0, read_early = 0.0;
-  int longest = 0;
+  Readings readings(cap);
   JointStatsAccumulator oracle, bayes;
   std::vector<double> one_hot(K);
   AliceEpisode ep;
@@ -200,25 +244,7 @@ ObserverResult EvaluateObserver(const Game& game, std::span<const double> pi, co
     ep.goal = static_cast<int>(rng.Below(K));
     const int bob_spawn = bob_spawns[rng.Below(static_cast<uint32_t>(bob_spawns.size()))];
     PlayAlice(game, pi, cap, rng, &ep);
-    longest = std::max(longest, ep.length);
-    int first_sure = -1;
-    for (int t = 0; t <= ep.length; ++t) {
-      const double* p = ep.posterior.data() + static_cast<size_t>(t) * K;
-      const double h = EntropyBitsOf(p, K);
-      if (t < ep.length) {
-        entropy.Add(t, h);
-        p_true.Add(t, p[ep.goal]);
-      } else {
-        entropy.AddFrom(t, h);
-        p_true.AddFrom(t, p[ep.goal]);
-      }
-      if (first_sure < 0 && p[ep.goal] >= kSure) first_sure = t;
-    }
-    read_early += first_sure >= 0 && first_sure < ep.length ? 1.0 : 0.0;
-    const double steps = first_sure >= 0 ? first_sure : ep.length;
-    steps_sum += steps;
-    steps_sq += steps * steps;
-    never += first_sure < 0 ? 1.0 : 0.0;
+    readings.Add(ep, K);
     std::fill(one_hot.begin(), one_hot.end(), 0.0);
     one_hot[ep.goal] = 1.0;
     oracle.Add(PlayBob(game, q, ep, bob_spawn, cap, oracle_ties, [&](int) { return one_hot.data(); }));
@@ -227,17 +253,7 @@ ObserverResult EvaluateObserver(const Game& game, std::span<const double> pi, co
     }));
   }
   ObserverResult out;
-  const int n = std::max(c.episodes, 1);
-  std::vector<double> h_mean, h_se;
-  entropy.Get(n, longest + 1, &h_mean, &h_se);
-  const double prior_bits = std::log2(static_cast<double>(K));
-  out.bits.resize(h_mean.size());
-  for (size_t t = 0; t < h_mean.size(); ++t) out.bits[t] = prior_bits - h_mean[t];
-  out.bits_se = h_se;
-  p_true.Get(n, longest + 1, &out.p_true, &out.p_true_se);
-  SeriesMoments::MeanAndError(steps_sum, steps_sq, n, &out.steps_to_90, &out.steps_to_90_se);
-  out.never_90 = never / n;
-  out.read_before_end = read_early / n;
+  readings.Get(std::max(c.episodes, 1), K, &out);
   out.oracle = oracle.Get();
   out.bayes = bayes.Get();
   return out;
