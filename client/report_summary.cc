@@ -59,6 +59,8 @@ void AddObserverValues(const Alice& a, std::map<std::string, std::vector<double>
         "oracle_normalized_length", "bayes_alice_beats_bob", "oracle_alice_beats_bob"}) {
     if (a.m.contains(m)) (*values)[m].push_back(a.m.at(m));
   }
+  if (a.best != nullptr)
+    (*values)["bob_best_alice_beats_bob"].push_back(a.best->metrics().at("alice_beats_bob"));
   if (a.bobs.empty() || !a.m.contains("bayes_normalized_length")) return;
   double nl = 0.0;
   for (const auto* b : a.bobs) nl += b->metrics().at("normalized_length");
