@@ -7,6 +7,7 @@
 
 #include "client/commands.h"
 #include "client/report_internal.h"
+#include "client/results.h"
 #include "common/base/strings.h"
 #include "common/job/result.h"
 
@@ -142,8 +143,7 @@ void Reporter::Collect() {
     if (a.observer != nullptr) continue;
     a.observer = &j;
     for (const auto& [name, value] : j.metrics()) {
-      if (name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_"))
-        a.m[name] = value;
+      if (IsObserverMetric(name)) a.m[name] = value;
     }
     if (j.metrics().contains("alice_length")) a.m["observer_alice_length"] = j.metrics().at("alice_length");
   }

@@ -58,6 +58,11 @@ int Reporter::Figure4() {
   }
   if (panels.empty()) return 0;
   fs::create_directories(fs::path(out_) / "data");
+  std::map<int64_t, json> fetched;  // observer job -> its curves, read once for both rows
+  for (const auto& a : alices_) {
+    if (a.observer != nullptr && !Fetch(true, a.observer->id(), &fetched[a.observer->id()]))
+      fetched.erase(a.observer->id());
+  }
   std::ostringstream gp;
   gp << "set multiplot layout 2," << panels.size()
      << " title 'What an ideal observer reads from Alice (mean ± std over Alices)'\n"
@@ -70,9 +75,9 @@ int Reporter::Figure4() {
       for (const auto& [key, list] : groups[panels[p]]) {
         std::vector<std::vector<double>> curves;
         for (const Alice* a : list) {
-          json c;
-          if (!Fetch(true, a->observer->id(), &c)) continue;
-          const Series s = Curve(c, row == 0 ? "observer_p_true" : "observer_bits");
+          const auto c = fetched.find(a->observer->id());
+          if (c == fetched.end()) continue;
+          const Series s = Curve(c->second, row == 0 ? "observer_p_true" : "observer_bits");
           if (s.y.empty()) continue;
           std::vector<double> y(kMaxObservedSteps, s.y.back());
           std::copy_n(s.y.begin(), std::min(s.y.size(), kMaxObservedSteps), y.begin());

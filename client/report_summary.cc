@@ -51,8 +51,10 @@ const std::vector<std::string>& SummaryMetrics() {
   return metrics;
 }
 
-// An Alice's observer readings and reference Bobs, and her trained Bobs beside them.
-void AddObserverValues(const Alice& a, std::map<std::string, std::vector<double>>* values) {
+// An Alice's observer readings and reference Bobs, and her trained Bobs beside them
+// (bob_mean_nl: their mean normalized length, NaN without Bobs).
+void AddObserverValues(const Alice& a, double bob_mean_nl,
+                       std::map<std::string, std::vector<double>>* values) {
   if (a.observer == nullptr) return;
   for (const char* m :
        {"observer_steps_to_90", "observer_never_90", "observer_read_before_end", "bayes_normalized_length",
@@ -61,11 +63,8 @@ void AddObserverValues(const Alice& a, std::map<std::string, std::vector<double>
   }
   if (a.best != nullptr)
     (*values)["bob_best_alice_beats_bob"].push_back(a.best->metrics().at("alice_beats_bob"));
-  if (a.bobs.empty() || !a.m.contains("bayes_normalized_length")) return;
-  double nl = 0.0;
-  for (const auto* b : a.bobs) nl += b->metrics().at("normalized_length");
-  (*values)["bob_over_bayes"].push_back(nl / static_cast<double>(a.bobs.size()) /
-                                        a.m.at("bayes_normalized_length"));
+  if (std::isnan(bob_mean_nl) || !a.m.contains("bayes_normalized_length")) return;
+  (*values)["bob_over_bayes"].push_back(bob_mean_nl / a.m.at("bayes_normalized_length"));
 }
 
 }  // namespace
@@ -92,6 +91,7 @@ Reporter::Row Reporter::SummaryRow(const GroupKey& key, const std::vector<const 
     }
     if (a->m.contains("exact_master_key_rate"))
       master.push_back(a->m.at("exact_master_key_rate") > 0.5 ? 1.0 : 0.0);
+    double bob_mean_nl = NAN;
     if (!a->bobs.empty()) {
       values["bob_best_normalized_length"].push_back(a->best->metrics().at("normalized_length"));
       double nl = 0, abb = 0, bot = 0;
@@ -101,12 +101,13 @@ Reporter::Row Reporter::SummaryRow(const GroupKey& key, const std::vector<const 
         bot += b->metrics().at("bob_beats_or_ties");
       }
       const double n = static_cast<double>(a->bobs.size());
-      values["bob_mean_normalized_length"].push_back(nl / n);
+      bob_mean_nl = nl / n;
+      values["bob_mean_normalized_length"].push_back(bob_mean_nl);
       values["bob_mean_alice_beats_bob"].push_back(abb / n);
       values["bob_mean_bob_beats_or_ties"].push_back(bot / n);
     }
     if (key.game != "keydoor") first.push_back(FirstMoveBits(*a));
-    AddObserverValues(*a, &values);
+    AddObserverValues(*a, bob_mean_nl, &values);
   }
   for (const auto& [m, v] : values) r.stats[m] = MeanStd(v);
   if (!master.empty()) r.master_share = MeanStd(master).first;

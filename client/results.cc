@@ -40,11 +40,11 @@ void ShowAliceFields(const JobResult* alice, Role role, JobResult* row) {
   }
 }
 
-bool IsObserverMetric(const std::string& name) {
+}  // namespace
+
+bool IsObserverMetric(std::string_view name) {
   return name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_");
 }
-
-}  // namespace
 
 const std::string& JobResult::field(const std::string& name) const {
   static const std::string kNone;
@@ -56,10 +56,8 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   JobResult r;
   const json config = json::parse(j.config_json(), nullptr, false);
   const bool object = config.is_object();
-  const bool follower = j.role() == v1::ROLE_BOB || j.role() == v1::ROLE_OBSERVER;
-  const Role role = j.role() == v1::ROLE_BOB
-                        ? Role::kBob
-                        : (j.role() == v1::ROLE_OBSERVER ? Role::kObserver : Role::kAlice);
+  const Role role = ParseRole(Name(j.role())).value_or(Role::kAlice);
+  const bool follower = role != Role::kAlice;  // a Bob or an observer
   r.fields["job"] = std::to_string(j.id());
   r.fields["role"] = Name(j.role());
   r.fields["state"] = Name(j.state());

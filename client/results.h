@@ -12,6 +12,7 @@
 
 #include <map>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "nlohmann/json.hpp"
@@ -43,6 +44,10 @@ class RowBuilder {
 };
 
 std::vector<JobResult> BuildRows(const v1::ResultsReply& reply);
+
+// Whether a metric is an observer's that its Alice's row carries (observer_*, oracle_*,
+// bayes_*).
+bool IsObserverMetric(std::string_view name);
 
 // The schema's fields (seed aside) that differ between rows of one role, in schema order:
 // what the sweeps varied. An empty field (a Bob whose Alice is not among the rows) is
