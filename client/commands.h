@@ -33,18 +33,6 @@ int Workers(Connection& c, bool all, int limit = 0);
 int ClearQuarantine(Connection& c, const std::string& worker_id);
 int Export(Connection& c, const std::string& out);
 
-struct LocalOptions {
-  std::string file;
-  int workers = 1;
-  int slots = 0;  // concurrent jobs per worker; 0: the cores shared out among the workers
-  std::string db = "tells-local.db";
-  std::vector<std::string> group_by = {"role", "regularizer", "beta"};
-  bool group_by_given = false;  // else also by the config fields the sweep varies (WithVaryingConfig)
-  std::string format = "table";
-  std::string report_dir;  // also write the report here, if set
-};
-int Local(const LocalOptions& o);
-
 // "12" -> id 12; anything else is a sweep name.
 v1::SweepRef ParseSweepRef(const std::string& s);
 

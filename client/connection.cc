@@ -15,7 +15,17 @@ Connection::Connection(const ConnectionOptions& o,
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(256 << 20);
   args.SetMaxSendMessageSize(64 << 20);
-  stub_ = v1::Tells::NewStub(grpc::CreateCustomChannel(o.coordinator, credentials, args));
+  channel_ = grpc::CreateCustomChannel(o.coordinator, credentials, args);
+  stub_ = v1::Tells::NewStub(channel_);
+}
+
+Connection::Connection(ConnectionOptions o, std::shared_ptr<grpc::Channel> channel)
+    : o_(std::move(o)), channel_(std::move(channel)), stub_(v1::Tells::NewStub(channel_)) {}
+
+Connection Connection::WithToken(const std::string& token) const {
+  ConnectionOptions o = o_;
+  o.token = token;
+  return {std::move(o), channel_};
 }
 
 std::unique_ptr<grpc::ClientContext> Connection::Context(int timeout_s) const {

@@ -23,12 +23,18 @@ class Connection {
  public:
   // `credentials` from MakeChannelCredentials(o.tls), built and checked once by the caller.
   Connection(const ConnectionOptions& o, const std::shared_ptr<grpc::ChannelCredentials>& credentials);
+  // The same channel, calling with another token (the dashboard: each browser's own).
+  Connection WithToken(const std::string& token) const;
   v1::Tells::Stub& stub() { return *stub_; }
+  const std::string& token() const { return o_.token; }
   // A context with the deadline and the token.
   std::unique_ptr<grpc::ClientContext> Context(int timeout_s = 0) const;
 
  private:
+  Connection(ConnectionOptions o, std::shared_ptr<grpc::Channel> channel);
+
   ConnectionOptions o_;
+  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Tells::Stub> stub_;
 };
 

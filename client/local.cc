@@ -20,6 +20,8 @@
 #include <thread>
 
 #include "client/commands.h"
+#include "client/dashboard/server.h"
+#include "client/local.h"
 #include "client/process.h"
 #include "client/report.h"
 #include "client/results_print.h"
@@ -208,9 +210,9 @@ int Stack::RunSweep(int64_t sweep_id, bool last) {
   }
   std::vector<JobResult> rows;
   if (const grpc::Status st = follower.Finish(&rows); !st.ok()) return ReportError("results", st);
-  // Once the last results are in (and no report needs them), the coordinator stops while
+  // Once the last results are in (and no report or dashboard needs them), the coordinator stops while
   // they are printed, and this client's session closes meanwhile.
-  if (last && o_.report_dir.empty()) {
+  if (last && o_.report_dir.empty() && o_.dashboard.empty()) {
     kill(coord_, SIGTERM);
     CloseSession();
   }
@@ -255,6 +257,18 @@ int Local(const LocalOptions& o) {
     std::cerr << "tells: local: " << why << "\n";
     return 1;
   }
+  std::optional<dashboard::Server> board;
+  std::jthread serving;
+  if (!o.dashboard.empty()) {
+    board.emplace(stack.session());
+    if (auto why = board->Bind(o.dashboard); !why.empty()) {
+      std::cerr << "tells: local: --dashboard: " << why << "\n";
+      stack.Stop();
+      return 2;
+    }
+    serving = std::jthread([&board] { board->Serve(); });
+    std::cout << "tells local: dashboard on " << board->url() << "\n";
+  }
   std::vector<int64_t> sweep_ids;
   int rc = Submit(stack.session(), SubmitOptions{o.file, 0, false, ""}, &sweep_ids);
   for (size_t i = 0; rc == 0 && i < sweep_ids.size() && !g_interrupted; ++i) {
@@ -266,6 +280,8 @@ int Local(const LocalOptions& o) {
     for (int64_t id : sweep_ids) refs.push_back(std::to_string(id));
     rc = Report(stack.session(), refs, o.report_dir);
   }
+  if (board) board->Stop();
+  if (serving.joinable()) serving.join();
   stack.Stop();
   return g_interrupted ? 1 : rc;
 }

@@ -7,7 +7,9 @@
 
 #include "CLI/CLI.hpp"
 #include "client/commands.h"
+#include "client/dashboard/server.h"
 #include "client/fields.h"
+#include "client/local.h"
 #include "client/report.h"
 #include "common/base/process.h"
 #include "common/base/strings.h"
@@ -54,6 +56,7 @@ struct Options {
   std::vector<std::string> report_sweeps;
   std::string report_dir;
   std::string out;
+  std::string listen = "127.0.0.1:8080";
 };
 
 std::vector<Command> AddCoordinatorCommands(CLI::App& app, Options& o) {
@@ -109,6 +112,9 @@ std::vector<Command> AddCoordinatorCommands(CLI::App& app, Options& o) {
   report->add_option("sweeps", o.report_sweeps, "sweep ids or names (one report over all)")->required();
   report->add_option("--out", o.report_dir, "directory for the figures and summary")->required();
   out.push_back({report, [&o](Connection& c) { return Report(c, o.report_sweeps, o.report_dir); }});
+  auto* board = app.add_subcommand("dashboard", "serve the web dashboard of this coordinator");
+  board->add_option("--listen", o.listen, "HOST:PORT to serve on (default 127.0.0.1:8080; port 0: a free one)");
+  out.push_back({board, [&o](Connection& c) { return dashboard::RunDashboard(c, o.listen); }});
   auto* exp = app.add_subcommand("export", "online backup of the coordinator's database");
   exp->add_option("--out", o.out, "SQLite file to write")->required();
   out.push_back({exp, [&o](Connection& c) { return Export(c, o.out); }});
@@ -128,6 +134,9 @@ CLI::App* AddLocal(CLI::App& app, LocalOptions& local, std::string& group_by, CL
   cmd->add_option("--report", local.report_dir, "also write the report (figures, summary) here");
   cmd->add_option("--format", local.format, "table, csv or json")
       ->check(CLI::IsMember({"table", "csv", "json"}));
+  cmd->add_option("--dashboard", local.dashboard,
+                  "also serve the dashboard while the sweep runs, on HOST:PORT (default 127.0.0.1:8080)")
+      ->expected(0, 1);
   return cmd;
 }
 
@@ -156,6 +165,8 @@ int Main(int argc, char** argv) {
   if (local_cmd->parsed()) {
     local.group_by = SplitList(local_group_by);
     local.group_by_given = local_group_by_option->count() > 0;
+    if (local_cmd->get_option("--dashboard")->count() > 0 && local.dashboard.empty())
+      local.dashboard = "127.0.0.1:8080";
     return Local(local);
   }
   auto creds = MakeChannelCredentials(co.tls);

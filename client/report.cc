@@ -83,14 +83,8 @@ int Reporter::Run(const std::vector<std::string>& sweeps) {
     std::cerr << "tells: report: cannot create " << out_ << ": " << ec.message() << "\n";
     return 1;
   }
-  for (const auto& sweep : sweeps) {
-    v1::ResultsReply one;
-    const grpc::Status st = FetchResults(c_, sweep, &one, 300);
-    if (!st.ok()) return ReportError("report", st);
-    names_.push_back(Cat(one.sweep().id(), " (", one.sweep().name(), ")"));
-    for (auto& j : *one.mutable_jobs()) *results_.add_jobs() = std::move(j);
-  }
-  Collect();
+  const grpc::Status st = Load(sweeps);
+  if (!st.ok()) return ReportError("report", st);
   fs::create_directories(fs::path(out_) / "data");
   if (alices_.empty()) {
     std::cerr << "tells: report: no finished Alice in " << Join(sweeps, ", ") << "\n";
@@ -107,9 +101,22 @@ int Reporter::Run(const std::vector<std::string>& sweeps) {
   return rc ? 1 : 0;
 }
 
-void Reporter::Collect() {
+grpc::Status Reporter::Load(const std::vector<std::string>& sweeps) {
+  for (const auto& sweep : sweeps) {
+    v1::ResultsReply one;
+    const grpc::Status st = FetchResults(c_, sweep, &one, 300);
+    if (!st.ok()) return st;
+    names_.push_back(Cat(one.sweep().id(), " (", one.sweep().name(), ")"));
+    for (auto& j : *one.mutable_jobs()) *results_.add_jobs() = std::move(j);
+  }
+  Collect();
+  return grpc::Status::OK;
+}
+
+std::vector<Alice> CollectAlices(const v1::ResultsReply& results) {
+  std::vector<Alice> alices;
   std::map<int64_t, size_t> index;
-  for (const auto& j : results_.jobs()) {
+  for (const auto& j : results.jobs()) {
     if (j.role() != v1::ROLE_ALICE || j.state() != v1::JOB_STATE_DONE) continue;
     Alice a;
     a.id = j.id();
@@ -123,23 +130,23 @@ void Reporter::Collect() {
     a.key.beta = a.config.value("beta", 0.0);
     a.seed = a.config.value("seed", int64_t{0});
     a.m.insert(j.metrics().begin(), j.metrics().end());
-    index[a.id] = alices_.size();
-    alices_.push_back(std::move(a));
+    index[a.id] = alices.size();
+    alices.push_back(std::move(a));
   }
-  for (const auto& j : results_.jobs()) {
+  for (const auto& j : results.jobs()) {
     if (j.role() != v1::ROLE_BOB || j.state() != v1::JOB_STATE_DONE || !index.contains(j.alice_job()))
       continue;
-    Alice& a = alices_[index[j.alice_job()]];
+    Alice& a = alices[index[j.alice_job()]];
     a.bobs.push_back(&j);
     if (a.best == nullptr ||
         j.metrics().at("normalized_length") < a.best->metrics().at("normalized_length")) {
       a.best = &j;
     }
   }
-  for (const auto& j : results_.jobs()) {
+  for (const auto& j : results.jobs()) {
     if (j.role() != v1::ROLE_OBSERVER || j.state() != v1::JOB_STATE_DONE || !index.contains(j.alice_job()))
       continue;
-    Alice& a = alices_[index[j.alice_job()]];
+    Alice& a = alices[index[j.alice_job()]];
     if (a.observer != nullptr) continue;
     a.observer = &j;
     for (const auto& [name, value] : j.metrics()) {
@@ -147,6 +154,11 @@ void Reporter::Collect() {
     }
     if (j.metrics().contains("alice_length")) a.m["observer_alice_length"] = j.metrics().at("alice_length");
   }
+  return alices;
+}
+
+void Reporter::Collect() {
+  alices_ = CollectAlices(results_);
   std::set<std::string> iir;
   for (const auto& a : alices_) iir.insert(a.key.info_in_return ? "t" : "f");
   mixed_iir_ = iir.size() > 1;

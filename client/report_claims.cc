@@ -1,5 +1,6 @@
 // The paper's claims, each checked against a report's summary rows (report.h).
 #include <set>
+#include <sstream>
 
 #include "client/report_internal.h"
 #include "common/base/strings.h"
@@ -52,6 +53,42 @@ std::string Reporter::Verdict(std::initializer_list<const Row*> groups, bool bob
   std::string small = TooSmall(groups, bobs);
   if (!small.empty()) return small;
   return ok ? "**reproduced**" : "**not reproduced**";
+}
+
+namespace {
+
+// A summary line "- <statement>: **<verdict>**<detail>" as a claim.
+Claim ParseClaim(const std::string& line) {
+  Claim c;
+  const size_t open = line.rfind(": **");
+  if (line.rfind("- ", 0) != 0 || open == std::string::npos) return c;
+  c.statement = line.substr(2, open - 2);
+  const size_t start = open + 4, close = line.find("**", start);
+  c.verdict = line.substr(start, close == std::string::npos ? std::string::npos : close - start);
+  std::string rest = close == std::string::npos ? "" : line.substr(close + 2);
+  if (rest.rfind(": ", 0) == 0) rest = rest.substr(2);
+  if (rest.size() >= 3 && rest.rfind(" (", 0) == 0 && rest.back() == ')') rest = rest.substr(2, rest.size() - 3);
+  c.detail = rest;
+  const std::string beyond = "beyond the paper: ";
+  c.beyond_paper = c.statement.rfind(beyond, 0) == 0;
+  if (c.beyond_paper) c.statement = c.statement.substr(beyond.size());
+  return c;
+}
+
+}  // namespace
+
+std::vector<Claim> Reporter::CheckClaims() {
+  const std::vector<Row> rows = SummaryRows();
+  std::ostringstream md;
+  Claims(rows, md);
+  ObserverClaims(rows, md);
+  std::vector<Claim> claims;
+  std::istringstream lines(md.str());
+  for (std::string line; std::getline(lines, line);) {
+    Claim c = ParseClaim(line);
+    if (!c.statement.empty()) claims.push_back(std::move(c));
+  }
+  return claims;
 }
 
 void Reporter::Claims(const std::vector<Row>& rows, std::ostream& md) {

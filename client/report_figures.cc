@@ -44,21 +44,13 @@ void Reporter::Figure1Panels(const Alice& a, const Game& g, const std::vector<do
   const std::string& reg = a.key.regularizer;
   const ExactEval e = EvaluateExact(g, pi, g.max_steps());
   for (int goal = 0; goal < goals; ++goal) {
+    const std::vector<double> cells = PolicyHeat(g, e, reg, goal);
     const std::string base = Cat("fig1_a", a.id, "_g", goal);
     std::ofstream heat(Data(base + "_heat.dat")), arrows(Data(base + "_arrows.dat"));
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
         const int s = y * w + x;
-        double v = 0.0;
-        if (reg == "state") {
-          double marginal = 0.0;
-          for (int k = 0; k < goals; ++k) marginal += e.state_occupancy[k * S + s] / goals;
-          const double q = e.state_occupancy[goal * S + s];
-          v = q > 0 && marginal > 0 ? std::log2(q / marginal) : 0.0;
-        } else {
-          v = e.kl_bits[goal * S + s];
-        }
-        heat << x << " " << y << " " << v << "\n";
+        heat << x << " " << y << " " << cells[s] << "\n";
         if (g.is_terminal(s)) continue;
         static const int dx[] = {0, 1, 0, -1}, dy[] = {-1, 0, 1, 0};
         for (int act = 0; act < 4; ++act) {
@@ -163,21 +155,15 @@ int Reporter::Figure2() {
           if (r != reg || a.best == nullptr) continue;
           std::vector<const v1::JobSummary*> bobs =
               best_only ? std::vector<const v1::JobSummary*>{a.best} : a.bobs;
-          std::vector<double> grid;
-          double max_step = 0;
           std::vector<Series> series;
           for (const auto* b : bobs) {
             if (!curves.contains(b->id()) && !Fetch(true, b->id(), &curves[b->id()])) continue;
             series.push_back(Curve(curves[b->id()], row == 0 ? "normalized_length" : "alice_beats_bob",
                                    row == 0 ? 1.0 : 100.0));
-            if (!series.back().x.empty()) max_step = std::max(max_step, series.back().x.back());
           }
-          for (int i = 0; i <= 200; ++i) grid.push_back(max_step * i / 200.0);
-          std::vector<double> mean(grid.size(), 0.0);
-          for (const auto& s : series) {
-            const auto v = Interpolate(s.x, s.y, grid);
-            for (size_t i = 0; i < v.size(); ++i) mean[i] += v[i] / static_cast<double>(series.size());
-          }
+          const Series line = MeanCurve(series);
+          const std::vector<double>& grid = line.x;
+          const std::vector<double>& mean = line.y;
           const std::string file =
               Data(Cat("fig2_", best_only ? "best" : "mean", "_a", a.id, "_", row, ".dat"));
           std::ofstream d(file);
@@ -212,24 +198,14 @@ int Reporter::Figure3() {
   int bar = 0;
   std::ostringstream xtics;
   for (const auto& [key, list] : groups) {
-    double max_step = 0;
     std::vector<std::pair<Series, Series>> curves;
     for (const Alice* a : list) {
       json c;
       if (!Fetch(true, a->id, &c)) continue;
       curves.emplace_back(Curve(c, "master_key", 100.0), Curve(c, "own_key", 100.0));
-      if (!curves.back().first.x.empty()) max_step = std::max(max_step, curves.back().first.x.back());
     }
-    std::vector<double> grid;
-    for (int i = 0; i <= 50; ++i) grid.push_back(max_step * i / 50.0);
-    std::vector<double> m(grid.size(), 0.0), o(grid.size(), 0.0);
-    for (const auto& [mk, ok] : curves) {
-      const auto mv = BinnedMean(mk.x, mk.y, grid), ov = BinnedMean(ok.x, ok.y, grid);
-      for (size_t i = 0; i < grid.size(); ++i) {
-        m[i] += mv[i] / static_cast<double>(curves.size());
-        o[i] += ov[i] / static_cast<double>(curves.size());
-      }
-    }
+    const KeyChoice keys = MeanKeyChoice(curves);
+    const std::vector<double>&grid = keys.step, &m = keys.master, &o = keys.own;
     const std::string file = Data(Cat("fig3_keys_", bar, ".dat"));
     std::ofstream d(file);
     for (size_t i = 0; i < grid.size(); ++i) d << grid[i] << " " << m[i] << " " << o[i] << "\n";
@@ -238,15 +214,7 @@ int Reporter::Figure3() {
          << "'";
     // Bars: Bob's beats-or-ties (mean over Bobs), master-key Alices apart.
     for (const bool master : {false, true}) {
-      std::vector<double> v;
-      for (const Alice* a : list) {
-        const bool is_master =
-            a->m.contains("exact_master_key_rate") && a->m.at("exact_master_key_rate") > 0.5;
-        if (is_master != master || a->bobs.empty()) continue;
-        double s = 0.0;
-        for (const auto* b : a->bobs) s += b->metrics().at("bob_beats_or_ties");
-        v.push_back(100.0 * s / static_cast<double>(a->bobs.size()));
-      }
+      const std::vector<double> v = BeatsOrTiesPerAlice(list, master);
       if (v.empty()) continue;
       const auto [mean, sd] = MeanStd(v);
       bars << bar << " " << mean << " " << sd << " " << v.size() << "\n";

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "client/connection.h"
+#include "common/game/exact.h"
 #include "common/game/game.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.pb.h"
@@ -64,10 +65,47 @@ std::vector<double> BinnedMean(const std::vector<double>& x, const std::vector<d
 std::pair<double, double> MeanStd(const std::vector<double>& v);
 std::string Num(double v, int digits = 3);
 
+// Every finished Alice of `results` with her finished Bobs and first observer; the
+// pointers are into `results`, which must outlive them.
+std::vector<Alice> CollectAlices(const v1::ResultsReply& results);
+
+// The series the figures draw (report_series.cc), shared by gnuplot and the dashboard.
+// Figure 2: the mean of Bobs' curves on 201 steps up to the longest.
+Series MeanCurve(const std::vector<Series>& curves);
+// Figure 3: the master- and own-key shares (%) of Alices' curves, binned onto 51 steps
+// up to the longest and averaged.
+struct KeyChoice {
+  std::vector<double> step, master, own;
+};
+KeyChoice MeanKeyChoice(const std::vector<std::pair<Series, Series>>& curves);
+// Whether an Alice takes the master key in most episodes.
+bool TookMasterKey(const Alice& a);
+// Figure 3's bars: per Alice with Bobs, the master-key ones or the others, her Bobs' mean
+// beats-or-ties rate (%).
+std::vector<double> BeatsOrTiesPerAlice(const std::vector<const Alice*>& list, bool master);
+// Figure 1's colour of each cell (not state: holding nothing) for one goal: KL[pi_g ||
+// pi_0] in bits for the action regulariser, log2 p(s|g)/p(s) for the state one.
+std::vector<double> PolicyHeat(const Game& g, const ExactEval& e, const std::string& regularizer, int goal);
+
+// One of the paper's claims (or a statement beyond it) with its verdict, as the summary
+// prints it: "- <statement>: **<verdict>**<detail>".
+struct Claim {
+  std::string statement;
+  std::string verdict;  // reproduced, not reproduced, holds, does not hold, not tested, cannot judge
+  std::string detail;   // why it could not be judged, or empty
+  bool beyond_paper = false;
+};
+
 class Reporter {
  public:
   Reporter(Connection& c, std::string out) : c_(c), out_(std::move(out)) {}
   int Run(const std::vector<std::string>& sweeps);
+  // Fetches the sweeps' results (what Run reads first), for the calls below.
+  grpc::Status Load(const std::vector<std::string>& sweeps);
+  const std::vector<Alice>& alices() const { return alices_; }
+  bool mixed_info_in_return() const { return mixed_iir_; }
+  // The claims the summary checks, in its order, and the observer's statements after them.
+  std::vector<Claim> CheckClaims();
 
  private:
   // A summary row: the Alices of one group.
@@ -95,6 +133,7 @@ class Reporter {
   int Figure4();
   double FirstMoveBits(const Alice& a);
   void Summary();
+  std::vector<Row> SummaryRows();
   Row SummaryRow(const GroupKey& key, const std::vector<const Alice*>& list);
   void WriteCsv(const std::vector<Row>& rows) const;
   void WriteMarkdown(const std::vector<Row>& rows);

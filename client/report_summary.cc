@@ -162,12 +162,17 @@ void Reporter::WriteMarkdown(const std::vector<Row>& rows) {
         "the sweep has the data.\n";
 }
 
-void Reporter::Summary() {
+std::vector<Reporter::Row> Reporter::SummaryRows() {
   std::map<GroupKey, std::vector<const Alice*>> groups;
   for (const auto& a : alices_) groups[a.key].push_back(&a);
   std::vector<Row> rows;
   rows.reserve(groups.size());
   for (const auto& [key, list] : groups) rows.push_back(SummaryRow(key, list));
+  return rows;
+}
+
+void Reporter::Summary() {
+  const std::vector<Row> rows = SummaryRows();
   WriteCsv(rows);
   WriteMarkdown(rows);
 }

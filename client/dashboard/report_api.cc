@@ -1,0 +1,185 @@
+// The dashboard's views of `tells report` (api.h): its claims with their verdicts, the
+// series of figures 2 and 3, and Figure 1's view of one Alice's policy, all from the
+// report's own code (client/report_internal.h).
+#include <sstream>
+
+#include "client/commands.h"
+#include "client/dashboard/api.h"
+#include "client/report_internal.h"
+#include "client/results.h"
+#include "common/base/strings.h"
+#include "common/game/exact.h"
+#include "common/job/result.h"
+
+namespace tells::dashboard {
+namespace {
+
+using ojson = nlohmann::ordered_json;
+using report::Alice;
+using report::Series;
+
+
+ojson SeriesJson(const Series& s) { return {{"step", s.x}, {"value", s.y}}; }
+
+// A job's curves, or why not.
+grpc::Status FetchCurves(Connection& c, int64_t job, nlohmann::json* out) {
+  v1::JobRef ref;
+  ref.set_job_id(job);
+  v1::CurvesReply reply;
+  auto ctx = c.Context(60);
+  const grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
+  if (st.ok()) *out = nlohmann::json(CurvesJson(reply.curves()));
+  return st;
+}
+
+Series CurveOf(const nlohmann::json& curves, const char* name, double scale) {
+  Series s;
+  if (!curves.contains("step") || !curves.contains(name)) return s;
+  s.x = curves["step"].get<std::vector<double>>();
+  s.y = curves[name].get<std::vector<double>>();
+  for (double& v : s.y) v *= scale;
+  return s;
+}
+
+// Figure 2: per Alice with Bobs, her best Bob's curves and the mean over her Bobs.
+grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
+  std::map<std::string, ojson> by_panel;
+  std::vector<std::string> order;
+  for (const Alice& a : r.alices()) {
+    if (a.best == nullptr) continue;
+    const std::string panel = Cat(a.key.game, "/", a.key.regularizer,
+                                  r.mixed_info_in_return() && !a.key.info_in_return ? " (local)" : "");
+    std::vector<Series> lengths, beats;
+    Series best_length, best_beats;
+    for (const auto* b : a.bobs) {
+      nlohmann::json curves;
+      if (const grpc::Status st = FetchCurves(c, b->id(), &curves); !st.ok()) return st;
+      lengths.push_back(CurveOf(curves, "normalized_length", 1.0));
+      beats.push_back(CurveOf(curves, "alice_beats_bob", 100.0));
+      if (b == a.best) {
+        best_length = lengths.back();
+        best_beats = beats.back();
+      }
+    }
+    if (!by_panel.contains(panel)) order.push_back(panel);
+    by_panel[panel].push_back({{"alice", a.id},
+                               {"beta", a.key.beta},
+                               {"label", Cat("β=", report::BetaLabel(a.key.beta))},
+                               {"color", report::Color(a.key.beta)},
+                               {"best_bob", a.best->id()},
+                               {"best", {{"normalized_length", SeriesJson(report::MeanCurve({best_length}))},
+                                         {"alice_beats_bob", SeriesJson(report::MeanCurve({best_beats}))}}},
+                               {"mean", {{"normalized_length", SeriesJson(report::MeanCurve(lengths))},
+                                         {"alice_beats_bob", SeriesJson(report::MeanCurve(beats))}}}});
+  }
+  *panels = ojson::array();
+  for (const auto& p : order) panels->push_back({{"name", p}, {"alices", by_panel[p]}});
+  return grpc::Status::OK;
+}
+
+// Figure 3: keydoor Alices' key choice over training and Bob's beats-or-ties rate.
+grpc::Status Figure3(Connection& c, const report::Reporter& r, ojson* out) {
+  std::map<report::GroupKey, std::vector<const Alice*>> groups;
+  for (const Alice& a : r.alices()) {
+    if (a.key.game == "keydoor") groups[a.key].push_back(&a);
+  }
+  ojson lines = ojson::array(), bars = ojson::array();
+  for (const auto& [key, list] : groups) {
+    std::vector<std::pair<Series, Series>> curves;
+    for (const Alice* a : list) {
+      nlohmann::json cj;
+      if (const grpc::Status st = FetchCurves(c, a->id, &cj); !st.ok()) return st;
+      curves.emplace_back(CurveOf(cj, "master_key", 100.0), CurveOf(cj, "own_key", 100.0));
+    }
+    const report::KeyChoice k = report::MeanKeyChoice(curves);
+    const std::string label = report::Label(key, r.mixed_info_in_return());
+    lines.push_back({{"label", label},
+                     {"color", report::Color(key.beta)},
+                     {"dashed", !key.info_in_return},
+                     {"step", k.step},
+                     {"master", k.master},
+                     {"own", k.own}});
+    for (const bool master : {false, true}) {
+      const std::vector<double> v = report::BeatsOrTiesPerAlice(list, master);
+      if (v.empty()) continue;
+      const auto [mean, sd] = report::MeanStd(v);
+      bars.push_back({{"label", Cat(label, master ? ", master key" : "")},
+                      {"color", report::Color(key.beta)},
+                      {"mean", mean},
+                      {"std", sd},
+                      {"n", v.size()}});
+    }
+  }
+  *out = {{"lines", lines}, {"bars", bars}};
+  return grpc::Status::OK;
+}
+
+}  // namespace
+
+Reply ReportData(Connection& c, const Params& params) {
+  auto it = params.find("sweeps");
+  std::vector<std::string> sweeps;
+  if (it != params.end()) {
+    for (auto p : Split(it->second, ",", true)) sweeps.emplace_back(StripWhitespace(p));
+  }
+  if (sweeps.empty()) return ErrorReply(400, "sweeps: give one or more sweep ids or names, e.g. ?sweeps=1,2");
+  report::Reporter r(c, "");
+  if (const grpc::Status st = r.Load(sweeps); !st.ok()) return ErrorReply(st);
+  ojson claims = ojson::array();
+  for (const auto& claim : r.CheckClaims()) {
+    claims.push_back({{"statement", claim.statement},
+                      {"verdict", claim.verdict},
+                      {"detail", claim.detail},
+                      {"beyond_paper", claim.beyond_paper}});
+  }
+  ojson fig2, fig3;
+  if (grpc::Status st = Figure2(c, r, &fig2); !st.ok()) return ErrorReply(st);
+  if (grpc::Status st = Figure3(c, r, &fig3); !st.ok()) return ErrorReply(st);
+  return JsonReply({{"sweeps", sweeps},
+                    {"alices", r.alices().size()},
+                    {"claims", claims},
+                    {"figure2", fig2},
+                    {"figure3", fig3}});
+}
+
+Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
+  v1::ResultsReply results;
+  if (const grpc::Status st = FetchResults(c, sweep, &results); !st.ok()) return ErrorReply(st);
+  const v1::JobSummary* summary = nullptr;
+  for (const auto& j : results.jobs()) {
+    if (j.id() == job) summary = &j;
+  }
+  if (summary == nullptr) return ErrorReply(404, Cat("job ", job, " is not in sweep ", results.sweep().id()));
+  if (summary->role() != v1::ROLE_ALICE) return ErrorReply(404, Cat("job ", job, " is not an Alice: no policy"));
+  v1::JobRef ref;
+  ref.set_job_id(job);
+  v1::PolicyReply reply;
+  auto ctx = c.Context(60);
+  if (const grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply); !st.ok()) return ErrorReply(st);
+  const auto config = nlohmann::json::parse(summary->config_json(), nullptr, false);
+  const std::string game_name = config.is_object() ? config.value("game", "") : "";
+  auto game = config.is_object() && config.contains("map")
+                  ? Game::FromMap(config["map"].get<std::string>(), "map")
+                  : Game::Builtin(game_name);
+  if (!game.ok()) return ErrorReply(502, Cat("job ", job, ": its map does not load: ", game.status().message()));
+  const Game& g = **game;
+  const std::vector<double> pi(reply.policy().pi().begin(), reply.policy().pi().end());
+  if (static_cast<int>(pi.size()) != g.num_goals() * g.num_states() * kNumActions)
+    return ErrorReply(502, Cat("job ", job, ": the policy does not fit its map"));
+  const std::string regularizer = config.value("regularizer", "action");
+  const ExactEval e = EvaluateExact(g, pi, g.max_steps());
+  ojson heat = ojson::array(), walls = ojson::array();
+  for (int goal = 0; goal < g.num_goals(); ++goal) heat.push_back(report::PolicyHeat(g, e, regularizer, goal));
+  for (int cell = 0; cell < g.num_cells(); ++cell) {
+    if (g.is_wall(cell)) walls.push_back(cell);
+  }
+  ojson out = PolicyJson(reply.policy());
+  out["job"] = job;
+  out["view"] = {{"regularizer", regularizer},
+                 {"measure", regularizer == "state" ? "log2 p(s|g)/p(s), bits" : "KL[π_g‖π_0], bits"},
+                 {"heat", heat},
+                 {"walls", walls}};
+  return JsonReply(out);
+}
+
+}  // namespace tells::dashboard
