@@ -58,6 +58,7 @@ add_subdirectory(common)
 add_subdirectory(worker)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(python)
 
 if(TELLS_BUILD_FUZZ)
   add_subdirectory(tests/fuzz)

@@ -7,7 +7,7 @@ add_library(tells_rpc rpc_util.cc service_hub.cc parked_calls.cc completion_writ
 target_link_libraries(tells_rpc PUBLIC tells_server tells_proto spdlog::spdlog PRIVATE tells_options)
 
 add_executable(tells-coordinator main.cc)
-target_link_libraries(tells-coordinator PRIVATE tells_rpc CLI11::CLI11 tells_options)
+target_link_libraries(tells-coordinator PRIVATE tells_rpc gRPC::grpc++_reflection CLI11::CLI11 tells_options)
 install(TARGETS tells-coordinator RUNTIME DESTINATION bin)
 # yaml-cpp 0.7's node/impl.h trips GCC 12's -Wdangling-pointer when instantiated.
 set_source_files_properties(sweep.cc yaml_values.cc PROPERTIES COMPILE_OPTIONS -Wno-dangling-pointer)

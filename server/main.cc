@@ -4,6 +4,7 @@
 //                     [--tls-cert C --tls-key K [--tls-client-ca CA]]
 //
 // Exit codes: 0 after a clean shutdown (SIGTERM/SIGINT), 1 when it cannot start, 2 bad usage.
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <pthread.h>
@@ -144,6 +145,9 @@ int Serve(const Flags& f, const Auth& auth, Scheduler* scheduler, const sigset_t
   CompletionWriter writer(scheduler, [&hub] { hub.WakeWatches(); });
   WorkerService worker_service(scheduler, &auth, &hub, &writer);
   grpc::EnableDefaultHealthCheckService(true);
+  // Server reflection lets generic clients (grpcurl, Postman, grpcio's reflection client)
+  // list and call the API; it describes the services and calls none, so it takes no token.
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(f.listen, *creds, &port);

@@ -2,7 +2,7 @@
 # Debian's cpp-httplib; its front end (web/) and the npm packages it bundles are compiled
 # into the program, so that it serves every asset itself.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)  # the tests' HTTP client too
 
 set(web ${CMAKE_CURRENT_SOURCE_DIR}/web)
 set(assets

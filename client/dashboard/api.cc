@@ -92,8 +92,10 @@ Reply ListSweeps(Connection& c) {
 }
 
 Reply SweepSummary(Connection& c, const std::string& sweep) {
+  const v1::SweepRef ref = ParseSweepRef(sweep);
   v1::SweepPage page;
-  page.MergeFrom(ParseSweepRef(sweep));
+  page.set_sweep_id(ref.sweep_id());
+  page.set_name(ref.name());
   page.set_max_jobs(1);
   v1::StatusReply reply;
   auto ctx = c.Context();

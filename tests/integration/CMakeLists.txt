@@ -26,3 +26,9 @@ target_compile_definitions(report_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURC
 tells_integration_test(rpc_mutation_test 300)
 target_sources(rpc_mutation_test PRIVATE ${PROJECT_SOURCE_DIR}/client/process.cc)
 target_link_libraries(rpc_mutation_test PRIVATE nlohmann_json::nlohmann_json tells_proto tells_job_run)
+
+# The dashboard's API through an HTTP client (Debian's cpp-httplib, as the dashboard).
+tells_integration_test(dashboard_test 300)
+target_sources(dashboard_test PRIVATE ${PROJECT_SOURCE_DIR}/client/process.cc)
+target_link_libraries(dashboard_test PRIVATE nlohmann_json::nlohmann_json tells_base PkgConfig::HTTPLIB)
+target_compile_definitions(dashboard_test PRIVATE TELLS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

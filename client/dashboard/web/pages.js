@@ -86,9 +86,13 @@ function sortableTable(rows, columns, id) {
   return el("div", { class: "scroll" }, el("table", { id }, el("thead", {}, el("tr", {}, ...heads)), body));
 }
 
-// The grouped results: the fields grouped by, n, then mean ± std of each metric.
-function groupsTable(groups) {
-  if (!groups.length) return el("p", { class: "muted", text: "No finished jobs yet." });
+// The metrics a results table shows unless asked for all of them.
+const MAIN_METRICS = ["i_action_bits", "i_state_bits", "exact_reward", "exact_length", "exact_master_key_rate",
+  "normalized_length", "alice_beats_bob", "bob_beats_or_ties", "bob_best_normalized_length",
+  "bob_mean_normalized_length", "bob_best_alice_beats_bob", "bob_mean_alice_beats_bob", "bob_mean_bob_beats_or_ties",
+  "observer_steps_to_90", "bayes_normalized_length", "oracle_normalized_length", "bob_over_bayes"];
+
+function groupsColumns(groups, all) {
   const keys = [], metrics = [];
   for (const g of groups) {
     for (const [k, v] of Object.entries(g)) {
@@ -96,11 +100,30 @@ function groupsTable(groups) {
       if (k !== "n" && !list.includes(k)) list.push(k);
     }
   }
-  const columns = [...keys.map((k) => ({ key: k, title: k, get: (g) => g[k] })),
+  const shown = all ? metrics : MAIN_METRICS.filter((m) => metrics.includes(m));
+  return [...keys.map((k) => ({ key: k, title: k, get: (g) => g[k] })),
     { key: "n", title: "n", get: (g) => g.n },
-    ...metrics.map((m) => ({ key: m, title: m, get: (g) => (g[m] ? g[m].mean : null),
+    ...shown.map((m) => ({ key: m, title: m, get: (g) => (g[m] ? g[m].mean : null),
       show: (g) => (g[m] ? `${num(g[m].mean)} ± ${num(g[m].std)}` : "") }))];
-  return sortableTable(groups, columns, "groups");
+}
+
+// The grouped results (one role at a time): the fields grouped by, n, then mean ± std
+// of each metric.
+function groupsTable(groups, id = "groups") {
+  if (!groups.length) return el("p", { class: "muted", text: "No finished jobs yet." });
+  const roles = [...new Set(groups.map((g) => g.role))];
+  const role = el("select", { class: "role" }, ...roles.map((r) => el("option", { value: r, text: r })));
+  const all = el("input", { type: "checkbox", class: "all-metrics" });
+  const box = el("div");
+  const draw = () => {
+    const rows = groups.filter((g) => g.role === role.value);
+    box.replaceChildren(sortableTable(rows, groupsColumns(rows, all.checked), id));
+  };
+  role.addEventListener("change", draw);
+  all.addEventListener("change", draw);
+  draw();
+  return el("div", {}, el("div", { class: "toolbar" }, el("label", {}, "Role: ", role),
+    el("label", {}, all, " all metrics")), box);
 }
 
 function claimsList(claims) {
@@ -163,11 +186,10 @@ export async function comparePage(main, sweeps) {
     return;
   }
   await reportSection(main, list);
-  const row = el("div", { class: "charts" });
-  main.append(el("h2", { text: "Results by group" }), row);
+  main.append(el("h2", { text: "Results by group" }));
   for (const id of list) {
     const groups = await api(`/sweeps/${encodeURIComponent(id)}/results?group_by=auto`);
-    row.append(el("div", { class: "chart" }, el("h3", { text: `Sweep ${id}` }), groupsTable(groups)));
+    main.append(el("h3", { text: `Sweep ${id}` }), groupsTable(groups, `groups-${id}`));
   }
 }
 
