@@ -78,6 +78,14 @@ struct KeyChoice {
   std::vector<double> step, master, own;
 };
 KeyChoice MeanKeyChoice(const std::vector<std::pair<Series, Series>>& curves);
+// Figure 4: an observer's curve (observer_p_true, observer_bits) over Alice's first
+// kMaxObservedSteps steps, each held at its last value after it ends: mean and std over
+// the curves per step (empty without a curve).
+inline constexpr size_t kMaxObservedSteps = 16;  // where the reading changes; flat after
+struct Band {
+  std::vector<double> mean, std;
+};
+Band ObservedBand(const std::vector<Series>& curves);
 // Whether an Alice takes the master key in most episodes.
 bool TookMasterKey(const Alice& a);
 // Figure 3's bars: per Alice with Bobs, the master-key ones or the others, her Bobs' mean

@@ -15,9 +15,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Alice's first steps are where the observer's reading changes; the curves are flat after.
-constexpr size_t kMaxObservedSteps = 16;
-
 // The table's columns: summary-row metrics, each mean ± std over Alices.
 const std::vector<std::pair<std::string, std::string>>& ObserverColumns() {
   static const std::vector<std::pair<std::string, std::string>> columns = {
@@ -73,26 +70,16 @@ int Reporter::Figure4() {
       std::ostringstream plot;
       int k = 0;
       for (const auto& [key, list] : groups[panels[p]]) {
-        std::vector<std::vector<double>> curves;
+        std::vector<Series> curves;
         for (const Alice* a : list) {
           const auto c = fetched.find(a->observer->id());
-          if (c == fetched.end()) continue;
-          const Series s = Curve(c->second, row == 0 ? "observer_p_true" : "observer_bits");
-          if (s.y.empty()) continue;
-          std::vector<double> y(kMaxObservedSteps, s.y.back());
-          std::copy_n(s.y.begin(), std::min(s.y.size(), kMaxObservedSteps), y.begin());
-          curves.push_back(std::move(y));
+          if (c != fetched.end()) curves.push_back(Curve(c->second, row == 0 ? "observer_p_true" : "observer_bits"));
         }
-        if (curves.empty()) continue;
+        const Band band = ObservedBand(curves);
+        if (band.mean.empty()) continue;
         const std::string file = Data(Cat("fig4_", p, "_", row, "_", k++, ".dat"));
         std::ofstream d(file);
-        for (size_t t = 0; t < kMaxObservedSteps; ++t) {
-          std::vector<double> v;
-          v.reserve(curves.size());
-          for (const auto& c : curves) v.push_back(c[t]);
-          const auto [mean, sd] = MeanStd(v);
-          d << t << " " << mean << " " << sd << "\n";
-        }
+        for (size_t t = 0; t < band.mean.size(); ++t) d << t << " " << band.mean[t] << " " << band.std[t] << "\n";
         const std::string color = Color(key.beta);
         plot << (plot.tellp() > 0 ? ", " : "plot ") << "'" << file
              << "' u 1:($2-$3):($2+$3) w filledcurves lc rgb '" << color

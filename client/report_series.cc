@@ -1,5 +1,6 @@
 // The numbers behind `tells report`'s figures (report_internal.h), apart from how they
 // are drawn: gnuplot's files and the dashboard's charts read the same series.
+#include <algorithm>
 #include <cmath>
 
 #include "client/report_internal.h"
@@ -38,6 +39,27 @@ KeyChoice MeanKeyChoice(const std::vector<std::pair<Series, Series>>& curves) {
     }
   }
   return k;
+}
+
+Band ObservedBand(const std::vector<Series>& curves) {
+  std::vector<std::vector<double>> held;
+  for (const Series& s : curves) {
+    if (s.y.empty()) continue;
+    std::vector<double> y(kMaxObservedSteps, s.y.back());
+    std::copy_n(s.y.begin(), std::min(s.y.size(), kMaxObservedSteps), y.begin());
+    held.push_back(std::move(y));
+  }
+  Band band;
+  if (held.empty()) return band;
+  for (size_t t = 0; t < kMaxObservedSteps; ++t) {
+    std::vector<double> v;
+    v.reserve(held.size());
+    for (const auto& y : held) v.push_back(y[t]);
+    const auto [mean, sd] = MeanStd(v);
+    band.mean.push_back(mean);
+    band.std.push_back(sd);
+  }
+  return band;
 }
 
 bool TookMasterKey(const Alice& a) {

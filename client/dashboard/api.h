@@ -13,7 +13,7 @@
 //   GET  /api/v1/sweeps/{sweep}/jobs/{job}/policy  `tells policy --format json` and Figure 1's
 //                                             view of it (the cells' colours, the walls)
 //   GET  /api/v1/workers                      every worker the coordinator tracks
-//   GET  /api/v1/report?sweeps=a,b            the report's claims, figures 2 and 3's series
+//   GET  /api/v1/report?sweeps=a,b            the report's claims, figures 2-4's series
 // {sweep} is an id or a name, as on the command line. Errors are {"error": message}
 // with the HTTP status of the coordinator's answer (404 unknown, 400 bad input, 401/403
 // token, 503 coordinator unreachable).

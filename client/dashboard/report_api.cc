@@ -1,5 +1,5 @@
 // The dashboard's views of `tells report` (api.h): its claims with their verdicts, the
-// series of figures 2 and 3, and Figure 1's view of one Alice's policy, all from the
+// series of figures 2, 3 and 4, and Figure 1's view of one Alice's policy, all from the
 // report's own code (client/report_internal.h).
 #include <sstream>
 
@@ -114,6 +114,41 @@ grpc::Status Figure3(Connection& c, const report::Reporter& r, ojson* out) {
   return grpc::Status::OK;
 }
 
+// Figure 4: per panel and group, the observer's p(true goal) and bits over Alice's steps.
+grpc::Status Figure4(Connection& c, const report::Reporter& r, ojson* panels) {
+  std::map<std::string, std::map<report::GroupKey, std::vector<const Alice*>>> groups;
+  std::vector<std::string> order;
+  for (const Alice& a : r.alices()) {
+    if (a.observer == nullptr) continue;
+    const std::string panel = Cat(a.key.game, "/", a.key.regularizer,
+                                  r.mixed_info_in_return() && !a.key.info_in_return ? " (local)" : "");
+    if (!groups.contains(panel)) order.push_back(panel);
+    groups[panel][a.key].push_back(&a);
+  }
+  *panels = ojson::array();
+  for (const auto& name : order) {
+    ojson lines = ojson::array();
+    for (const auto& [key, list] : groups[name]) {
+      std::vector<Series> p_true, bits;
+      for (const Alice* a : list) {
+        nlohmann::json curves;
+        if (const grpc::Status st = FetchCurves(c, a->observer->id(), &curves); !st.ok()) return st;
+        p_true.push_back(CurveOf(curves, "observer_p_true", 1.0));
+        bits.push_back(CurveOf(curves, "observer_bits", 1.0));
+      }
+      const report::Band p = report::ObservedBand(p_true), b = report::ObservedBand(bits);
+      if (p.mean.empty()) continue;
+      lines.push_back({{"label", Cat("β=", report::BetaLabel(key.beta))},
+                       {"color", report::Color(key.beta)},
+                       {"alices", list.size()},
+                       {"p_true", {{"mean", p.mean}, {"std", p.std}}},
+                       {"bits", {{"mean", b.mean}, {"std", b.std}}}});
+    }
+    panels->push_back({{"name", name}, {"lines", lines}});
+  }
+  return grpc::Status::OK;
+}
+
 }  // namespace
 
 Reply ReportData(Connection& c, const Params& params) {
@@ -132,14 +167,16 @@ Reply ReportData(Connection& c, const Params& params) {
                       {"detail", claim.detail},
                       {"beyond_paper", claim.beyond_paper}});
   }
-  ojson fig2, fig3;
+  ojson fig2, fig3, fig4;
   if (grpc::Status st = Figure2(c, r, &fig2); !st.ok()) return ErrorReply(st);
   if (grpc::Status st = Figure3(c, r, &fig3); !st.ok()) return ErrorReply(st);
+  if (grpc::Status st = Figure4(c, r, &fig4); !st.ok()) return ErrorReply(st);
   return JsonReply({{"sweeps", sweeps},
                     {"alices", r.alices().size()},
                     {"claims", claims},
                     {"figure2", fig2},
-                    {"figure3", fig3}});
+                    {"figure3", fig3},
+                    {"figure4", fig4}});
 }
 
 Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {

@@ -20,6 +20,9 @@ _JOB_STATES = {tells_pb2.JOB_STATE_BLOCKED: "blocked", tells_pb2.JOB_STATE_PENDI
                tells_pb2.JOB_STATE_FAILED: "failed", tells_pb2.JOB_STATE_CANCELLED: "cancelled"}
 _ACTIONS = ["up", "right", "down", "left", "stay"]
 _PAGE = 10000  # jobs per Results call: the coordinator's most
+# The fields only Alices have (`tells fields`): a Bob's or an observer's row shows his
+# Alice's, as `tells results` does, so that followers group by her beta.
+ALICE_FIELDS = ("regularizer", "beta", "init_std", "info_in_return", "iw_clip", "base_policy")
 
 
 class TellsError(Exception):
@@ -176,12 +179,20 @@ class Client:
             reply = self._call("results", self._stub.Results, page, timeout=max(self._timeout, 120))
             rows += [_row(j) for j in reply.jobs]
             if not reply.more or not reply.jobs:
-                return rows
+                break
             after = reply.jobs[-1].id
+        alices = {r["job"]: r for r in rows if r["role"] == "alice"}
+        for r in rows:
+            alice = alices.get(r.get("alice_job"), {})
+            for f in ALICE_FIELDS:
+                if r["role"] != "alice":
+                    r[f] = alice.get(f)
+        return rows
 
     def results(self, sweep, group_by=None):
         """A sweep's jobs, one row each (job, role, state, alice_job, their configuration
-        as stored, verified, metrics), or with group_by (field names) one row per group
+        as stored (a follower's defaults left out, his Alice's fields in), verified,
+        metrics), or with group_by (field names) one row per group
         of finished jobs with n and each metric's mean and std. A pandas DataFrame when
         pandas is installed (metrics as columns; `<metric>_mean`/`_std` when grouped),
         else a list of dicts."""

@@ -76,3 +76,21 @@ export function curvesChart(curves) {
     names.map((n, i) => ({ label: n, stroke: colors[i % colors.length], width: 1.5, show: i < 3 })),
     [curves.step, ...names.map((n) => curves[n])], { xlabel: "Alice's training steps" });
 }
+
+// Figure 4: what an ideal observer reads from Alice over her first steps, per group:
+// p(true goal) and I(G; her moves), mean over Alices with ± std as thin lines.
+export function figure4(panels) {
+  const charts = panels.flatMap((p) => [["p_true", "p(true goal | her moves)"], ["bits", "I(G; her moves), bits"]]
+    .map(([what, ylabel]) => {
+      const series = [], data = [[...p.lines[0][what].mean.keys()]];
+      for (const l of p.lines) {
+        const { mean, std } = l[what];
+        series.push({ label: `${l.label} (${l.alices} Alices)`, stroke: l.color, width: 2 },
+          { label: "+std", stroke: l.color, width: 0.6, dash: [3, 3] },
+          { label: "−std", stroke: l.color, width: 0.6, dash: [3, 3] });
+        data.push(mean, mean.map((m, i) => m + std[i]), mean.map((m, i) => m - std[i]));
+      }
+      return chart(`${p.name}: ${ylabel}`, 560, 300, series, data, { xlabel: "Alice's steps observed", ylabel });
+    }));
+  return el("div", { class: "charts" }, ...charts);
+}

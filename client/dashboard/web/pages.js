@@ -1,7 +1,7 @@
 // The dashboard's pages. Numbers come from the API as `tells results` and `tells report`
 // compute them; a page only arranges and formats them.
 import { api, download, duration, el, num, stream } from "./app.js";
-import { curvesChart, figure2, figure3 } from "./charts.js";
+import { curvesChart, figure2, figure3, figure4 } from "./charts.js";
 import { drawPolicy } from "./policy.js";
 
 function progressBar(s) {
@@ -142,6 +142,12 @@ async function reportSection(main, sweeps) {
   box.replaceChildren(el("h2", { text: "The paper's claims" }), claimsList(r.claims));
   if (r.figure2.length) main.append(el("h2", { text: "Figure 2: Bob against each Alice" }), figure2(r.figure2));
   if (r.figure3.lines.length) main.append(el("h2", { text: "Figure 3: key and door" }), figure3(r.figure3));
+  const observed = r.figure4.filter((p) => p.lines.length);
+  if (observed.length) {
+    main.append(el("h2", { text: "Beyond the paper: what an ideal observer reads from Alice" }),
+      el("p", { class: "hint", text: "From each Alice's frozen policy: the exact posterior of an observer who knows it (docs/model.md). The observer's metrics and the untrained Bayes and oracle Bobs are in the results table (observer_*, bayes_*, oracle_*)." }),
+      figure4(observed));
+  }
 }
 
 function jobsTable(sweep, rows) {
