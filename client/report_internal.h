@@ -70,8 +70,11 @@ std::string Num(double v, int digits = 3);
 std::vector<Alice> CollectAlices(const v1::ResultsReply& results);
 
 // The series the figures draw (report_series.cc), shared by gnuplot and the dashboard.
-// Figure 2: the mean of Bobs' curves on 201 steps up to the longest.
+// Figure 2: the mean of Bobs' curves on 201 steps up to the longest, or up to
+// `max_step` (a grid several Alices' lines share; a curve is flat past its end).
 Series MeanCurve(const std::vector<Series>& curves);
+Series MeanCurve(const std::vector<Series>& curves, double max_step);
+double LastStep(const std::vector<Series>& curves);
 // Figure 3: the master- and own-key shares (%) of Alices' curves, binned onto 51 steps
 // up to the longest and averaged.
 struct KeyChoice {

@@ -7,11 +7,17 @@
 
 namespace tells::report {
 
-Series MeanCurve(const std::vector<Series>& curves) {
+double LastStep(const std::vector<Series>& curves) {
   double max_step = 0;
   for (const auto& c : curves) {
     if (!c.x.empty()) max_step = std::max(max_step, c.x.back());
   }
+  return max_step;
+}
+
+Series MeanCurve(const std::vector<Series>& curves) { return MeanCurve(curves, LastStep(curves)); }
+
+Series MeanCurve(const std::vector<Series>& curves, double max_step) {
   Series line;
   for (int i = 0; i <= 200; ++i) line.x.push_back(max_step * i / 200.0);
   line.y.assign(line.x.size(), 0.0);

@@ -67,8 +67,8 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   for (const FieldSpec& f : JobFields()) {
     if (!IsValueField(f) || !HasField(f, role)) continue;
     const std::string name(f.name);
-    r.fields[name] =
-        object && config.contains(name) ? JsonScalar(config[name]) : DefaultOf(f, role, r.fields["game"]);
+    const auto given = object ? config.find(name) : config.end();
+    r.fields[name] = given != config.end() ? JsonScalar(*given) : Default(f, role, r.fields["game"]);
   }
   r.metrics.insert(j.metrics().begin(), j.metrics().end());
   if (follower) {
@@ -77,6 +77,13 @@ void RowBuilder::Add(const v1::JobSummary& j) {
     alices_[j.id()] = rows_.size();
   }
   rows_.push_back(std::move(r));
+}
+
+const std::string& RowBuilder::Default(const FieldSpec& f, Role role, const std::string& game) {
+  auto key = std::make_tuple(f.field, role, game);
+  auto it = defaults_.find(key);
+  if (it == defaults_.end()) it = defaults_.emplace(std::move(key), DefaultOf(f, role, game)).first;
+  return it->second;
 }
 
 std::vector<JobResult> RowBuilder::Take() {
@@ -139,19 +146,31 @@ std::vector<JobResult> BuildRows(const v1::ResultsReply& reply) {
 }
 
 std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
+  // The candidates in name order, walked beside each row's fields (a map, also in name
+  // order): per role and candidate, the first value seen, and whether another followed.
+  std::vector<std::string> candidates;
+  for (const FieldSpec& f : JobFields()) {
+    if (IsValueField(f) && f.field != Field::kSeed && f.field != Field::kRole) candidates.emplace_back(f.name);
+  }
+  std::sort(candidates.begin(), candidates.end());
+  constexpr int kRoles = 3;
+  std::vector<const std::string*> first(candidates.size() * kRoles, nullptr);
+  std::vector<bool> varies(candidates.size(), false);
+  for (const auto& r : rows) {
+    const int role = static_cast<int>(ParseRole(r.field("role")).value_or(Role::kAlice));
+    auto field = r.fields.begin();
+    for (size_t c = 0; c < candidates.size() && field != r.fields.end(); ++c) {
+      while (field != r.fields.end() && field->first < candidates[c]) ++field;
+      if (field == r.fields.end() || field->first != candidates[c] || field->second.empty()) continue;  // "": unknown
+      const std::string*& seen = first[c * kRoles + role];
+      if (seen == nullptr) seen = &field->second;
+      varies[c] = varies[c] || *seen != field->second;
+    }
+  }
   std::vector<std::string> out;
   for (const FieldSpec& f : JobFields()) {
-    if (!IsValueField(f) || f.field == Field::kSeed || f.field == Field::kRole) continue;
-    const std::string name(f.name);
-    bool varies = false;
-    for (const char* role : {"alice", "bob", "observer"}) {
-      std::set<std::string> seen;
-      for (const auto& r : rows) {
-        if (r.field("role") == role && !r.field(name).empty()) seen.insert(r.field(name));  // "": unknown
-      }
-      varies = varies || seen.size() > 1;
-    }
-    if (varies) out.push_back(name);
+    const auto at = std::lower_bound(candidates.begin(), candidates.end(), f.name);
+    if (at != candidates.end() && *at == f.name && varies[at - candidates.begin()]) out.emplace_back(f.name);
   }
   return out;
 }

@@ -13,8 +13,10 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
+#include "common/job/fields.h"
 #include "nlohmann/json.hpp"
 #include "tells/v1/tells.pb.h"
 
@@ -37,7 +39,11 @@ class RowBuilder {
   std::vector<JobResult> Take();
 
  private:
+  // A field's default as a row shows it, worked out once per role and game.
+  const std::string& Default(const FieldSpec& f, Role role, const std::string& game);
+
   std::vector<JobResult> rows_;
+  std::map<std::tuple<Field, Role, std::string>, std::string> defaults_;
   std::map<int64_t, size_t> alices_;             // Alice job id -> her row
   std::map<int64_t, std::vector<size_t>> bobs_;  // Alice job id -> her Bobs' rows, in order
   std::map<int64_t, std::vector<size_t>> observers_;

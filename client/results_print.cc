@@ -71,8 +71,10 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
   const auto metrics = MetricColumns(
       rows, [](const JobResult& r) -> const auto& { return r.metrics; }, format != "table");
   if (format == "json") {
-    ojson arr = ojson::array();
-    for (const auto& r : rows) {
+    // Row by row, as the whole array's dump(2) would print them, without holding it all.
+    out << "[";
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const JobResult& r = rows[i];
       ojson o;
       for (const auto& f : fields) {
         if (f == "alice_job" && r.field("role") == "alice") continue;
@@ -82,9 +84,11 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
       ojson m = ojson::object();
       for (const auto& [k, v] : r.metrics) m[k] = v;
       o["metrics"] = std::move(m);
-      arr.push_back(std::move(o));
+      std::string text = o.dump(2);
+      for (size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', at + 3)) text.insert(at + 1, "  ");
+      out << (i ? ",\n  " : "\n  ") << text;
     }
-    out << arr.dump(2) << "\n";
+    out << (rows.empty() ? "]" : "\n]") << "\n";
     return;
   }
   std::vector<std::string> header = fields;

@@ -1,7 +1,7 @@
 #!/bin/sh
 # End-to-end check of deploy/compose.yaml (docs/deploy.md): build, up, submit the
-# quick sweep from the host, scale workers 1 -> 3 mid-sweep, wait, check the results,
-# down, up again (the results are still there), down -v. Exits non-zero on any failure.
+# quick sweep from the host, scale workers 1 -> 3 mid-sweep, wait, check the results
+# (and the dashboard's), down, up again (the results are still there), down -v. Exits non-zero on any failure.
 #
 # On machines without a Docker engine, run deploy/podman-setup.sh first and
 # export DOCKER_HOST=unix:///run/podman/podman.sock (the script does that when it finds the socket).
@@ -24,7 +24,7 @@ printf '%s client smoke\n%s worker\n' "$token" "$wtoken" > "$work/auth.txt"
 printf '%s\n' "$wtoken" > "$work/worker-token.txt"
 chmod 644 "$work/auth.txt" "$work/worker-token.txt"
 export TELLS_AUTH_FILE="$work/auth.txt" TELLS_WORKER_TOKEN_FILE="$work/worker-token.txt"
-export TELLS_PORT=${TELLS_PORT:-17070}
+export TELLS_PORT=${TELLS_PORT:-17070} TELLS_DASHBOARD_PORT=${TELLS_DASHBOARD_PORT:-18080}
 export TELLS_COORDINATOR=127.0.0.1:$TELLS_PORT TELLS_TOKEN=$token
 compose() { $DC -p tells -f deploy/compose.yaml "$@"; }
 fail() { echo "compose-smoke: FAIL: $*"; compose logs --tail 50 || true; compose down -v || true; exit 1; }
@@ -52,6 +52,14 @@ timeout 600 "$TELLS" watch quick-keydoor || fail "quick-keydoor did not finish w
 "$TELLS" results quick-nav --format csv > "$work/before.csv" || fail "results"
 [ "$(grep -c ',done,' "$work/before.csv")" -eq 48 ] || fail "expected 48 finished quick-nav jobs"
 compose up -d --no-recreate --scale worker=1 || fail "scale down"
+
+echo "== the dashboard: the same results, for the client token only"
+board=http://127.0.0.1:$TELLS_DASHBOARD_PORT
+for i in $(seq 1 30); do curl -fs "$board/" >/dev/null && break; sleep 1; done
+[ "$(curl -s -o /dev/null -w '%{http_code}' "$board/api/v1/sweeps")" = 401 ] || fail "the dashboard answered without a token"
+curl -fs -H "Authorization: Bearer $token" "$board/api/v1/sweeps/quick-nav/results?format=csv" > "$work/board.csv" \
+  || fail "the dashboard's results"
+cmp "$work/before.csv" "$work/board.csv" || fail "the dashboard's results are not the CLI's"
 
 echo "== down and up: the data survives"
 compose down || fail "down"

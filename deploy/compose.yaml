@@ -38,5 +38,16 @@ services:
     volumes:
       - ${TELLS_WORKER_TOKEN_FILE:-./worker-token.txt}:/run/tells/worker-token:ro
 
+  # The web dashboard, on the host's loopback: sign in with a client token of auth.txt.
+  dashboard:
+    image: tells:latest
+    init: true
+    depends_on:
+      coordinator:
+        condition: service_healthy
+    command: ["tells", "--coordinator", "coordinator:7070", "dashboard", "--listen", "0.0.0.0:8080"]
+    ports:
+      - "127.0.0.1:${TELLS_DASHBOARD_PORT:-8080}:8080"
+
 volumes:
   tells-data:

@@ -49,10 +49,14 @@ if ! podman image exists debian:bookworm-slim; then
   rm -rf "$rootfs"
 fi
 
-if ! DOCKER_HOST=unix://$socket docker-compose version >/dev/null 2>&1 || [ ! -S $socket ]; then
+# The API service, unless one answers on the socket (a socket file left by a service
+# that has gone answers nothing: it is replaced).
+service_answers() { podman --url "unix://$socket" version >/dev/null 2>&1; }
+if ! service_answers; then
+  rm -f $socket
   nohup podman system service --time=0 "unix://$socket" >/run/podman/service.log 2>&1 &
   echo $! > /run/podman/service.pid
-  for _ in 1 2 3 4 5 6 7 8 9 10; do [ -S $socket ] && break; sleep 0.5; done
+  for _ in 1 2 3 4 5 6 7 8 9 10; do service_answers && break; sleep 0.5; done
 fi
 
 # The healthcheck runner: every 2 s, each container with a healthcheck is checked.

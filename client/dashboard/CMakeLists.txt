@@ -27,6 +27,6 @@ add_custom_command(
   COMMENT "Embedding the dashboard's web files"
   VERBATIM)
 
-add_library(tells_dashboard api.cc report_api.cc events.cc server.cc ${generated})
+add_library(tells_dashboard api.cc report_api.cc events.cc executor.cc server.cc ${generated})
 target_include_directories(tells_dashboard PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(tells_dashboard PUBLIC tells_client PRIVATE PkgConfig::HTTPLIB tells_options)

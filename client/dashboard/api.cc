@@ -65,11 +65,11 @@ std::string Param(const Params& params, const std::string& name, const std::stri
 }  // namespace
 
 Reply JsonReply(const ojson& j) {
-  return {200, "application/json", j.dump(-1, ' ', false, ojson::error_handler_t::replace)};
+  return {200, kJsonType, j.dump(-1, ' ', false, ojson::error_handler_t::replace)};
 }
 
 Reply ErrorReply(int status, const std::string& message) {
-  return {status, "application/json", ojson{{"error", message}}.dump()};
+  return {status, kJsonType, ojson{{"error", message}}.dump(-1, ' ', false, ojson::error_handler_t::replace)};
 }
 
 Reply ErrorReply(const grpc::Status& st) {
@@ -126,14 +126,18 @@ Reply SweepResults(Connection& c, const std::string& sweep, const Params& params
         return ErrorReply(400, Cat("group_by: unknown field '", f, "' (known: ", Join(known, ", "), ")"));
     }
   }
-  v1::ResultsReply reply;
-  const grpc::Status st = FetchResults(c, sweep, &reply);
-  if (!st.ok()) return ErrorReply(st);
-  const std::vector<JobResult> rows = BuildRows(reply);
+  std::vector<JobResult> rows;
+  {
+    v1::ResultsReply reply;  // freed once its rows are built
+    const grpc::Status st = FetchResults(c, sweep, &reply);
+    if (!st.ok()) return ErrorReply(st);
+    rows = BuildRows(reply);
+  }
   if (automatic) by = WithVaryingConfig(rows, {"role", "regularizer", "beta"});
   std::ostringstream out;
   PrintResults(rows, by, format, out);
-  return {200, format == "csv" ? "text/csv; charset=utf-8" : "application/json", out.str()};
+  rows.clear();
+  return {200, format == "csv" ? "text/csv; charset=utf-8" : kJsonType, std::move(out).str()};
 }
 
 Reply JobRows(Connection& c, const std::string& sweep, int64_t job) {

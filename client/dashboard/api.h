@@ -27,9 +27,14 @@
 
 namespace tells::dashboard {
 
+// JSON replies name their charset. (It also keeps cpp-httplib, which compresses an exact
+// "application/json" with brotli at its highest quality, from spending ~1 s and hundreds
+// of MB on a sweep's results.)
+inline constexpr const char* kJsonType = "application/json; charset=utf-8";
+
 struct Reply {
   int status = 200;
-  std::string content_type = "application/json";
+  std::string content_type = kJsonType;
   std::string body;
 };
 

@@ -41,39 +41,50 @@ Series CurveOf(const nlohmann::json& curves, const char* name, double scale) {
   return s;
 }
 
-// Figure 2: per Alice with Bobs, her best Bob's curves and the mean over her Bobs.
+// Figure 2: per Alice with Bobs, her best Bob's curves and the mean over her Bobs, all
+// of a panel on one grid (201 steps up to its longest Bob) for the charts to share.
 grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
-  std::map<std::string, ojson> by_panel;
+  struct Lines {
+    const Alice* alice;
+    std::vector<Series> lengths, beats;
+    size_t best = 0;
+  };
+  std::map<std::string, std::vector<Lines>> by_panel;
   std::vector<std::string> order;
   for (const Alice& a : r.alices()) {
     if (a.best == nullptr) continue;
     const std::string panel = Cat(a.key.game, "/", a.key.regularizer,
                                   r.mixed_info_in_return() && !a.key.info_in_return ? " (local)" : "");
-    std::vector<Series> lengths, beats;
-    Series best_length, best_beats;
+    Lines l{&a, {}, {}, 0};
     for (const auto* b : a.bobs) {
       nlohmann::json curves;
       if (const grpc::Status st = FetchCurves(c, b->id(), &curves); !st.ok()) return st;
-      lengths.push_back(CurveOf(curves, "normalized_length", 1.0));
-      beats.push_back(CurveOf(curves, "alice_beats_bob", 100.0));
-      if (b == a.best) {
-        best_length = lengths.back();
-        best_beats = beats.back();
-      }
+      if (b == a.best) l.best = l.lengths.size();
+      l.lengths.push_back(CurveOf(curves, "normalized_length", 1.0));
+      l.beats.push_back(CurveOf(curves, "alice_beats_bob", 100.0));
     }
     if (!by_panel.contains(panel)) order.push_back(panel);
-    by_panel[panel].push_back({{"alice", a.id},
-                               {"beta", a.key.beta},
-                               {"label", Cat("β=", report::BetaLabel(a.key.beta))},
-                               {"color", report::Color(a.key.beta)},
-                               {"best_bob", a.best->id()},
-                               {"best", {{"normalized_length", SeriesJson(report::MeanCurve({best_length}))},
-                                         {"alice_beats_bob", SeriesJson(report::MeanCurve({best_beats}))}}},
-                               {"mean", {{"normalized_length", SeriesJson(report::MeanCurve(lengths))},
-                                         {"alice_beats_bob", SeriesJson(report::MeanCurve(beats))}}}});
+    by_panel[panel].push_back(std::move(l));
   }
   *panels = ojson::array();
-  for (const auto& p : order) panels->push_back({{"name", p}, {"alices", by_panel[p]}});
+  for (const auto& name : order) {
+    double last = 0;
+    for (const Lines& l : by_panel[name]) last = std::max(last, report::LastStep(l.lengths));
+    ojson alices = ojson::array();
+    for (const Lines& l : by_panel[name]) {
+      const Alice& a = *l.alice;
+      auto line = [last](const std::vector<Series>& curves) { return SeriesJson(report::MeanCurve(curves, last)); };
+      alices.push_back({{"alice", a.id},
+                        {"beta", a.key.beta},
+                        {"label", Cat("β=", report::BetaLabel(a.key.beta))},
+                        {"color", report::Color(a.key.beta)},
+                        {"best_bob", a.best->id()},
+                        {"best", {{"normalized_length", line({l.lengths[l.best]})},
+                                  {"alice_beats_bob", line({l.beats[l.best]})}}},
+                        {"mean", {{"normalized_length", line(l.lengths)}, {"alice_beats_bob", line(l.beats)}}}});
+    }
+    panels->push_back({{"name", name}, {"alices", alices}});
+  }
   return grpc::Status::OK;
 }
 

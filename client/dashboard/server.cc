@@ -24,9 +24,10 @@ const char* const kContentSecurityPolicy =
     "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
     "base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 
-void Send(httplib::Response& res, const Reply& r) {
+void Send(httplib::Response& res, Reply r) {
   res.status = r.status;
-  res.set_content(r.body, r.content_type.c_str());
+  res.body = std::move(r.body);  // a sweep's results are MBs: moved, not copied
+  res.set_header("Content-Type", r.content_type);
 }
 
 // The browser's token when it sends one, else the dashboard's own.
@@ -99,7 +100,7 @@ void Server::Route() {
   auto get = [this](const char* pattern, std::function<Reply(Connection&, const httplib::Request&)> f) {
     http_->Get(pattern, [this, f](const httplib::Request& req, httplib::Response& res) {
       Connection c = For(coordinator_, req);
-      Send(res, f(c, req));
+      Send(res, executor_.Run([&] { return f(c, req); }));
     });
   };
   get("/api/v1/sweeps", [](Connection& c, const httplib::Request&) { return ListSweeps(c); });
@@ -127,7 +128,7 @@ void Server::Route() {
       return;
     }
     Connection c = For(coordinator_, req);
-    Send(res, CancelSweep(c, req.matches[1]));
+    Send(res, executor_.Run([&] { return CancelSweep(c, req.matches[1]); }));
   });
   http_->Get("/api/v1/events", [this](const httplib::Request& req, httplib::Response& res) {
     StreamSweeps(For(coordinator_, req), &stopping_, res);
@@ -143,6 +144,15 @@ void Server::Route() {
     if (a == nullptr) {
       res.status = 404;
       res.set_content(NotFoundPage("There is no page " + req.path + " on this dashboard."), "text/html; charset=utf-8");
+      return;
+    }
+    // The files change only with the program: a page revalidates them and gets 304s.
+    const std::string etag = Cat("\"", std::hash<std::string_view>()(a->body), "\"");
+    res.headers.erase("Cache-Control");
+    res.set_header("Cache-Control", "no-cache");
+    res.set_header("ETag", etag);
+    if (req.get_header_value("If-None-Match") == etag) {
+      res.status = 304;
       return;
     }
     res.set_content(a->body.data(), a->body.size(), std::string(a->content_type).c_str());

@@ -19,6 +19,7 @@
 #include <string>
 
 #include "client/connection.h"
+#include "client/dashboard/executor.h"
 
 namespace httplib {
 class Server;
@@ -43,6 +44,7 @@ class Server {
   void Route();
 
   Connection& coordinator_;
+  Executor executor_;  // computes every API reply
   std::unique_ptr<httplib::Server> http_;
   std::atomic<bool> stopping_{false};
   std::string url_;

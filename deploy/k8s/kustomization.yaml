@@ -7,6 +7,7 @@ commonLabels:
 resources:
   - coordinator.yaml
   - worker.yaml
+  - dashboard.yaml
 secretGenerator:
   - name: tells-tokens
     files:

@@ -50,7 +50,7 @@ TEST_F(Manifests, KindsAndSelectors) {
   const YAML::Node dep = Get("Deployment", "tells-worker");
   const YAML::Node svc = Get("Service", "tells-coordinator");
   Get("Secret", "tells-tokens");
-  EXPECT_EQ(objects_.size(), 4u);
+  EXPECT_EQ(objects_.size(), 6u);  // and the dashboard's Deployment and Service
   for (const YAML::Node& w : {sts, dep}) {
     const auto match = w["spec"]["selector"]["matchLabels"];
     const auto labels = w["spec"]["template"]["metadata"]["labels"];
@@ -91,7 +91,7 @@ TEST_F(Manifests, TheTokenSecretIsWiredIntoBoth) {
   EXPECT_TRUE(Get("Secret", "tells-tokens")["data"]["auth.txt"]);
   EXPECT_TRUE(Get("Secret", "tells-tokens")["data"]["worker-token"]);
   for (const char* kind : {"StatefulSet", "Deployment"}) {
-    const YAML::Node w = Get(kind, "tells-");
+    const YAML::Node w = Get(kind, kind == std::string("Deployment") ? "tells-worker" : "tells-");
     bool found = false;
     for (const auto& v : w["spec"]["template"]["spec"]["volumes"]) {
       if (v["secret"])
@@ -99,6 +99,21 @@ TEST_F(Manifests, TheTokenSecretIsWiredIntoBoth) {
     }
     EXPECT_TRUE(found) << kind;
   }
+}
+
+TEST_F(Manifests, TheDashboardIsAClusterIpServiceOfTheCoordinatorWithNoTokenOfItsOwn) {
+  const YAML::Node dep = Get("Deployment", "tells-dashboard");
+  const YAML::Node svc = Get("Service", "tells-dashboard");
+  EXPECT_EQ(svc["spec"]["type"].as<std::string>(), "ClusterIP");
+  const auto labels = dep["spec"]["template"]["metadata"]["labels"];
+  for (auto it = svc["spec"]["selector"].begin(); it != svc["spec"]["selector"].end(); ++it)
+    EXPECT_EQ(labels[it->first.as<std::string>()].as<std::string>(), it->second.as<std::string>());
+  const auto c = dep["spec"]["template"]["spec"]["containers"][0];
+  std::string args;
+  for (const auto& a : c["args"]) args += a.as<std::string>() + " ";
+  EXPECT_NE(args.find("--coordinator tells-coordinator:7070 dashboard"), std::string::npos) << args;
+  EXPECT_EQ(c["readinessProbe"]["httpGet"]["path"].as<std::string>(), "/");
+  EXPECT_FALSE(dep["spec"]["template"]["spec"]["volumes"]);  // browsers sign in with their own token
 }
 
 }  // namespace

@@ -15,8 +15,11 @@ function chart(title, width, height, series, data, opts = {}) {
   return box;
 }
 
-// Series on different x grids, joined onto one (uPlot's shape: [x, y1, y2, ...]).
+// Series on x grids, joined onto one (uPlot's shape: [x, y1, y2, ...]); lines that
+// share their grid (the API gives a panel's lines one) are taken as they are.
 function join(lines) {
+  const same = (a, b) => a.length === b.length && a.every((x, i) => x === b[i]);
+  if (lines.length && lines.every((l) => same(l.step, lines[0].step))) return [lines[0].step, ...lines.map((l) => l.value)];
   const xs = [...new Set(lines.flatMap((l) => l.step))].sort((a, b) => a - b);
   const index = new Map(xs.map((x, i) => [x, i]));
   return [xs, ...lines.map((l) => {

@@ -1,0 +1,36 @@
+// One thread that computes the dashboard's API replies, one at a time, for the HTTP
+// threads that wait on them. A sweep's results take tens of MB while they are built:
+// built always on this thread they reuse its memory, where on each HTTP thread they
+// would each keep their own, and the dashboard uses at most one core of the machine it
+// shares with a coordinator or workers.
+#pragma once
+
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "client/dashboard/api.h"
+
+namespace tells::dashboard {
+
+class Executor {
+ public:
+  Executor();
+  ~Executor();  // finishes the queued work, then stops
+  // Runs `work` on the executor's thread and returns its reply. Thread-safe.
+  Reply Run(std::function<Reply()> work);
+
+ private:
+  void Loop();
+
+  std::mutex mu_;
+  std::condition_variable wake_;
+  std::deque<std::function<void()>> queue_ ABSL_GUARDED_BY(mu_);
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;  // last: starts once the rest is there
+};
+
+}  // namespace tells::dashboard
