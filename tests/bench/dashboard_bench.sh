@@ -34,6 +34,11 @@ for query in "" "?group_by=auto"; do
   echo "results API, 10,000 jobs${query:+ ($query)}: median $(echo "$times" | sed -n 3p) s, max $(echo "$times" | tail -1) s ($rows rows, $(stat -c %s "$D/out.json") bytes)"
 done
 
+# The same through the CLI, whose code the API shares.
+TIMEFORMAT=%R
+cli=$(for _ in 1 2 3 4 5; do { time "$B/client/tells" --coordinator "$A" results 2 --format json > /dev/null; } 2>&1; done | sort -n | sed -n 3p)
+echo "tells results, 10,000 jobs, as JSON: median $cli s"
+
 # The sweep page of 1,000 jobs, drawn completely: three loads, each in a fresh tab.
 NODE_PATH=$SRC/client/dashboard/web/node_modules node "$SRC/tests/bench/dashboard_page.cjs" "$URL"
 echo "dashboard: peak resident $(awk '/VmHWM/ {printf "%.1f MB", $2 / 1024}' /proc/$DP/status), now $(awk '/VmRSS/ {printf "%.1f MB", $2 / 1024}' /proc/$DP/status)"

@@ -102,6 +102,7 @@ async function policyView(page) {
     .map((l) => `${m.dataset.goal}:${l.dataset.cell}:${l.dataset.action}`)));
   assert.deepEqual(new Set(got), want);
   assert.equal(got.length, want.size);
+  await page.waitForSelector(".chart canvas");  // her learning curves
   await shoot(page, "alice");
   console.log(`ok: policy view: the ${want.size} arrows of Alice 1's policy`);
 }

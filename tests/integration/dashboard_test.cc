@@ -234,5 +234,34 @@ TEST(Dashboard, UsesTheBrowsersTokenAndSaysWhenTheCoordinatorIsDown) {
   EXPECT_EQ(board.Get("/")->status, 200);  // the page itself still loads, to say so
 }
 
+TEST(Dashboard, TellsLocalServesItForTheRunsLifetime) {
+  Stack s("dashboard-local");
+  const std::string log = s.dir() + "/local.log";
+  const pid_t local = Spawn({TELLS_CLI_BIN, "local", TELLS_SOURCE_DIR "/tests/browser/live.yaml", "--db",
+                             s.dir() + "/local.db", "--dashboard", "127.0.0.1:0"},
+                            log);
+  const std::regex url("dashboard on http://127\\.0\\.0\\.1:([0-9]+)/");
+  std::smatch m;
+  int port = 0;
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        const std::string text = Slurp(log);
+        return std::regex_search(text, m, url) && (port = std::stoi(m[1])) > 0;
+      },
+      std::chrono::seconds(20)))
+      << Slurp(log);
+  httplib::Client c("127.0.0.1", port);
+  auto r = c.Get("/api/v1/sweeps");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  const json sweeps = json::parse(r->body);
+  ASSERT_EQ(sweeps.size(), 1u);
+  EXPECT_EQ(sweeps[0]["name"], "live");
+  int status = 0;
+  ASSERT_TRUE(WaitFor([&] { return Exited(local, &status); }, std::chrono::seconds(120))) << Slurp(log);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << Slurp(log);
+  EXPECT_FALSE(c.Get("/api/v1/sweeps"));  // gone with the run
+}
+
 }  // namespace
 }  // namespace tells::testing
