@@ -104,7 +104,7 @@ int Reporter::Run(const std::vector<std::string>& sweeps) {
 grpc::Status Reporter::Load(const std::vector<std::string>& sweeps) {
   for (const auto& sweep : sweeps) {
     v1::ResultsReply one;
-    const grpc::Status st = FetchResults(c_, sweep, &one, 300);
+    grpc::Status st = FetchResults(c_, sweep, &one, 300);
     if (!st.ok()) return st;
     names_.push_back(Cat(one.sweep().id(), " (", one.sweep().name(), ")"));
     for (auto& j : *one.mutable_jobs()) *results_.add_jobs() = std::move(j);

@@ -8,10 +8,9 @@ Executor::Executor() : thread_([this] { Loop(); }) {}
 
 Executor::~Executor() {
   {
-    std::lock_guard lock(mu_);
+    absl::MutexLock lock(&mu_);
     stopping_ = true;
   }
-  wake_.notify_all();
   thread_.join();
 }
 
@@ -19,10 +18,9 @@ Reply Executor::Run(std::function<Reply()> work) {
   std::packaged_task<Reply()> task(std::move(work));
   std::future<Reply> reply = task.get_future();
   {
-    std::lock_guard lock(mu_);
+    absl::MutexLock lock(&mu_);
     queue_.emplace_back([&task] { task(); });
   }
-  wake_.notify_one();
   return reply.get();
 }
 
@@ -30,8 +28,9 @@ void Executor::Loop() {
   for (;;) {
     std::function<void()> next;
     {
-      std::unique_lock lock(mu_);
-      wake_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
+      absl::MutexLock lock(&mu_);
+      auto ready = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stopping_ || !queue_.empty(); };
+      mu_.Await(absl::Condition(&ready));
       if (queue_.empty()) return;
       next = std::move(queue_.front());
       queue_.pop_front();

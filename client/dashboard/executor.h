@@ -5,13 +5,12 @@
 // shares with a coordinator or workers.
 #pragma once
 
-#include <condition_variable>
 #include <deque>
 #include <functional>
-#include <mutex>
 #include <thread>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 #include "client/dashboard/api.h"
 
 namespace tells::dashboard {
@@ -26,8 +25,7 @@ class Executor {
  private:
   void Loop();
 
-  std::mutex mu_;
-  std::condition_variable wake_;
+  absl::Mutex mu_;
   std::deque<std::function<void()>> queue_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;  // last: starts once the rest is there

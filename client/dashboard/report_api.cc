@@ -27,7 +27,7 @@ grpc::Status FetchCurves(Connection& c, int64_t job, nlohmann::json* out) {
   ref.set_job_id(job);
   v1::CurvesReply reply;
   auto ctx = c.Context(60);
-  const grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
+  grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
   if (st.ok()) *out = nlohmann::json(CurvesJson(reply.curves()));
   return st;
 }
@@ -58,7 +58,7 @@ grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
     Lines l{&a, {}, {}, 0};
     for (const auto* b : a.bobs) {
       nlohmann::json curves;
-      if (const grpc::Status st = FetchCurves(c, b->id(), &curves); !st.ok()) return st;
+      if (grpc::Status st = FetchCurves(c, b->id(), &curves); !st.ok()) return st;
       if (b == a.best) l.best = l.lengths.size();
       l.lengths.push_back(CurveOf(curves, "normalized_length", 1.0));
       l.beats.push_back(CurveOf(curves, "alice_beats_bob", 100.0));
@@ -99,7 +99,7 @@ grpc::Status Figure3(Connection& c, const report::Reporter& r, ojson* out) {
     std::vector<std::pair<Series, Series>> curves;
     for (const Alice* a : list) {
       nlohmann::json cj;
-      if (const grpc::Status st = FetchCurves(c, a->id, &cj); !st.ok()) return st;
+      if (grpc::Status st = FetchCurves(c, a->id, &cj); !st.ok()) return st;
       curves.emplace_back(CurveOf(cj, "master_key", 100.0), CurveOf(cj, "own_key", 100.0));
     }
     const report::KeyChoice k = report::MeanKeyChoice(curves);
@@ -143,7 +143,7 @@ grpc::Status Figure4(Connection& c, const report::Reporter& r, ojson* panels) {
       std::vector<Series> p_true, bits;
       for (const Alice* a : list) {
         nlohmann::json curves;
-        if (const grpc::Status st = FetchCurves(c, a->observer->id(), &curves); !st.ok()) return st;
+        if (grpc::Status st = FetchCurves(c, a->observer->id(), &curves); !st.ok()) return st;
         p_true.push_back(CurveOf(curves, "observer_p_true", 1.0));
         bits.push_back(CurveOf(curves, "observer_bits", 1.0));
       }
@@ -170,7 +170,7 @@ Reply ReportData(Connection& c, const Params& params) {
   }
   if (sweeps.empty()) return ErrorReply(400, "sweeps: give one or more sweep ids or names, e.g. ?sweeps=1,2");
   report::Reporter r(c, "");
-  if (const grpc::Status st = r.Load(sweeps); !st.ok()) return ErrorReply(st);
+  if (grpc::Status st = r.Load(sweeps); !st.ok()) return ErrorReply(st);
   ojson claims = ojson::array();
   for (const auto& claim : r.CheckClaims()) {
     claims.push_back({{"statement", claim.statement},
@@ -192,7 +192,7 @@ Reply ReportData(Connection& c, const Params& params) {
 
 Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
   v1::ResultsReply results;
-  if (const grpc::Status st = FetchResults(c, sweep, &results); !st.ok()) return ErrorReply(st);
+  if (grpc::Status st = FetchResults(c, sweep, &results); !st.ok()) return ErrorReply(st);
   const v1::JobSummary* summary = nullptr;
   for (const auto& j : results.jobs()) {
     if (j.id() == job) summary = &j;
@@ -203,7 +203,7 @@ Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
   ref.set_job_id(job);
   v1::PolicyReply reply;
   auto ctx = c.Context(60);
-  if (const grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply); !st.ok()) return ErrorReply(st);
+  if (grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply); !st.ok()) return ErrorReply(st);
   const auto config = nlohmann::json::parse(summary->config_json(), nullptr, false);
   const std::string game_name = config.is_object() ? config.value("game", "") : "";
   auto game = config.is_object() && config.contains("map")

@@ -4,7 +4,9 @@
 #include <httplib.h>
 #include <signal.h>
 
+#include <atomic>
 #include <charconv>
+#include <chrono>
 #include <iostream>
 #include <thread>
 
@@ -82,6 +84,9 @@ std::string NotFoundPage(const std::string& what) {
              EscapeHtml(what), "</p><p><a href=\"/\">The dashboard</a></p>\n");
 }
 
+std::atomic<bool> g_stop_requested{false};
+void OnStopSignal(int /*sig*/) { g_stop_requested.store(true); }
+
 }  // namespace
 
 Server::Server(Connection& coordinator) : coordinator_(coordinator), http_(std::make_unique<httplib::Server>()) {
@@ -155,9 +160,9 @@ void Server::Route() {
       res.status = 304;
       return;
     }
-    res.set_content(a->body.data(), a->body.size(), std::string(a->content_type).c_str());
+    res.set_content(a->body.data(), a->body.size(), std::string(a->content_type));
   });
-  http_->set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+  http_->set_exception_handler([](const httplib::Request&, httplib::Response& res, const std::exception_ptr& ep) {
     std::string what = "unknown error";
     try {
       std::rethrow_exception(ep);
@@ -196,20 +201,18 @@ int RunDashboard(Connection& c, const std::string& listen) {
     std::cerr << "tells: dashboard: " << why << "\n";
     return 2;
   }
-  // The signals are taken by a thread that stops the server: no work in a handler.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  // A signal only sets a flag (the handler may do no more); a thread that polls it stops
+  // the server.
+  signal(SIGINT, OnStopSignal);
+  signal(SIGTERM, OnStopSignal);
+  std::atomic<bool> served{false};
   std::jthread watcher([&] {
-    int sig = 0;
-    sigwait(&signals, &sig);
+    while (!served.load() && !g_stop_requested.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
     server.Stop();
   });
   std::cout << "tells dashboard: serving " << server.url() << " (Ctrl-C stops it)" << std::endl;
   server.Serve();
-  pthread_kill(watcher.native_handle(), SIGTERM);  // ends the watcher's wait if no signal came
+  served.store(true);
   return 0;
 }
 
