@@ -180,7 +180,7 @@ bool Reporter::Fetch(bool curves, int64_t job, json* out) {
   return true;
 }
 
-Series Reporter::Curve(const json& curves, const char* name, double scale) {
+Series Curve(const json& curves, const char* name, double scale) {
   Series s;
   if (!curves.contains("step") || !curves.contains(name)) return s;
   s.x = curves["step"].get<std::vector<double>>();

@@ -65,6 +65,10 @@ std::vector<double> BinnedMean(const std::vector<double>& x, const std::vector<d
 std::pair<double, double> MeanStd(const std::vector<double>& v);
 std::string Num(double v, int digits = 3);
 
+// One curve of a job's curves (as CurvesJson gives them) against its steps, its values
+// times `scale`; empty where the job has no such curve.
+Series Curve(const json& curves, const char* name, double scale = 1.0);
+
 // Every finished Alice of `results` with her finished Bobs and first observer; the
 // pointers are into `results`, which must outlive them.
 std::vector<Alice> CollectAlices(const v1::ResultsReply& results);
@@ -132,7 +136,6 @@ class Reporter {
 
   void Collect();
   bool Fetch(bool curves, int64_t job, json* out);
-  static Series Curve(const json& curves, const char* name, double scale = 1.0);
   // Draws `body` (gnuplot commands, possibly a multiplot) once as PNG and once as SVG.
   int Gnuplot(const std::string& name, const std::string& body, int width, int height);
   std::string Data(const std::string& name) const;

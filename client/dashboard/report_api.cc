@@ -18,7 +18,6 @@ using ojson = nlohmann::ordered_json;
 using report::Alice;
 using report::Series;
 
-
 ojson SeriesJson(const Series& s) { return {{"step", s.x}, {"value", s.y}}; }
 
 // A job's curves, or why not.
@@ -30,15 +29,6 @@ grpc::Status FetchCurves(Connection& c, int64_t job, nlohmann::json* out) {
   grpc::Status st = c.stub().Curves(ctx.get(), ref, &reply);
   if (st.ok()) *out = nlohmann::json(CurvesJson(reply.curves()));
   return st;
-}
-
-Series CurveOf(const nlohmann::json& curves, const char* name, double scale) {
-  Series s;
-  if (!curves.contains("step") || !curves.contains(name)) return s;
-  s.x = curves["step"].get<std::vector<double>>();
-  s.y = curves[name].get<std::vector<double>>();
-  for (double& v : s.y) v *= scale;
-  return s;
 }
 
 // Figure 2: per Alice with Bobs, her best Bob's curves and the mean over her Bobs, all
@@ -60,8 +50,8 @@ grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
       nlohmann::json curves;
       if (grpc::Status st = FetchCurves(c, b->id(), &curves); !st.ok()) return st;
       if (b == a.best) l.best = l.lengths.size();
-      l.lengths.push_back(CurveOf(curves, "normalized_length", 1.0));
-      l.beats.push_back(CurveOf(curves, "alice_beats_bob", 100.0));
+      l.lengths.push_back(report::Curve(curves, "normalized_length", 1.0));
+      l.beats.push_back(report::Curve(curves, "alice_beats_bob", 100.0));
     }
     if (!by_panel.contains(panel)) order.push_back(panel);
     by_panel[panel].push_back(std::move(l));
@@ -73,15 +63,18 @@ grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
     ojson alices = ojson::array();
     for (const Lines& l : by_panel[name]) {
       const Alice& a = *l.alice;
-      auto line = [last](const std::vector<Series>& curves) { return SeriesJson(report::MeanCurve(curves, last)); };
-      alices.push_back({{"alice", a.id},
-                        {"beta", a.key.beta},
-                        {"label", Cat("β=", report::BetaLabel(a.key.beta))},
-                        {"color", report::Color(a.key.beta)},
-                        {"best_bob", a.best->id()},
-                        {"best", {{"normalized_length", line({l.lengths[l.best]})},
-                                  {"alice_beats_bob", line({l.beats[l.best]})}}},
-                        {"mean", {{"normalized_length", line(l.lengths)}, {"alice_beats_bob", line(l.beats)}}}});
+      auto line = [last](const std::vector<Series>& curves) {
+        return SeriesJson(report::MeanCurve(curves, last));
+      };
+      alices.push_back(
+          {{"alice", a.id},
+           {"beta", a.key.beta},
+           {"label", Cat("β=", report::BetaLabel(a.key.beta))},
+           {"color", report::Color(a.key.beta)},
+           {"best_bob", a.best->id()},
+           {"best",
+            {{"normalized_length", line({l.lengths[l.best]})}, {"alice_beats_bob", line({l.beats[l.best]})}}},
+           {"mean", {{"normalized_length", line(l.lengths)}, {"alice_beats_bob", line(l.beats)}}}});
     }
     panels->push_back({{"name", name}, {"alices", alices}});
   }
@@ -100,7 +93,7 @@ grpc::Status Figure3(Connection& c, const report::Reporter& r, ojson* out) {
     for (const Alice* a : list) {
       nlohmann::json cj;
       if (grpc::Status st = FetchCurves(c, a->id, &cj); !st.ok()) return st;
-      curves.emplace_back(CurveOf(cj, "master_key", 100.0), CurveOf(cj, "own_key", 100.0));
+      curves.emplace_back(report::Curve(cj, "master_key", 100.0), report::Curve(cj, "own_key", 100.0));
     }
     const report::KeyChoice k = report::MeanKeyChoice(curves);
     const std::string label = report::Label(key, r.mixed_info_in_return());
@@ -144,8 +137,8 @@ grpc::Status Figure4(Connection& c, const report::Reporter& r, ojson* panels) {
       for (const Alice* a : list) {
         nlohmann::json curves;
         if (grpc::Status st = FetchCurves(c, a->observer->id(), &curves); !st.ok()) return st;
-        p_true.push_back(CurveOf(curves, "observer_p_true", 1.0));
-        bits.push_back(CurveOf(curves, "observer_bits", 1.0));
+        p_true.push_back(report::Curve(curves, "observer_p_true", 1.0));
+        bits.push_back(report::Curve(curves, "observer_bits", 1.0));
       }
       const report::Band p = report::ObservedBand(p_true), b = report::ObservedBand(bits);
       if (p.mean.empty()) continue;
@@ -198,7 +191,8 @@ Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
     if (j.id() == job) summary = &j;
   }
   if (summary == nullptr) return ErrorReply(404, Cat("job ", job, " is not in sweep ", results.sweep().id()));
-  if (summary->role() != v1::ROLE_ALICE) return ErrorReply(404, Cat("job ", job, " is not an Alice: no policy"));
+  if (summary->role() != v1::ROLE_ALICE)
+    return ErrorReply(404, Cat("job ", job, " is not an Alice: no policy"));
   v1::JobRef ref;
   ref.set_job_id(job);
   v1::PolicyReply reply;
@@ -209,7 +203,8 @@ Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
   auto game = config.is_object() && config.contains("map")
                   ? Game::FromMap(config["map"].get<std::string>(), "map")
                   : Game::Builtin(game_name);
-  if (!game.ok()) return ErrorReply(502, Cat("job ", job, ": its map does not load: ", game.status().message()));
+  if (!game.ok())
+    return ErrorReply(502, Cat("job ", job, ": its map does not load: ", game.status().message()));
   const Game& g = **game;
   const std::vector<double> pi(reply.policy().pi().begin(), reply.policy().pi().end());
   if (static_cast<int>(pi.size()) != g.num_goals() * g.num_states() * kNumActions)
@@ -217,7 +212,8 @@ Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
   const std::string regularizer = config.value("regularizer", "action");
   const ExactEval e = EvaluateExact(g, pi, g.max_steps());
   ojson heat = ojson::array(), walls = ojson::array();
-  for (int goal = 0; goal < g.num_goals(); ++goal) heat.push_back(report::PolicyHeat(g, e, regularizer, goal));
+  for (int goal = 0; goal < g.num_goals(); ++goal)
+    heat.push_back(report::PolicyHeat(g, e, regularizer, goal));
   for (int cell = 0; cell < g.num_cells(); ++cell) {
     if (g.is_wall(cell)) walls.push_back(cell);
   }
