@@ -113,7 +113,8 @@ std::vector<Command> AddCoordinatorCommands(CLI::App& app, Options& o) {
   report->add_option("--out", o.report_dir, "directory for the figures and summary")->required();
   out.push_back({report, [&o](Connection& c) { return Report(c, o.report_sweeps, o.report_dir); }});
   auto* board = app.add_subcommand("dashboard", "serve the web dashboard of this coordinator");
-  board->add_option("--listen", o.listen, "HOST:PORT to serve on (default 127.0.0.1:8080; port 0: a free one)");
+  board->add_option("--listen", o.listen,
+                    "HOST:PORT to serve on (default 127.0.0.1:8080; port 0: a free one)");
   out.push_back({board, [&o](Connection& c) { return dashboard::RunDashboard(c, o.listen); }});
   auto* exp = app.add_subcommand("export", "online backup of the coordinator's database");
   exp->add_option("--out", o.out, "SQLite file to write")->required();

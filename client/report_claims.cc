@@ -67,7 +67,8 @@ Claim ParseClaim(const std::string& line) {
   c.verdict = line.substr(start, close == std::string::npos ? std::string::npos : close - start);
   std::string rest = close == std::string::npos ? "" : line.substr(close + 2);
   if (rest.rfind(": ", 0) == 0) rest = rest.substr(2);
-  if (rest.size() >= 3 && rest.rfind(" (", 0) == 0 && rest.back() == ')') rest = rest.substr(2, rest.size() - 3);
+  if (rest.size() >= 3 && rest.rfind(" (", 0) == 0 && rest.back() == ')')
+    rest = rest.substr(2, rest.size() - 3);
   c.detail = rest;
   const std::string beyond = "beyond the paper: ";
   c.beyond_paper = c.statement.rfind(beyond, 0) == 0;

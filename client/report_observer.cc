@@ -73,13 +73,15 @@ int Reporter::Figure4() {
         std::vector<Series> curves;
         for (const Alice* a : list) {
           const auto c = fetched.find(a->observer->id());
-          if (c != fetched.end()) curves.push_back(Curve(c->second, row == 0 ? "observer_p_true" : "observer_bits"));
+          if (c != fetched.end())
+            curves.push_back(Curve(c->second, row == 0 ? "observer_p_true" : "observer_bits"));
         }
         const Band band = ObservedBand(curves);
         if (band.mean.empty()) continue;
         const std::string file = Data(Cat("fig4_", p, "_", row, "_", k++, ".dat"));
         std::ofstream d(file);
-        for (size_t t = 0; t < band.mean.size(); ++t) d << t << " " << band.mean[t] << " " << band.std[t] << "\n";
+        for (size_t t = 0; t < band.mean.size(); ++t)
+          d << t << " " << band.mean[t] << " " << band.std[t] << "\n";
         const std::string color = Color(key.beta);
         plot << (plot.tellp() > 0 ? ", " : "plot ") << "'" << file
              << "' u 1:($2-$3):($2+$3) w filledcurves lc rgb '" << color

@@ -150,7 +150,8 @@ std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
   // order): per role and candidate, the first value seen, and whether another followed.
   std::vector<std::string> candidates;
   for (const FieldSpec& f : JobFields()) {
-    if (IsValueField(f) && f.field != Field::kSeed && f.field != Field::kRole) candidates.emplace_back(f.name);
+    if (IsValueField(f) && f.field != Field::kSeed && f.field != Field::kRole)
+      candidates.emplace_back(f.name);
   }
   std::sort(candidates.begin(), candidates.end());
   constexpr int kRoles = 3;
@@ -161,7 +162,8 @@ std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
     auto field = r.fields.begin();
     for (size_t c = 0; c < candidates.size() && field != r.fields.end(); ++c) {
       while (field != r.fields.end() && field->first < candidates[c]) ++field;
-      if (field == r.fields.end() || field->first != candidates[c] || field->second.empty()) continue;  // "": unknown
+      if (field == r.fields.end() || field->first != candidates[c] || field->second.empty())
+        continue;  // "": unknown
       const std::string*& seen = first[c * kRoles + role];
       if (seen == nullptr) seen = &field->second;
       varies[c] = varies[c] || *seen != field->second;

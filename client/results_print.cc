@@ -85,7 +85,8 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
       for (const auto& [k, v] : r.metrics) m[k] = v;
       o["metrics"] = std::move(m);
       std::string text = o.dump(2);
-      for (size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', at + 3)) text.insert(at + 1, "  ");
+      for (size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', at + 3))
+        text.insert(at + 1, "  ");
       out << (i ? ",\n  " : "\n  ") << text;
     }
     out << (rows.empty() ? "]" : "\n]") << "\n";

@@ -17,26 +17,33 @@ namespace {
 
 using ojson = nlohmann::ordered_json;
 
-
 int HttpStatus(grpc::StatusCode code) {
   switch (code) {
-    case grpc::StatusCode::NOT_FOUND: return 404;
+    case grpc::StatusCode::NOT_FOUND:
+      return 404;
     case grpc::StatusCode::INVALID_ARGUMENT:
-    case grpc::StatusCode::OUT_OF_RANGE: return 400;
-    case grpc::StatusCode::UNAUTHENTICATED: return 401;
-    case grpc::StatusCode::PERMISSION_DENIED: return 403;
-    case grpc::StatusCode::FAILED_PRECONDITION: return 409;
-    case grpc::StatusCode::RESOURCE_EXHAUSTED: return 429;
-    case grpc::StatusCode::UNAVAILABLE: return 503;
-    case grpc::StatusCode::DEADLINE_EXCEEDED: return 504;
-    default: return 502;
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return 400;
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return 401;
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return 403;
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return 409;
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return 429;
+    case grpc::StatusCode::UNAVAILABLE:
+      return 503;
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return 504;
+    default:
+      return 502;
   }
 }
 
 ojson CountsJson(const v1::Counts& c) {
-  return {{"blocked", c.blocked()}, {"pending", c.pending()}, {"running", c.leased()},
-          {"done", c.done()},       {"failed", c.failed()},   {"cancelled", c.cancelled()},
-          {"total", c.total()}};
+  return {{"blocked", c.blocked()}, {"pending", c.pending()},     {"running", c.leased()}, {"done", c.done()},
+          {"failed", c.failed()},   {"cancelled", c.cancelled()}, {"total", c.total()}};
 }
 
 ojson SweepObject(const v1::SweepSummary& s) {
@@ -116,7 +123,8 @@ Reply CancelSweep(Connection& c, const std::string& sweep) {
 
 Reply SweepResults(Connection& c, const std::string& sweep, const Params& params) {
   const std::string format = Param(params, "format", "json");
-  if (format != "json" && format != "csv") return ErrorReply(400, "format: json or csv, not '" + format + "'");
+  if (format != "json" && format != "csv")
+    return ErrorReply(400, "format: json or csv, not '" + format + "'");
   std::vector<std::string> by = ParseList(Param(params, "group_by"));
   const bool automatic = by.size() == 1 && by[0] == "auto";
   if (!automatic && !by.empty()) {

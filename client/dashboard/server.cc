@@ -36,7 +36,8 @@ void Send(httplib::Response& res, Reply r) {
 Connection For(const Connection& base, const httplib::Request& req) {
   const std::string auth = req.get_header_value("Authorization");
   const std::string bearer = "Bearer ";
-  if (auth.rfind(bearer, 0) == 0 && auth.size() > bearer.size()) return base.WithToken(auth.substr(bearer.size()));
+  if (auth.rfind(bearer, 0) == 0 && auth.size() > bearer.size())
+    return base.WithToken(auth.substr(bearer.size()));
   return base.WithToken(base.token());
 }
 
@@ -58,7 +59,8 @@ bool SplitListen(const std::string& listen, std::string* host, int* port) {
   const size_t colon = listen.rfind(':');
   if (colon == std::string::npos || colon == 0) return false;
   *host = listen.substr(0, colon);
-  if (host->size() > 2 && host->front() == '[' && host->back() == ']') *host = host->substr(1, host->size() - 2);
+  if (host->size() > 2 && host->front() == '[' && host->back() == ']')
+    *host = host->substr(1, host->size() - 2);
   const std::string p = listen.substr(colon + 1);
   const auto [end, ec] = std::from_chars(p.data(), p.data() + p.size(), *port);
   return ec == std::errc() && end == p.data() + p.size() && *port >= 0 && *port <= 65535;
@@ -68,12 +70,23 @@ std::string EscapeHtml(const std::string& text) {
   std::string out;
   for (char ch : text) {
     switch (ch) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += ch;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      case '\'':
+        out += "&#39;";
+        break;
+      default:
+        out += ch;
     }
   }
   return out;
@@ -84,12 +97,51 @@ std::string NotFoundPage(const std::string& what) {
              EscapeHtml(what), "</p><p><a href=\"/\">The dashboard</a></p>\n");
 }
 
+// A reply about the job named in the URL, or 404 for a name that is not a job id.
+Reply ForJob(const std::string& text, const std::function<Reply(int64_t)>& f) {
+  const int64_t job = JobId(text);
+  return job ? f(job) : ErrorReply(404, "no such job: " + text);
+}
+
+// One of the web application's files, revalidated by ETag (they change only with the
+// program, so a page reloads them as 304s), or a 404 page.
+void ServeAsset(const httplib::Request& req, httplib::Response& res) {
+  const Asset* a = FindAsset(req.path == "/" ? "/index.html" : req.path);
+  if (a == nullptr) {
+    res.status = 404;
+    res.set_content(NotFoundPage("There is no page " + req.path + " on this dashboard."),
+                    "text/html; charset=utf-8");
+    return;
+  }
+  const std::string etag = Cat("\"", std::hash<std::string_view>()(a->body), "\"");
+  res.headers.erase("Cache-Control");
+  res.set_header("Cache-Control", "no-cache");
+  res.set_header("ETag", etag);
+  if (req.get_header_value("If-None-Match") == etag) {
+    res.status = 304;
+    return;
+  }
+  res.set_content(a->body.data(), a->body.size(), std::string(a->content_type));
+}
+
+void SendException(const httplib::Request&, httplib::Response& res, const std::exception_ptr& ep) {
+  std::string what = "unknown error";
+  try {
+    std::rethrow_exception(ep);
+  } catch (const std::exception& e) {
+    what = e.what();
+  } catch (...) {
+  }
+  Send(res, ErrorReply(500, "the dashboard failed on this request: " + what));
+}
+
 std::atomic<bool> g_stop_requested{false};
 void OnStopSignal(int /*sig*/) { g_stop_requested.store(true); }
 
 }  // namespace
 
-Server::Server(Connection& coordinator) : coordinator_(coordinator), http_(std::make_unique<httplib::Server>()) {
+Server::Server(Connection& coordinator)
+    : coordinator_(coordinator), http_(std::make_unique<httplib::Server>()) {
   http_->new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
   http_->set_payload_max_length(kMaxRequestBytes);
   http_->set_default_headers({{"Content-Security-Policy", kContentSecurityPolicy},
@@ -102,39 +154,16 @@ Server::Server(Connection& coordinator) : coordinator_(coordinator), http_(std::
 Server::~Server() { Stop(); }
 
 void Server::Route() {
-  auto get = [this](const char* pattern, std::function<Reply(Connection&, const httplib::Request&)> f) {
-    http_->Get(pattern, [this, f](const httplib::Request& req, httplib::Response& res) {
-      Connection c = For(coordinator_, req);
-      Send(res, executor_.Run([&] { return f(c, req); }));
-    });
-  };
-  get("/api/v1/sweeps", [](Connection& c, const httplib::Request&) { return ListSweeps(c); });
-  get(R"(/api/v1/sweeps/([^/]+))",
-      [](Connection& c, const httplib::Request& r) { return SweepSummary(c, r.matches[1]); });
-  get(R"(/api/v1/sweeps/([^/]+)/results)",
-      [](Connection& c, const httplib::Request& r) { return SweepResults(c, r.matches[1], ParamsOf(r)); });
-  get(R"(/api/v1/sweeps/([^/]+)/jobs/([^/]+))", [](Connection& c, const httplib::Request& r) {
-    const int64_t job = JobId(r.matches[2]);
-    return job ? JobRows(c, r.matches[1], job) : ErrorReply(404, "no such job: " + std::string(r.matches[2]));
-  });
-  get(R"(/api/v1/sweeps/([^/]+)/jobs/([^/]+)/policy)", [](Connection& c, const httplib::Request& r) {
-    const int64_t job = JobId(r.matches[2]);
-    return job ? JobPolicy(c, r.matches[1], job) : ErrorReply(404, "no such job: " + std::string(r.matches[2]));
-  });
-  get(R"(/api/v1/jobs/([^/]+)/curves)", [](Connection& c, const httplib::Request& r) {
-    const int64_t job = JobId(r.matches[1]);
-    return job ? JobCurves(c, job) : ErrorReply(404, "no such job: " + std::string(r.matches[1]));
-  });
-  get("/api/v1/workers", [](Connection& c, const httplib::Request&) { return ListWorkers(c); });
-  get("/api/v1/report", [](Connection& c, const httplib::Request& r) { return ReportData(c, ParamsOf(r)); });
-  http_->Post(R"(/api/v1/sweeps/([^/]+)/cancel)", [this](const httplib::Request& req, httplib::Response& res) {
-    if (req.get_header_value("X-Tells") != "1") {
-      Send(res, ErrorReply(403, "a cancel must carry the header X-Tells: 1"));
-      return;
-    }
-    Connection c = For(coordinator_, req);
-    Send(res, executor_.Run([&] { return CancelSweep(c, req.matches[1]); }));
-  });
+  RouteApi();
+  http_->Post(R"(/api/v1/sweeps/([^/]+)/cancel)",
+              [this](const httplib::Request& req, httplib::Response& res) {
+                if (req.get_header_value("X-Tells") != "1") {
+                  Send(res, ErrorReply(403, "a cancel must carry the header X-Tells: 1"));
+                  return;
+                }
+                Connection c = For(coordinator_, req);
+                Send(res, executor_.Run([&] { return CancelSweep(c, req.matches[1]); }));
+              });
   http_->Get("/api/v1/events", [this](const httplib::Request& req, httplib::Response& res) {
     StreamSweeps(For(coordinator_, req), &stopping_, res);
   });
@@ -144,34 +173,34 @@ void Server::Route() {
   http_->Get(R"(/api/.*)", [](const httplib::Request& req, httplib::Response& res) {
     Send(res, ErrorReply(404, "no such API path: " + req.path));
   });
-  http_->Get(R"(/.*)", [](const httplib::Request& req, httplib::Response& res) {
-    const Asset* a = FindAsset(req.path == "/" ? "/index.html" : req.path);
-    if (a == nullptr) {
-      res.status = 404;
-      res.set_content(NotFoundPage("There is no page " + req.path + " on this dashboard."), "text/html; charset=utf-8");
-      return;
-    }
-    // The files change only with the program: a page revalidates them and gets 304s.
-    const std::string etag = Cat("\"", std::hash<std::string_view>()(a->body), "\"");
-    res.headers.erase("Cache-Control");
-    res.set_header("Cache-Control", "no-cache");
-    res.set_header("ETag", etag);
-    if (req.get_header_value("If-None-Match") == etag) {
-      res.status = 304;
-      return;
-    }
-    res.set_content(a->body.data(), a->body.size(), std::string(a->content_type));
+  http_->Get(R"(/.*)", ServeAsset);
+  http_->set_exception_handler(SendException);
+}
+
+void Server::RouteApi() {
+  using Request = httplib::Request;
+  auto get = [this](const char* pattern, std::function<Reply(Connection&, const Request&)> f) {
+    http_->Get(pattern, [this, f](const Request& req, httplib::Response& res) {
+      Connection c = For(coordinator_, req);
+      Send(res, executor_.Run([&] { return f(c, req); }));
+    });
+  };
+  get("/api/v1/sweeps", [](Connection& c, const Request&) { return ListSweeps(c); });
+  get(R"(/api/v1/sweeps/([^/]+))",
+      [](Connection& c, const Request& r) { return SweepSummary(c, r.matches[1]); });
+  get(R"(/api/v1/sweeps/([^/]+)/results)",
+      [](Connection& c, const Request& r) { return SweepResults(c, r.matches[1], ParamsOf(r)); });
+  get(R"(/api/v1/sweeps/([^/]+)/jobs/([^/]+))", [](Connection& c, const Request& r) {
+    return ForJob(r.matches[2], [&](int64_t job) { return JobRows(c, r.matches[1], job); });
   });
-  http_->set_exception_handler([](const httplib::Request&, httplib::Response& res, const std::exception_ptr& ep) {
-    std::string what = "unknown error";
-    try {
-      std::rethrow_exception(ep);
-    } catch (const std::exception& e) {
-      what = e.what();
-    } catch (...) {
-    }
-    Send(res, ErrorReply(500, "the dashboard failed on this request: " + what));
+  get(R"(/api/v1/sweeps/([^/]+)/jobs/([^/]+)/policy)", [](Connection& c, const Request& r) {
+    return ForJob(r.matches[2], [&](int64_t job) { return JobPolicy(c, r.matches[1], job); });
   });
+  get(R"(/api/v1/jobs/([^/]+)/curves)", [](Connection& c, const Request& r) {
+    return ForJob(r.matches[1], [&](int64_t job) { return JobCurves(c, job); });
+  });
+  get("/api/v1/workers", [](Connection& c, const Request&) { return ListWorkers(c); });
+  get("/api/v1/report", [](Connection& c, const Request& r) { return ReportData(c, ParamsOf(r)); });
 }
 
 std::string Server::Bind(const std::string& listen) {
@@ -207,7 +236,8 @@ int RunDashboard(Connection& c, const std::string& listen) {
   signal(SIGTERM, OnStopSignal);
   std::atomic<bool> served{false};
   std::jthread watcher([&] {
-    while (!served.load() && !g_stop_requested.load()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    while (!served.load() && !g_stop_requested.load())
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     server.Stop();
   });
   std::cout << "tells dashboard: serving " << server.url() << " (Ctrl-C stops it)" << std::endl;

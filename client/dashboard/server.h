@@ -42,6 +42,7 @@ class Server {
 
  private:
   void Route();
+  void RouteApi();  // the JSON calls, each computed on the executor
 
   Connection& coordinator_;
   Executor executor_;  // computes every API reply

@@ -107,6 +107,27 @@ async function policyView(page) {
   console.log(`ok: policy view: the ${want.size} arrows of Alice 1's policy`);
 }
 
+// A coordinator that checks tokens: the page says why it shows nothing, the browser
+// signs in, and the token is in no address it visits.
+async function signIn(browser) {
+  const page = await browser.newPage();
+  const visited = [];
+  page.on("request", (r) => visited.push(r.url()));
+  await page.goto(process.env.AUTH_URL + "#/", { waitUntil: "load" });
+  await page.waitForFunction(() => !document.getElementById("banner").hidden);
+  const banner = await page.$eval("#banner", (b) => b.textContent);
+  assert.match(banner, /token/, `the banner says a token is needed: ${banner}`);
+  await page.click("#sign-in");
+  await page.type("#token", process.env.AUTH_TOKEN);
+  await page.click('#token-form button[value="ok"]');
+  await page.waitForSelector("#sweeps thead");
+  await page.waitForFunction(() => document.getElementById("banner").hidden);
+  assert.equal(await page.$eval("#who", (w) => w.textContent), "signed in with a token");
+  assert.ok(visited.every((u) => !u.includes(process.env.AUTH_TOKEN)), "the token is in no URL");
+  await page.close();
+  console.log("ok: sign-in with a token, which no URL carries");
+}
+
 async function workersPage(page) {
   await page.goto(url + "#/workers", { waitUntil: "load" });
   await page.waitForSelector("#workers tbody tr");
@@ -134,6 +155,7 @@ async function workersPage(page) {
     await quotedScript(page);
     await policyView(page);
     await workersPage(page);
+    await signIn(browser);
     assert.deepEqual(errors, [], "no script error on any page");
   } finally {
     await browser.close();

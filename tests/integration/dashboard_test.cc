@@ -1,8 +1,8 @@
 // `tells dashboard` against a real coordinator with the quick sweeps finished: every
 // number its JSON API gives is what `tells results`, `tells curves`, `tells policy` and
 // `tells report` print, and bad paths, tokens and a lost coordinator get clear answers.
-#include <httplib.h>
 #include <gtest/gtest.h>
+#include <httplib.h>
 
 #include <fstream>
 #include <regex>
@@ -99,8 +99,8 @@ TEST_F(DashboardTest, ResultsAreWhatTellsResultsPrintsByteForByte) {
   }
   // "auto" groups as `tells local` does: by what the sweep varies too (keydoor: info_in_return).
   const json groups = Api("/api/v1/sweeps/2/results?group_by=auto");
-  EXPECT_EQ(groups.dump(), json::parse(Cli({"results", "2", "--group-by", "role,regularizer,info_in_return,beta",
-                                            "--format", "json"}))
+  EXPECT_EQ(groups.dump(), json::parse(Cli({"results", "2", "--group-by",
+                                            "role,regularizer,info_in_return,beta", "--format", "json"}))
                                .dump());
 }
 
@@ -120,7 +120,8 @@ TEST_F(DashboardTest, SweepsAndWorkersAreTheCoordinatorsOwn) {
 }
 
 TEST_F(DashboardTest, CurvesPolicyAndJobRowsAreTheCliS) {
-  EXPECT_EQ(Api("/api/v1/jobs/1/curves").dump(), json::parse(Cli({"curves", "1", "--format", "json"})).dump());
+  EXPECT_EQ(Api("/api/v1/jobs/1/curves").dump(),
+            json::parse(Cli({"curves", "1", "--format", "json"})).dump());
   const json policy = Api("/api/v1/sweeps/1/jobs/1/policy");
   const json cli = json::parse(Cli({"policy", "1", "--format", "json"}));
   EXPECT_EQ(policy["pi"], cli["pi"]);
@@ -159,10 +160,11 @@ TEST_F(DashboardTest, ClaimsAndTheirVerdictsAreTellsReportS) {
   ASSERT_GT(lines.size(), 10u);
   for (size_t i = 0; i < lines.size(); ++i) {
     const json& c = report["claims"][i];
-    const std::string statement = (c["beyond_paper"] == true ? "beyond the paper: " : "") +
-                                  c["statement"].get<std::string>();
+    const std::string statement =
+        (c["beyond_paper"] == true ? "beyond the paper: " : "") + c["statement"].get<std::string>();
     EXPECT_EQ(lines[i].find("- " + statement + ": **" + c["verdict"].get<std::string>() + "**"), 0u)
-        << lines[i] << "\n" << c.dump();
+        << lines[i] << "\n"
+        << c.dump();
   }
   // Figure 2: a line per Alice with Bobs, in a panel per game and regulariser.
   ASSERT_EQ(report["figure2"].size(), 4u);  // nav action, nav state, keydoor, keydoor (local)
@@ -213,8 +215,7 @@ TEST_F(DashboardTest, UnknownPathsAndBadInputGetAClearAnswer) {
 
 TEST(Dashboard, UsesTheBrowsersTokenAndSaysWhenTheCoordinatorIsDown) {
   Stack s("dashboard-auth");
-  const std::string auth =
-      s.Write("auth.txt", "client-token-123 client alice\nworker-token-456 worker\n");
+  const std::string auth = s.Write("auth.txt", "client-token-123 client alice\nworker-token-456 worker\n");
   s.StartCoordinator({"--auth-file", auth});
   Dashboard board(s);
   auto r = board.Get("/api/v1/sweeps");
