@@ -124,8 +124,12 @@ async function signIn(browser) {
   await page.waitForFunction(() => document.getElementById("banner").hidden);
   assert.equal(await page.$eval("#who", (w) => w.textContent), "signed in with a token");
   assert.ok(visited.every((u) => !u.includes(process.env.AUTH_TOKEN)), "the token is in no URL");
+  // The coordinator goes away: the open page says so.
+  process.kill(Number(process.env.AUTH_COORDINATOR_PID), "SIGKILL");
+  await page.waitForFunction(() => /coordinator unreachable/.test(document.getElementById("banner").textContent),
+    { timeout: 15000 });
   await page.close();
-  console.log("ok: sign-in with a token, which no URL carries");
+  console.log("ok: sign-in with a token, which no URL carries; a banner once the coordinator is gone");
 }
 
 async function workersPage(page) {

@@ -41,6 +41,6 @@ for _ in $(seq 100); do [ -s "$D/auth/port" ] && break; sleep 0.05; done
 "$B/client/tells" --coordinator "127.0.0.1:$(cat "$D/auth/port")" dashboard --listen 127.0.0.1:0 > "$D/auth/dashboard.log" 2>&1 &
 ADP=$!
 for _ in $(seq 100); do grep -q serving "$D/auth/dashboard.log" && break; sleep 0.05; done
-export AUTH_URL=$(grep -o 'http://[^ ]*' "$D/auth/dashboard.log") AUTH_TOKEN=browser-client-token
+export AUTH_URL=$(grep -o 'http://[^ ]*' "$D/auth/dashboard.log") AUTH_TOKEN=browser-client-token AUTH_COORDINATOR_PID=$AP
 NODE_PATH=$MODULES CHROMIUM=$CHROMIUM node "$SRC/tests/browser/dashboard.test.cjs" "$URL" "$D" "${SHOTS:-}" || exit 1
 ! grep -q browser-client-token "$D/auth/dashboard.log" || { echo "FAILED: the token is in the dashboard's log"; exit 1; }

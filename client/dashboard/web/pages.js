@@ -1,6 +1,6 @@
 // The dashboard's pages. Numbers come from the API as `tells results` and `tells report`
 // compute them; a page only arranges and formats them.
-import { api, download, duration, el, num, stream } from "./app.js";
+import { api, download, duration, el, num, showBanner, stream } from "./app.js";
 import { curvesChart, figure2, figure3, figure4 } from "./charts.js";
 import { drawPolicy } from "./policy.js";
 
@@ -48,8 +48,17 @@ export async function sweepsPage(main, signal) {
     el("p", { class: "hint", text: "Updates live. To compare sweeps side by side, open #/compare/ID,ID." }));
   const show = (sweeps) => body.replaceChildren(...sweeps.map((s) => sweepRow(s, (x) => cancel(x).catch(() => {}))));
   show(await api("/sweeps"));
-  stream("/events", (name, data) => { if (name === "sweeps") show(data); else if (data.error) show([]); }, signal)
-    .catch(() => {});
+  // The stream says when the coordinator goes away (an "error" event) and comes back.
+  stream("/events", (name, data) => {
+    if (name === "sweeps") {
+      show(data);
+      showBanner("");
+    } else if (data.error) {
+      showBanner(data.error);
+    }
+  }, signal).then(() => { throw new Error("closed"); }).catch((e) => {
+    if (!signal.aborted) showBanner("The dashboard does not answer: is `tells dashboard` still running? Reload to retry.");
+  });
 }
 
 // A sortable table of objects: columns [{key, title, get(row) -> value}].
