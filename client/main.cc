@@ -18,12 +18,6 @@
 namespace tells {
 namespace {
 
-std::vector<std::string> SplitList(const std::string& s) {
-  std::vector<std::string> v;
-  for (auto p : Split(s, ",", true)) v.emplace_back(StripWhitespace(p));
-  return v;
-}
-
 // The flags every command that talks to a coordinator takes.
 void AddConnectionFlags(CLI::App& app, ConnectionOptions& co) {
   if (const char* env = std::getenv("TELLS_COORDINATOR")) co.coordinator = env;

@@ -21,6 +21,26 @@ std::string Label(const GroupKey& k, bool with_iir) {
   return Cat(k.regularizer, " β=", BetaLabel(k.beta),
              with_iir ? (k.info_in_return ? " (info in return)" : " (local)") : "");
 }
+std::string Panel(const GroupKey& k, bool mixed_info_in_return) {
+  return Cat(k.game, "/", k.regularizer, mixed_info_in_return && !k.info_in_return ? " (local)" : "");
+}
+
+absl::StatusOr<GamePtr> GameOf(const json& config) {
+  if (!config.is_object()) return absl::InvalidArgumentError("the job's configuration is not an object");
+  if (config.contains("map")) return Game::FromMap(config["map"].get<std::string>(), "map");
+  return Game::Builtin(config.value("game", ""));
+}
+
+std::vector<double> PolicyTable(const json& policy) {
+  std::vector<double> pi;
+  for (const auto& per_goal : policy["pi"]) {
+    for (const auto& row : per_goal) {
+      for (const auto& p : row) pi.push_back(p.get<double>());
+    }
+  }
+  return pi;
+}
+
 std::string Color(double beta) { return beta > 0 ? "#1f77b4" : (beta < 0 ? "#d62728" : "#7f7f7f"); }
 
 std::vector<double> Interpolate(const std::vector<double>& x, const std::vector<double>& y,

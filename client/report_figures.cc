@@ -100,20 +100,13 @@ int Reporter::Figure1() {
         panels.emplace_back();
         continue;
       }
-      auto game = a->config.contains("map") ? Game::FromMap(a->config["map"].get<std::string>(), "map")
-                                            : Game::Builtin(a->key.game);
+      auto game = GameOf(a->config);
       if (!game.ok() || (*game)->has_keys()) continue;
       const Game& g = **game;
       goals = g.num_goals();
       w = g.width();
       h = g.height();
-      std::vector<double> pi;
-      for (const auto& per_goal : policy["pi"]) {
-        for (const auto& row : per_goal) {
-          for (const auto& p : row) pi.push_back(p.get<double>());
-        }
-      }
-      Figure1Panels(*a, g, pi, &panels);
+      Figure1Panels(*a, g, PolicyTable(policy), &panels);
     }
   }
   const int cols = static_cast<int>(betas.size()) * goals;
@@ -132,8 +125,7 @@ int Reporter::Figure2() {
   std::set<std::string> regs;
   for (const auto& a : alices_) {
     if (a.best == nullptr) continue;
-    regs.insert(
-        Cat(a.key.game, "/", a.key.regularizer, mixed_iir_ && !a.key.info_in_return ? " (local)" : ""));
+    regs.insert(Panel(a.key, mixed_iir_));
   }
   if (regs.empty()) return 0;
   fs::create_directories(fs::path(out_) / "data");
@@ -150,8 +142,7 @@ int Reporter::Figure2() {
         std::ostringstream plot;
         std::set<double> seen_beta;
         for (const auto& a : alices_) {
-          const std::string r =
-              Cat(a.key.game, "/", a.key.regularizer, mixed_iir_ && !a.key.info_in_return ? " (local)" : "");
+          const std::string r = Panel(a.key, mixed_iir_);
           if (r != reg || a.best == nullptr) continue;
           std::vector<const v1::JobSummary*> bobs =
               best_only ? std::vector<const v1::JobSummary*>{a.best} : a.bobs;

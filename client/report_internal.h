@@ -69,6 +69,14 @@ std::string Num(double v, int digits = 3);
 // times `scale`; empty where the job has no such curve.
 Series Curve(const json& curves, const char* name, double scale = 1.0);
 
+// The panel of figures 2 and 4 an Alice's lines go in: game/regularizer, "(local)" for
+// info_in_return false where the Alices drawn differ in it.
+std::string Panel(const GroupKey& k, bool mixed_info_in_return);
+// The game a job's configuration names: its embedded map, else the built-in game.
+absl::StatusOr<GamePtr> GameOf(const json& config);
+// A policy as PolicyJson writes it, as the flat [g][s][a] table EvaluateExact takes.
+std::vector<double> PolicyTable(const json& policy);
+
 // Every finished Alice of `results` with her finished Bobs and first observer; the
 // pointers are into `results`, which must outlive them.
 std::vector<Alice> CollectAlices(const v1::ResultsReply& results);

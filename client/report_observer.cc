@@ -48,8 +48,7 @@ int Reporter::Figure4() {
   std::map<std::string, std::map<GroupKey, std::vector<const Alice*>>> groups;
   for (const auto& a : alices_) {
     if (a.observer == nullptr) continue;
-    const std::string panel =
-        Cat(a.key.game, "/", a.key.regularizer, mixed_iir_ && !a.key.info_in_return ? " (local)" : "");
+    const std::string panel = Panel(a.key, mixed_iir_);
     if (!groups.contains(panel)) panels.push_back(panel);
     groups[panel][a.key].push_back(&a);
   }

@@ -18,16 +18,9 @@ namespace fs = std::filesystem;
 double Reporter::FirstMoveBits(const Alice& a) {
   json policy;
   if (!Fetch(false, a.id, &policy)) return NAN;
-  auto game = a.config.contains("map") ? Game::FromMap(a.config["map"].get<std::string>(), "map")
-                                       : Game::Builtin(a.key.game);
+  auto game = GameOf(a.config);
   if (!game.ok()) return NAN;
-  std::vector<double> pi;
-  for (const auto& per_goal : policy["pi"]) {
-    for (const auto& row : per_goal) {
-      for (const auto& p : row) pi.push_back(p.get<double>());
-    }
-  }
-  const ExactEval e = EvaluateExact(**game, pi, (*game)->max_steps());
+  const ExactEval e = EvaluateExact(**game, PolicyTable(policy), (*game)->max_steps());
   double sum = 0.0;
   const auto spawns = (*game)->spawn_states(Role::kAlice);
   for (int goal = 0; goal < (*game)->num_goals(); ++goal) {

@@ -58,12 +58,6 @@ ojson SweepObject(const v1::SweepSummary& s) {
           {"created_unix_ms", s.created_unix_ms()}};
 }
 
-std::vector<std::string> ParseList(const std::string& s) {
-  std::vector<std::string> v;
-  for (auto p : Split(s, ",", true)) v.emplace_back(StripWhitespace(p));
-  return v;
-}
-
 std::string Param(const Params& params, const std::string& name, const std::string& fallback = "") {
   auto it = params.find(name);
   return it == params.end() ? fallback : it->second;
@@ -125,7 +119,7 @@ Reply SweepResults(Connection& c, const std::string& sweep, const Params& params
   const std::string format = Param(params, "format", "json");
   if (format != "json" && format != "csv")
     return ErrorReply(400, "format: json or csv, not '" + format + "'");
-  std::vector<std::string> by = ParseList(Param(params, "group_by"));
+  std::vector<std::string> by = SplitList(Param(params, "group_by"));
   const bool automatic = by.size() == 1 && by[0] == "auto";
   if (!automatic && !by.empty()) {
     const std::vector<std::string> known = GroupableFields();

@@ -43,8 +43,7 @@ grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
   std::vector<std::string> order;
   for (const Alice& a : r.alices()) {
     if (a.best == nullptr) continue;
-    const std::string panel = Cat(a.key.game, "/", a.key.regularizer,
-                                  r.mixed_info_in_return() && !a.key.info_in_return ? " (local)" : "");
+    const std::string panel = report::Panel(a.key, r.mixed_info_in_return());
     Lines l{&a, {}, {}, 0};
     for (const auto* b : a.bobs) {
       nlohmann::json curves;
@@ -124,8 +123,7 @@ grpc::Status Figure4(Connection& c, const report::Reporter& r, ojson* panels) {
   std::vector<std::string> order;
   for (const Alice& a : r.alices()) {
     if (a.observer == nullptr) continue;
-    const std::string panel = Cat(a.key.game, "/", a.key.regularizer,
-                                  r.mixed_info_in_return() && !a.key.info_in_return ? " (local)" : "");
+    const std::string panel = report::Panel(a.key, r.mixed_info_in_return());
     if (!groups.contains(panel)) order.push_back(panel);
     groups[panel][a.key].push_back(&a);
   }
@@ -156,11 +154,9 @@ grpc::Status Figure4(Connection& c, const report::Reporter& r, ojson* panels) {
 }  // namespace
 
 Reply ReportData(Connection& c, const Params& params) {
-  auto it = params.find("sweeps");
-  std::vector<std::string> sweeps;
-  if (it != params.end()) {
-    for (auto p : Split(it->second, ",", true)) sweeps.emplace_back(StripWhitespace(p));
-  }
+  const auto it = params.find("sweeps");
+  const std::vector<std::string> sweeps =
+      it == params.end() ? std::vector<std::string>() : SplitList(it->second);
   if (sweeps.empty()) return ErrorReply(400, "sweeps: give one or more sweep ids or names, e.g. ?sweeps=1,2");
   report::Reporter r(c, "");
   if (grpc::Status st = r.Load(sweeps); !st.ok()) return ErrorReply(st);
@@ -199,10 +195,7 @@ Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
   auto ctx = c.Context(60);
   if (grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply); !st.ok()) return ErrorReply(st);
   const auto config = nlohmann::json::parse(summary->config_json(), nullptr, false);
-  const std::string game_name = config.is_object() ? config.value("game", "") : "";
-  auto game = config.is_object() && config.contains("map")
-                  ? Game::FromMap(config["map"].get<std::string>(), "map")
-                  : Game::Builtin(game_name);
+  auto game = report::GameOf(config);
   if (!game.ok())
     return ErrorReply(502, Cat("job ", job, ": its map does not load: ", game.status().message()));
   const Game& g = **game;

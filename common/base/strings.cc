@@ -35,6 +35,12 @@ std::string_view StripWhitespace(std::string_view s) {
   return s;
 }
 
+std::vector<std::string> SplitList(std::string_view text) {
+  std::vector<std::string> out;
+  for (std::string_view p : Split(text, ",", true)) out.emplace_back(StripWhitespace(p));
+  return out;
+}
+
 std::string Join(const std::vector<std::string>& parts, std::string_view sep) {
   std::string out;
   for (size_t i = 0; i < parts.size(); ++i) {

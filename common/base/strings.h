@@ -46,6 +46,9 @@ std::string ShortestNumber(double v);
 // Splits on any of `delims`; with skip_empty, drops empty pieces.
 std::vector<std::string_view> Split(std::string_view text, std::string_view delims, bool skip_empty);
 std::string_view StripWhitespace(std::string_view s);
+// A comma-separated list ("role, beta"): its items, stripped (empty pieces between
+// commas dropped, as Split's skip_empty drops them).
+std::vector<std::string> SplitList(std::string_view text);
 std::string Join(const std::vector<std::string>& parts, std::string_view sep);
 
 }  // namespace tells

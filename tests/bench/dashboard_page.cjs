@@ -1,10 +1,9 @@
 // How long the dashboard's page of sweep 1 (1,000 jobs) takes to draw completely in
 // headless Chromium: from navigation until its tables, claims and charts are all there.
 //   node dashboard_page.cjs URL (from dashboard_bench.sh)
-const puppeteer = require("puppeteer-core");
+const { launch } = require("../browser/chromium.cjs");
 (async () => {
-  const browser = await puppeteer.launch({ executablePath: process.env.CHROMIUM || "/usr/bin/chromium", headless: true,
-    args: ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--no-first-run"] });
+  const browser = await launch();
   const times = [];
   for (let i = 0; i < 3; ++i) {
     const page = await browser.newPage();

@@ -2,7 +2,7 @@
 // DIR holds what the CLI printed (groups-1.json, policy-1.json) for the pages to match.
 const assert = require("node:assert/strict");
 const fs = require("node:fs");
-const puppeteer = require("puppeteer-core");
+const { launch } = require("./chromium.cjs");
 
 const [url, dir, shots] = process.argv.slice(2);
 const cli = (name) => JSON.parse(fs.readFileSync(`${dir}/${name}`, "utf8"));
@@ -142,13 +142,7 @@ async function workersPage(page) {
 }
 
 (async () => {
-  const browser = await puppeteer.launch({
-    executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-    headless: true,
-    // Off the network it would otherwise reach for at every start.
-    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-      "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage"],
-  });
+  const browser = await launch();
   const page = await browser.newPage();
   await page.setViewport({ width: 1400, height: 900 });
   const errors = [];
