@@ -41,6 +41,11 @@ v1::SweepRef ParseSweepRef(const std::string& s);
 grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusReply* all, int timeout_s = 0);
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all,
                           int timeout_s = 120);
+// A sweep's jobs as result rows (client/results.h) and, when asked, the sweep's summary:
+// what BuildRows of FetchResults' reply gives, in pages of `page_jobs`, each page's rows
+// built while the coordinator reads the next (and no page kept once its rows are).
+grpc::Status FetchRows(Connection& c, const std::string& sweep, std::vector<JobResult>* rows,
+                       v1::SweepSummary* summary = nullptr, int timeout_s = 120, int page_jobs = 1000);
 
 // A sweep's results gathered while it runs, so that once it is over only its last jobs are
 // left to ask for (`tells local` overlaps the fetch with the run). Jobs finish roughly in

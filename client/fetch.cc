@@ -1,7 +1,9 @@
 // Fetching a sweep's jobs page by page (commands.h: FetchStatus, FetchResults,
 // ResultsFollower).
 #include <charconv>
+#include <memory>
 
+#include "absl/synchronization/notification.h"
 #include "client/commands.h"
 
 namespace tells {
@@ -63,6 +65,27 @@ grpc::Status FetchResultPages(Connection& c, const v1::SweepPage& first, v1::Res
                     });
 }
 
+// One page of Results asked for with gRPC's callback API, to be waited for.
+struct PageCall {
+  std::unique_ptr<grpc::ClientContext> ctx;
+  v1::SweepPage page;
+  v1::ResultsReply reply;
+  grpc::Status status;
+  absl::Notification done;
+};
+
+std::unique_ptr<PageCall> StartPage(Connection& c, v1::SweepPage page, int timeout_s) {
+  auto call = std::make_unique<PageCall>();
+  call->ctx = c.Context(timeout_s);
+  call->page = std::move(page);
+  PageCall* p = call.get();
+  c.stub().async()->Results(p->ctx.get(), &p->page, &p->reply, [p](grpc::Status st) {
+    p->status = std::move(st);
+    p->done.Notify();
+  });
+  return call;
+}
+
 bool Finished(v1::JobState s) {
   return s == v1::JOB_STATE_DONE || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
 }
@@ -78,6 +101,33 @@ grpc::Status FetchStatus(Connection& c, const std::string& sweep, v1::StatusRepl
 
 grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsReply* all, int timeout_s) {
   return FetchResultPages(c, FirstPage(sweep), all, timeout_s);
+}
+
+grpc::Status FetchRows(Connection& c, const std::string& sweep, std::vector<JobResult>* rows,
+                       v1::SweepSummary* summary, int timeout_s, int page_jobs) {
+  v1::SweepPage first = FirstPage(sweep);
+  first.set_max_jobs(page_jobs);
+  RowBuilder builder;
+  std::unique_ptr<PageCall> call = StartPage(c, std::move(first), timeout_s);
+  while (true) {
+    call->done.WaitForNotification();
+    if (!call->status.ok()) return call->status;
+    const v1::ResultsReply& reply = call->reply;
+    std::unique_ptr<PageCall> next;  // asked for before this page's rows are built
+    if (reply.more() && !reply.jobs().empty()) {
+      v1::SweepPage page;
+      page.set_sweep_id(reply.sweep().id());
+      page.set_after_job(reply.jobs(reply.jobs_size() - 1).id());
+      page.set_max_jobs(page_jobs);
+      next = StartPage(c, std::move(page), timeout_s);
+    }
+    for (const auto& j : reply.jobs()) builder.Add(j);
+    if (summary != nullptr) *summary = reply.sweep();
+    if (next == nullptr) break;
+    call = std::move(next);
+  }
+  *rows = builder.Take();
+  return grpc::Status::OK;
 }
 
 grpc::Status ResultsFollower::CatchUp(int max_pages) {

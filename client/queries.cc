@@ -20,10 +20,10 @@ using json = nlohmann::json;
 int Results(Connection& c, const std::string& sweep, const std::vector<std::string>& group_by,
             const std::string& format) {
   if (!CheckGroupBy(group_by)) return 2;
-  v1::ResultsReply reply;
-  const grpc::Status st = FetchResults(c, sweep, &reply);
+  std::vector<JobResult> rows;
+  const grpc::Status st = FetchRows(c, sweep, &rows);
   if (!st.ok()) return ReportError("results", st);
-  PrintResults(BuildRows(reply), group_by, format, std::cout);
+  PrintResults(rows, group_by, format, std::cout);
   return 0;
 }
 

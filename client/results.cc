@@ -1,8 +1,11 @@
 #include "client/results.h"
 
 #include <algorithm>
+#include <array>
 #include <charconv>
 #include <cmath>
+#include <stdexcept>
+#include <unordered_map>
 #include <utility>
 
 #include "client/names.h"
@@ -15,7 +18,7 @@ namespace {
 
 using json = nlohmann::json;
 
-// Fields every row has besides the schema's.
+// Fields every row has besides the schema's, that it can be grouped by.
 constexpr const char* kRowFields[] = {"job", "role", "state", "alice_job", "game"};
 
 std::string JsonScalar(const json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); }
@@ -30,11 +33,24 @@ std::string DefaultOf(const FieldSpec& f, Role role, const std::string& game) {
   return JsonScalar(json(FieldJson(f, DefaultValue(f, role))));
 }
 
+// The column of each schema field that rows have (value fields), by Field.
+size_t FieldColumn(const FieldSpec& f) {
+  static const std::array<size_t, kNumFields> columns = [] {
+    std::array<size_t, kNumFields> c{};
+    for (const FieldSpec& g : JobFields()) {
+      if (IsValueField(g)) c[static_cast<size_t>(g.field)] = *ColumnOf(g.name);
+    }
+    return c;
+  }();
+  return columns[static_cast<size_t>(f.field)];
+}
+
 // A follower's row shows the fields only Alices have as his Alice's ("" without her).
 void ShowAliceFields(const JobResult* alice, Role role, JobResult* row) {
   for (const FieldSpec& f : JobFields()) {
     if (IsValueField(f) && f.alice && !HasField(f, role)) {
-      row->fields[std::string(f.name)] = alice == nullptr ? "" : alice->field(std::string(f.name));
+      const size_t c = FieldColumn(f);
+      row->fields[c] = alice == nullptr ? "" : alice->fields[c];
     }
   }
 }
@@ -45,10 +61,63 @@ bool IsObserverMetric(std::string_view name) {
   return name.starts_with("observer_") || name.starts_with("oracle_") || name.starts_with("bayes_");
 }
 
-const std::string& JobResult::field(const std::string& name) const {
+const std::vector<std::string>& RowColumns() {
+  static const std::vector<std::string> columns = [] {
+    // In the order of the k...Column constants.
+    std::vector<std::string> c = {"job", "role", "state", "verified", "alice_job", "game"};
+    for (const FieldSpec& f : JobFields()) {
+      if (IsValueField(f) && f.field != Field::kRole) c.emplace_back(f.name);
+    }
+    return c;
+  }();
+  return columns;
+}
+
+std::optional<size_t> ColumnOf(std::string_view name) {
+  static const auto* columns = [] {
+    auto* m = new std::unordered_map<std::string_view, size_t>;
+    for (size_t i = 0; i < RowColumns().size(); ++i) m->emplace(RowColumns()[i], i);
+    return m;
+  }();
+  const auto it = columns->find(name);
+  if (it == columns->end()) return std::nullopt;
+  return it->second;
+}
+
+RowFields::RowFields() : values_(RowColumns().size()) {}
+
+const std::string& RowFields::at(std::string_view name) const {
+  const std::optional<size_t> c = ColumnOf(name);
+  if (!c) throw std::out_of_range(Cat("no column '", name, "' in a result row"));
+  return values_[*c];
+}
+
+const double* Metrics::find(std::string_view name) const {
+  const auto it = std::lower_bound(items_.begin(), items_.end(), name,
+                                   [](const Item& item, std::string_view n) { return item.first < n; });
+  return it == items_.end() || it->first != name ? nullptr : &it->second;
+}
+
+double Metrics::at(std::string_view name) const {
+  const double* v = find(name);
+  if (v == nullptr) throw std::out_of_range(Cat("no metric '", name, "' in a result row"));
+  return *v;
+}
+
+void Metrics::set(std::string_view name, double value) {
+  const auto it = std::lower_bound(items_.begin(), items_.end(), name,
+                                   [](const Item& item, std::string_view n) { return item.first < n; });
+  if (it != items_.end() && it->first == name) {
+    it->second = value;
+  } else {
+    items_.emplace(it, std::string(name), value);
+  }
+}
+
+const std::string& JobResult::field(std::string_view name) const {
   static const std::string kNone;
-  const auto it = fields.find(name);
-  return it == fields.end() ? kNone : it->second;
+  const std::optional<size_t> c = ColumnOf(name);
+  return c ? fields[*c] : kNone;
 }
 
 void RowBuilder::Add(const v1::JobSummary& j) {
@@ -57,19 +126,18 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   const bool object = config.is_object();
   const Role role = ParseRole(Name(j.role())).value_or(Role::kAlice);
   const bool follower = role != Role::kAlice;  // a Bob or an observer
-  r.fields["job"] = std::to_string(j.id());
-  r.fields["role"] = Name(j.role());
-  r.fields["state"] = Name(j.state());
-  r.fields["verified"] = j.verified() ? "true" : "false";
-  r.fields["alice_job"] = follower ? std::to_string(j.alice_job()) : "";
-  r.fields["game"] = object ? JsonScalar(config.value("game", json(""))) : "";
+  r.fields[kJobColumn] = std::to_string(j.id());
+  r.fields[kRoleColumn] = Name(j.role());
+  r.fields[kStateColumn] = Name(j.state());
+  r.fields[kVerifiedColumn] = j.verified() ? "true" : "false";
+  r.fields[kAliceJobColumn] = follower ? std::to_string(j.alice_job()) : "";
+  r.fields[kGameColumn] = object ? JsonScalar(config.value("game", json(""))) : "";
   for (const FieldSpec& f : JobFields()) {
     if (!IsValueField(f) || !HasField(f, role)) continue;
-    const std::string name(f.name);
-    const auto given = object ? config.find(name) : config.end();
-    r.fields[name] = given != config.end() ? JsonScalar(*given) : Default(f, role, r.fields["game"]);
+    const auto given = object ? config.find(f.name) : config.end();
+    r.fields[FieldColumn(f)] = given != config.end() ? JsonScalar(*given) : Default(f, role, r.fields[kGameColumn]);
   }
-  r.metrics.insert(j.metrics().begin(), j.metrics().end());
+  r.metrics.Assign(j.metrics());
   if (follower) {
     (role == Role::kBob ? bobs_ : observers_)[j.alice_job()].push_back(rows_.size());
   } else {
@@ -102,12 +170,12 @@ std::vector<JobResult> RowBuilder::Take() {
     const auto* best = *std::min_element(done.begin(), done.end(), [](const auto* a, const auto* b) {
       return a->metrics.at("normalized_length") < b->metrics.at("normalized_length");
     });
-    r.metrics["bobs"] = static_cast<double>(done.size());
+    r.metrics.set("bobs", static_cast<double>(done.size()));
     for (const char* m : {"normalized_length", "bob_beats_or_ties", "alice_beats_bob"}) {
       double sum = 0.0;
       for (const auto* b : done) sum += b->metrics.contains(m) ? b->metrics.at(m) : 0.0;
-      r.metrics[Cat("bob_mean_", m)] = sum / static_cast<double>(done.size());
-      if (best->metrics.contains(m)) r.metrics[Cat("bob_best_", m)] = best->metrics.at(m);
+      r.metrics.set(Cat("bob_mean_", m), sum / static_cast<double>(done.size()));
+      if (best->metrics.contains(m)) r.metrics.set(Cat("bob_best_", m), best->metrics.at(m));
     }
   }
   for (auto& [alice, list] : observers_) {
@@ -126,10 +194,10 @@ std::vector<JobResult> RowBuilder::Take() {
       }
     }
     JobResult& r = rows_[it->second];
-    for (const auto& [m, sum] : sums) r.metrics[m] = sum.first / sum.second;
+    for (const auto& [m, sum] : sums) r.metrics.set(m, sum.first / sum.second);
     if (r.metrics.contains("bob_mean_normalized_length") && r.metrics.contains("bayes_normalized_length")) {
-      r.metrics["bob_over_bayes"] =
-          r.metrics["bob_mean_normalized_length"] / r.metrics["bayes_normalized_length"];
+      r.metrics.set("bob_over_bayes",
+                    r.metrics.at("bob_mean_normalized_length") / r.metrics.at("bayes_normalized_length"));
     }
   }
   alices_.clear();
@@ -145,33 +213,24 @@ std::vector<JobResult> BuildRows(const v1::ResultsReply& reply) {
 }
 
 std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
-  // The candidates in name order, walked beside each row's fields (a map, also in name
-  // order): per role and candidate, the first value seen, and whether another followed.
-  std::vector<std::string> candidates;
-  for (const FieldSpec& f : JobFields()) {
-    if (IsValueField(f) && f.field != Field::kSeed && f.field != Field::kRole)
-      candidates.emplace_back(f.name);
-  }
-  std::sort(candidates.begin(), candidates.end());
-  constexpr int kRoles = 3;
-  std::vector<const std::string*> first(candidates.size() * kRoles, nullptr);
-  std::vector<bool> varies(candidates.size(), false);
-  for (const auto& r : rows) {
-    const int role = static_cast<int>(ParseRole(r.field("role")).value_or(Role::kAlice));
-    auto field = r.fields.begin();
-    for (size_t c = 0; c < candidates.size() && field != r.fields.end(); ++c) {
-      while (field != r.fields.end() && field->first < candidates[c]) ++field;
-      if (field == r.fields.end() || field->first != candidates[c] || field->second.empty())
-        continue;  // "": unknown
-      const std::string*& seen = first[c * kRoles + role];
-      if (seen == nullptr) seen = &field->second;
-      varies[c] = varies[c] || *seen != field->second;
-    }
-  }
+  std::vector<size_t> roles;  // each row's, as an index
+  roles.reserve(rows.size());
+  for (const auto& r : rows)
+    roles.push_back(static_cast<size_t>(ParseRole(r.fields[kRoleColumn]).value_or(Role::kAlice)));
   std::vector<std::string> out;
   for (const FieldSpec& f : JobFields()) {
-    const auto at = std::lower_bound(candidates.begin(), candidates.end(), f.name);
-    if (at != candidates.end() && *at == f.name && varies[at - candidates.begin()]) out.emplace_back(f.name);
+    if (!IsValueField(f) || f.field == Field::kSeed || f.field == Field::kRole) continue;
+    const size_t c = FieldColumn(f);
+    std::array<const std::string*, 3> first{};  // per role, the first value seen
+    bool varies = false;
+    for (size_t i = 0; i < rows.size() && !varies; ++i) {
+      const std::string& v = rows[i].fields[c];
+      if (v.empty()) continue;  // unknown
+      const std::string*& seen = first.at(roles[i]);
+      if (seen == nullptr) seen = &v;
+      varies = *seen != v;
+    }
+    if (varies) out.emplace_back(f.name);
   }
   return out;
 }
@@ -195,12 +254,14 @@ std::vector<std::string> GroupableFields() {
 }
 
 std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::vector<std::string>& by) {
+  std::vector<std::optional<size_t>> columns;
+  for (const auto& f : by) columns.push_back(ColumnOf(f));
   std::map<std::vector<std::string>, std::vector<const JobResult*>> groups;
   for (const auto& r : rows) {
     if (!r.done()) continue;
     std::vector<std::string> key;
     key.reserve(by.size());
-    for (const auto& f : by) key.push_back(r.field(f));
+    for (const auto& c : columns) key.push_back(c ? r.fields[*c] : "");
     groups[key].push_back(&r);
   }
   std::vector<GroupRow> out;

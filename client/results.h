@@ -10,7 +10,9 @@
 // has several), with bob_over_bayes = bob_mean_normalized_length / bayes_normalized_length.
 #pragma once
 
+#include <algorithm>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -22,11 +24,57 @@
 
 namespace tells {
 
+// A row's columns: the row's own (job, role, state, verified, alice_job, game), then the
+// schema's value fields in schema order. Rows keep their fields by column, not by name.
+const std::vector<std::string>& RowColumns();
+// The column of a name; nullopt for a name that is no column.
+std::optional<size_t> ColumnOf(std::string_view name);
+inline constexpr size_t kJobColumn = 0, kRoleColumn = 1, kStateColumn = 2, kVerifiedColumn = 3,
+                        kAliceJobColumn = 4, kGameColumn = 5;
+
+// A row's fields as text, one per column ("" where the row has none).
+class RowFields {
+ public:
+  RowFields();
+  // std::out_of_range for a name that is no column.
+  const std::string& at(std::string_view name) const;
+  const std::string& operator[](size_t column) const { return values_[column]; }
+  std::string& operator[](size_t column) { return values_[column]; }
+  bool operator==(const RowFields&) const = default;
+
+ private:
+  std::vector<std::string> values_;
+};
+
+// A row's metrics, in name order.
+class Metrics {
+ public:
+  using Item = std::pair<std::string, double>;
+  // Replaces the metrics with these (name, value) pairs, in any order.
+  template <class Pairs>
+  void Assign(const Pairs& pairs) {
+    items_.assign(pairs.begin(), pairs.end());
+    std::sort(items_.begin(), items_.end());
+  }
+  const double* find(std::string_view name) const;  // nullptr when absent
+  bool contains(std::string_view name) const { return find(name) != nullptr; }
+  double at(std::string_view name) const;  // std::out_of_range when absent
+  void set(std::string_view name, double value);
+  size_t size() const { return items_.size(); }
+  bool empty() const { return items_.empty(); }
+  std::vector<Item>::const_iterator begin() const { return items_.begin(); }
+  std::vector<Item>::const_iterator end() const { return items_.end(); }
+  bool operator==(const Metrics&) const = default;
+
+ private:
+  std::vector<Item> items_;  // sorted by name
+};
+
 struct JobResult {
-  std::map<std::string, std::string> fields;
-  std::map<std::string, double> metrics;
-  const std::string& field(const std::string& name) const;  // "" when the row has none
-  bool done() const { return field("state") == "done"; }
+  RowFields fields;
+  Metrics metrics;
+  const std::string& field(std::string_view name) const;  // "" when the row has none
+  bool done() const { return fields[kStateColumn] == "done"; }
 };
 
 // Rows are built job by job as the jobs arrive (`tells local` builds them while the sweep

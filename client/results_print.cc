@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <iostream>
+#include <map>
 #include <set>
 
 #include "client/tables.h"
@@ -64,6 +65,60 @@ std::vector<std::string> FieldColumns(const std::vector<JobResult>& rows) {
   return fields;
 }
 
+// JSON texts of the values rows repeat (a field's few values, the metrics' names), each
+// made once by the JSON library, so that rows print as its dump(2) of them would.
+class JsonTexts {
+ public:
+  const std::string& Name(const std::string& name) { return Cached(names_, name, [&] { return ojson(name).dump(); }); }
+  const std::string& Field(const std::string& field, const std::string& text) {
+    return Cached(fields_[field], text, [&] { return TypedField(field, text).dump(); });
+  }
+
+ private:
+  template <class Make>
+  static const std::string& Cached(std::map<std::string, std::string>& cache, const std::string& key, Make make) {
+    auto it = cache.find(key);
+    if (it == cache.end()) it = cache.emplace(key, make()).first;
+    return it->second;
+  }
+  std::map<std::string, std::string> names_;
+  std::map<std::string, std::map<std::string, std::string>> fields_;
+};
+
+// The rows as the JSON library's dump(2) of their array prints them, one row at a time
+// rather than the whole array at once.
+void PrintJsonRows(const std::vector<JobResult>& rows, const std::vector<std::string>& fields,
+                   std::ostream& out) {
+  JsonTexts texts;
+  std::vector<size_t> columns;
+  for (const auto& f : fields) columns.push_back(*ColumnOf(f));
+  out << "[";
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const JobResult& r = rows[i];
+    const bool alice = r.fields[kRoleColumn] == "alice";
+    out << (i ? ",\n  {" : "\n  {");
+    const char* sep = "\n    ";
+    for (size_t k = 0; k < fields.size(); ++k) {
+      const size_t c = columns[k];
+      if (c == kAliceJobColumn && alice) continue;
+      const std::string& text = r.fields[c];
+      // A job id is its decimal digits, which is its JSON text too.
+      const bool id = (c == kJobColumn || c == kAliceJobColumn) && !text.empty();
+      out << sep << texts.Name(fields[k]) << ": " << (id ? text : texts.Field(fields[k], text));
+      sep = ",\n    ";
+      if (c == kRoleColumn) out << sep << "\"game\": " << texts.Name(r.fields[kGameColumn]);
+    }
+    out << sep << "\"metrics\": {";
+    const char* msep = "\n      ";
+    for (const auto& [name, value] : r.metrics) {
+      out << msep << texts.Name(name) << ": " << ojson(value).dump();
+      msep = ",\n      ";
+    }
+    out << (r.metrics.empty() ? "}" : "\n    }") << "\n  }";
+  }
+  out << (rows.empty() ? "]" : "\n]") << "\n";
+}
+
 }  // namespace
 
 void PrintRows(const std::vector<JobResult>& rows, const std::string& format, std::ostream& out) {
@@ -71,42 +126,31 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
   const auto metrics = MetricColumns(
       rows, [](const JobResult& r) -> const auto& { return r.metrics; }, format != "table");
   if (format == "json") {
-    // Row by row, as the whole array's dump(2) would print them, without holding it all.
-    out << "[";
-    for (size_t i = 0; i < rows.size(); ++i) {
-      const JobResult& r = rows[i];
-      ojson o;
-      for (const auto& f : fields) {
-        if (f == "alice_job" && r.field("role") == "alice") continue;
-        o[f] = TypedField(f, r.field(f));
-        if (f == "role") o["game"] = r.field("game");
-      }
-      ojson m = ojson::object();
-      for (const auto& [k, v] : r.metrics) m[k] = v;
-      o["metrics"] = std::move(m);
-      std::string text = o.dump(2);
-      for (size_t at = text.find('\n'); at != std::string::npos; at = text.find('\n', at + 3))
-        text.insert(at + 1, "  ");
-      out << (i ? ",\n  " : "\n  ") << text;
-    }
-    out << (rows.empty() ? "]" : "\n]") << "\n";
+    PrintJsonRows(rows, fields, out);
     return;
   }
   std::vector<std::string> header = fields;
   header.insert(header.end(), metrics.begin(), metrics.end());
-  std::vector<std::vector<std::string>> table;
-  for (const auto& r : rows) {
+  const int digits = format == "csv" ? kCsvDigits : kTableDigits;
+  auto cells_of = [&](const JobResult& r) {
     std::vector<std::string> cells;
     cells.reserve(header.size());
     for (const auto& f : fields) cells.push_back(r.field(f));
     for (const auto& m : metrics) {
-      auto it = r.metrics.find(m);
-      cells.push_back(
-          it == r.metrics.end() ? "" : FormatNumber(it->second, format == "csv" ? kCsvDigits : kTableDigits));
+      const double* v = r.metrics.find(m);
+      cells.push_back(v == nullptr ? "" : FormatNumber(*v, digits));
     }
-    table.push_back(std::move(cells));
+    return cells;
+  };
+  if (format == "csv") {  // row by row: a table needs every row for its widths, CSV does not
+    PrintCsvLine(header, out);
+    for (const auto& r : rows) PrintCsvLine(cells_of(r), out);
+    return;
   }
-  PrintCsvOrTable(header, table, format, out);
+  std::vector<std::vector<std::string>> table;
+  table.reserve(rows.size());
+  for (const auto& r : rows) table.push_back(cells_of(r));
+  PrintTable(header, table, out);
 }
 
 void PrintGroups(const std::vector<GroupRow>& groups, const std::vector<std::string>& by,

@@ -59,12 +59,13 @@ void PrintCsvOrTable(const std::vector<std::string>& header,
     PrintTable(header, rows, out);
     return;
   }
-  for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << CsvEscape(header[i]);
+  PrintCsvLine(header, out);
+  for (const auto& r : rows) PrintCsvLine(r, out);
+}
+
+void PrintCsvLine(const std::vector<std::string>& cells, std::ostream& out) {
+  for (size_t i = 0; i < cells.size(); ++i) out << (i ? "," : "") << CsvEscape(cells[i]);
   out << "\n";
-  for (const auto& r : rows) {
-    for (size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << CsvEscape(r[i]);
-    out << "\n";
-  }
 }
 
 }  // namespace tells

@@ -9,6 +9,8 @@ namespace tells {
 
 void PrintTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows,
                 std::ostream& out);
+// One line of CSV, cells escaped where they need it.
+void PrintCsvLine(const std::vector<std::string>& cells, std::ostream& out);
 // CSV when format is "csv", else the fixed-width table.
 void PrintCsvOrTable(const std::vector<std::string>& header,
                      const std::vector<std::vector<std::string>>& rows, const std::string& format,

@@ -2,6 +2,7 @@
 #include "client/dashboard/api.h"
 
 #include <algorithm>
+#include <memory>
 #include <sstream>
 
 #include "client/commands.h"
@@ -66,11 +67,12 @@ std::string Param(const Params& params, const std::string& name, const std::stri
 }  // namespace
 
 Reply JsonReply(const ojson& j) {
-  return {200, kJsonType, j.dump(-1, ' ', false, ojson::error_handler_t::replace)};
+  return {200, kJsonType, j.dump(-1, ' ', false, ojson::error_handler_t::replace), nullptr};
 }
 
 Reply ErrorReply(int status, const std::string& message) {
-  return {status, kJsonType, ojson{{"error", message}}.dump(-1, ' ', false, ojson::error_handler_t::replace)};
+  return {status, kJsonType, ojson{{"error", message}}.dump(-1, ' ', false, ojson::error_handler_t::replace),
+          nullptr};
 }
 
 Reply ErrorReply(const grpc::Status& st) {
@@ -128,37 +130,29 @@ Reply SweepResults(Connection& c, const std::string& sweep, const Params& params
         return ErrorReply(400, Cat("group_by: unknown field '", f, "' (known: ", Join(known, ", "), ")"));
     }
   }
-  std::vector<JobResult> rows;
-  {
-    v1::ResultsReply reply;  // freed once its rows are built
-    const grpc::Status st = FetchResults(c, sweep, &reply);
-    if (!st.ok()) return ErrorReply(st);
-    rows = BuildRows(reply);
-  }
-  if (automatic) by = WithVaryingConfig(rows, {"role", "regularizer", "beta"});
-  std::ostringstream out;
-  PrintResults(rows, by, format, out);
-  rows.clear();
-  return {200, format == "csv" ? "text/csv; charset=utf-8" : kJsonType, std::move(out).str()};
+  auto rows = std::make_shared<std::vector<JobResult>>();
+  if (const grpc::Status st = FetchRows(c, sweep, rows.get()); !st.ok()) return ErrorReply(st);
+  if (automatic) by = WithVaryingConfig(*rows, {"role", "regularizer", "beta"});
+  return {200, format == "csv" ? "text/csv; charset=utf-8" : kJsonType, "",
+          [rows, by, format](std::ostream& out) { PrintResults(*rows, by, format, out); }};
 }
 
 Reply JobRows(Connection& c, const std::string& sweep, int64_t job) {
-  v1::ResultsReply reply;
-  const grpc::Status st = FetchResults(c, sweep, &reply);
-  if (!st.ok()) return ErrorReply(st);
-  std::vector<JobResult> rows = BuildRows(reply), own, bobs, observers;
+  std::vector<JobResult> rows, own, bobs, observers;
+  v1::SweepSummary summary;
+  if (const grpc::Status st = FetchRows(c, sweep, &rows, &summary); !st.ok()) return ErrorReply(st);
   for (auto& r : rows) {
     if (r.field("job") == std::to_string(job)) own.push_back(r);
     if (r.field("alice_job") != std::to_string(job)) continue;
     (r.field("role") == "observer" ? observers : bobs).push_back(r);
   }
-  if (own.empty()) return ErrorReply(404, Cat("job ", job, " is not in sweep ", reply.sweep().id()));
+  if (own.empty()) return ErrorReply(404, Cat("job ", job, " is not in sweep ", summary.id()));
   auto as_json = [](const std::vector<JobResult>& subset) {
     std::ostringstream out;
     PrintRows(subset, "json", out);
     return ojson::parse(out.str());
   };
-  return JsonReply({{"sweep", SweepObject(reply.sweep())},
+  return JsonReply({{"sweep", SweepObject(summary)},
                     {"job", as_json(own)[0]},
                     {"bobs", as_json(bobs)},
                     {"observers", as_json(observers)}});

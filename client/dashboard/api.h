@@ -19,7 +19,9 @@
 // token, 503 coordinator unreachable).
 #pragma once
 
+#include <functional>
 #include <map>
+#include <ostream>
 #include <string>
 
 #include "client/connection.h"
@@ -36,6 +38,9 @@ struct Reply {
   int status = 200;
   std::string content_type = kJsonType;
   std::string body;
+  // When set, the body is what this writes, written as it is sent (a sweep's results are
+  // MBs that need not be held).
+  std::function<void(std::ostream&)> stream;
 };
 
 // A 200 reply of this JSON (texts a user typed as they are, invalid UTF-8 replaced).

@@ -13,6 +13,7 @@
 #include "client/dashboard/api.h"
 #include "client/dashboard/assets.h"
 #include "client/dashboard/events.h"
+#include "client/dashboard/sink_stream.h"
 #include "common/base/strings.h"
 
 namespace tells::dashboard {
@@ -28,7 +29,23 @@ const char* const kContentSecurityPolicy =
 
 void Send(httplib::Response& res, Reply r) {
   res.status = r.status;
-  res.body = std::move(r.body);  // a sweep's results are MBs: moved, not copied
+  if (r.stream) {
+    res.set_chunked_content_provider(
+        r.content_type, [stream = std::make_shared<decltype(r.stream)>(std::move(r.stream))](
+                            size_t /*offset*/, httplib::DataSink& sink) {
+          try {
+            SinkStream out(sink);
+            (*stream)(out);
+          } catch (const std::exception& e) {  // the status is sent: all it can do is stop
+            std::cerr << "tells: dashboard: a reply failed while it was sent: " << e.what() << "\n";
+            return false;
+          }
+          sink.done();
+          return true;
+        });
+    return;
+  }
+  res.body = std::move(r.body);
   res.set_header("Content-Type", r.content_type);
 }
 

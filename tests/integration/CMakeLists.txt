@@ -12,7 +12,7 @@ function(tells_integration_test name timeout)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${timeout} LABELS integration)
 endfunction()
 
-foreach(name service_test delivery_test worker_lifecycle_test trust_test tls_test observer_service_test)
+foreach(name service_test results_fetch_test delivery_test worker_lifecycle_test trust_test tls_test observer_service_test)
   tells_integration_test(${name} 180)
   target_link_libraries(${name} PRIVATE nlohmann_json::nlohmann_json tells_client tells_proto tells_job_run)
 endforeach()

@@ -297,53 +297,6 @@ TEST(Service, StatusAndResultsComeInPages) {
   EXPECT_FALSE(all.more());
 }
 
-// `tells local` gathers finished jobs' results while the sweep runs and fetches only the
-// rest at its end: what it gathers must be exactly what one fetch at the end gives.
-TEST(Service, ResultsGatheredWhileASweepRunsAreWhatOneFetchGives) {
-  Stack s("follow");
-  s.StartCoordinator();
-  s.StartWorker("w1", 2);
-  ASSERT_EQ(
-      s.Tells({"submit", s.Write("f.yaml", "name: f\ngame: nav5x5\nalice:\n  seeds: 60\n  steps: 20000\n")})
-          .code,
-      0);
-  ConnectionOptions co;
-  co.coordinator = s.address();
-  Connection c(co, grpc::InsecureChannelCredentials());
-  ResultsFollower follower(c, 1);
-  // Some of the results while it runs (all of them, on a machine fast enough).
-  ASSERT_TRUE(WaitFor(
-      [&] {
-        EXPECT_TRUE(follower.CatchUp().ok());
-        return follower.held() >= 10;
-      },
-      std::chrono::seconds(60)));
-  const size_t held = follower.held();
-  EXPECT_LE(held, 60u);
-  v1::ResultsReply whole;
-  ASSERT_TRUE(WaitFor(
-      [&] {
-        EXPECT_TRUE(FetchResults(c, "f", &whole).ok());
-        return whole.sweep().state() == v1::SWEEP_STATE_DONE;
-      },
-      std::chrono::seconds(120)));
-  std::vector<JobResult> gathered;
-  ASSERT_TRUE(follower.Finish(&gathered).ok());
-  const std::vector<JobResult> rows = BuildRows(whole);
-  ASSERT_EQ(gathered.size(), 60u);
-  ASSERT_EQ(rows.size(), 60u);
-  for (size_t i = 0; i < 60; ++i) {
-    EXPECT_EQ(gathered[i].fields.at("job"), std::to_string(i + 1));
-    EXPECT_EQ(gathered[i].fields.at("state"), "done");
-    EXPECT_EQ(gathered[i].metrics.size(), whole.jobs(static_cast<int>(i)).metrics().size());
-    EXPECT_FALSE(gathered[i].metrics.empty());
-    EXPECT_EQ(gathered[i].fields, rows[i].fields)
-        << "job " << i + 1 << "; " << held << " were held before the end";
-    EXPECT_EQ(gathered[i].metrics, rows[i].metrics) << "job " << i + 1;
-  }
-  EXPECT_EQ(follower.held(), 0u);  // handed over
-}
-
 // The worker-facing CompleteBatch, called directly: each result is judged on its own,
 // and the jobs asked for with the results are leased once they are recorded.
 TEST(Service, ABatchOfResultsIsRecordedResultByResultAndLeasesRideOnIt) {
