@@ -4,10 +4,12 @@
 #include <array>
 #include <charconv>
 #include <cmath>
+#include <set>
 #include <stdexcept>
 #include <unordered_map>
 #include <utility>
 
+#include "absl/synchronization/mutex.h"
 #include "client/names.h"
 #include "common/base/strings.h"
 #include "common/game/game.h"
@@ -50,7 +52,7 @@ void ShowAliceFields(const JobResult* alice, Role role, JobResult* row) {
   for (const FieldSpec& f : JobFields()) {
     if (IsValueField(f) && f.alice && !HasField(f, role)) {
       const size_t c = FieldColumn(f);
-      row->fields[c] = alice == nullptr ? "" : alice->fields[c];
+      row->fields.set(c, alice == nullptr ? "" : alice->fields[c]);
     }
   }
 }
@@ -84,12 +86,28 @@ std::optional<size_t> ColumnOf(std::string_view name) {
   return it->second;
 }
 
-RowFields::RowFields() : values_(RowColumns().size()) {}
+RowFields::RowFields() : ends_(RowColumns().size(), 0) {}
 
-const std::string& RowFields::at(std::string_view name) const {
+void RowFields::set(size_t column, std::string_view value) {
+  const uint32_t start = Start(column);
+  text_.replace(start, ends_[column] - start, value);
+  const auto shift = static_cast<int64_t>(value.size()) - (ends_[column] - start);
+  for (size_t c = column; c < ends_.size(); ++c) ends_[c] = static_cast<uint32_t>(ends_[c] + shift);
+}
+
+std::string_view RowFields::at(std::string_view name) const {
   const std::optional<size_t> c = ColumnOf(name);
   if (!c) throw std::out_of_range(Cat("no column '", name, "' in a result row"));
-  return values_[*c];
+  return (*this)[*c];
+}
+
+std::string_view Metrics::Interned(std::string_view name) {
+  static absl::Mutex mu;
+  static auto* names = new std::set<std::string, std::less<>>;
+  absl::MutexLock lock(&mu);
+  auto it = names->find(name);
+  if (it == names->end()) it = names->emplace(name).first;
+  return *it;
 }
 
 const double* Metrics::find(std::string_view name) const {
@@ -110,14 +128,13 @@ void Metrics::set(std::string_view name, double value) {
   if (it != items_.end() && it->first == name) {
     it->second = value;
   } else {
-    items_.emplace(it, std::string(name), value);
+    items_.emplace(it, Interned(name), value);
   }
 }
 
-const std::string& JobResult::field(std::string_view name) const {
-  static const std::string kNone;
+std::string_view JobResult::field(std::string_view name) const {
   const std::optional<size_t> c = ColumnOf(name);
-  return c ? fields[*c] : kNone;
+  return c ? fields[*c] : std::string_view();
 }
 
 void RowBuilder::Add(const v1::JobSummary& j) {
@@ -126,16 +143,17 @@ void RowBuilder::Add(const v1::JobSummary& j) {
   const bool object = config.is_object();
   const Role role = ParseRole(Name(j.role())).value_or(Role::kAlice);
   const bool follower = role != Role::kAlice;  // a Bob or an observer
-  r.fields[kJobColumn] = std::to_string(j.id());
-  r.fields[kRoleColumn] = Name(j.role());
-  r.fields[kStateColumn] = Name(j.state());
-  r.fields[kVerifiedColumn] = j.verified() ? "true" : "false";
-  r.fields[kAliceJobColumn] = follower ? std::to_string(j.alice_job()) : "";
-  r.fields[kGameColumn] = object ? JsonScalar(config.value("game", json(""))) : "";
+  const std::string game = object ? JsonScalar(config.value("game", json(""))) : "";
+  r.fields.set(kJobColumn, std::to_string(j.id()));
+  r.fields.set(kRoleColumn, Name(j.role()));
+  r.fields.set(kStateColumn, Name(j.state()));
+  r.fields.set(kVerifiedColumn, j.verified() ? "true" : "false");
+  r.fields.set(kAliceJobColumn, follower ? std::to_string(j.alice_job()) : "");
+  r.fields.set(kGameColumn, game);
   for (const FieldSpec& f : JobFields()) {
     if (!IsValueField(f) || !HasField(f, role)) continue;
     const auto given = object ? config.find(f.name) : config.end();
-    r.fields[FieldColumn(f)] = given != config.end() ? JsonScalar(*given) : Default(f, role, r.fields[kGameColumn]);
+    r.fields.set(FieldColumn(f), given != config.end() ? JsonScalar(*given) : Default(f, role, game));
   }
   r.metrics.Assign(j.metrics());
   if (follower) {
@@ -184,7 +202,7 @@ std::vector<JobResult> RowBuilder::Take() {
       ShowAliceFields(it == alices_.end() ? nullptr : &rows_[it->second], Role::kObserver, &rows_[o]);
     }
     if (it == alices_.end()) continue;
-    std::map<std::string, std::pair<double, int>> sums;
+    std::map<std::string_view, std::pair<double, int>> sums;
     for (size_t o : list) {
       if (!rows_[o].done()) continue;
       for (const auto& [m, v] : rows_[o].metrics) {
@@ -221,14 +239,14 @@ std::vector<std::string> VaryingFields(const std::vector<JobResult>& rows) {
   for (const FieldSpec& f : JobFields()) {
     if (!IsValueField(f) || f.field == Field::kSeed || f.field == Field::kRole) continue;
     const size_t c = FieldColumn(f);
-    std::array<const std::string*, 3> first{};  // per role, the first value seen
+    std::array<std::string_view, 3> first{};  // per role, the first value seen
     bool varies = false;
     for (size_t i = 0; i < rows.size() && !varies; ++i) {
-      const std::string& v = rows[i].fields[c];
+      const std::string_view v = rows[i].fields[c];
       if (v.empty()) continue;  // unknown
-      const std::string*& seen = first.at(roles[i]);
-      if (seen == nullptr) seen = &v;
-      varies = *seen != v;
+      std::string_view& seen = first.at(roles[i]);
+      if (seen.empty()) seen = v;
+      varies = seen != v;
     }
     if (varies) out.emplace_back(f.name);
   }
@@ -261,7 +279,7 @@ std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::v
     if (!r.done()) continue;
     std::vector<std::string> key;
     key.reserve(by.size());
-    for (const auto& c : columns) key.push_back(c ? r.fields[*c] : "");
+    for (const auto& c : columns) key.emplace_back(c ? r.fields[*c] : "");
     groups[key].push_back(&r);
   }
   std::vector<GroupRow> out;
@@ -269,7 +287,7 @@ std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::v
     GroupRow g;
     for (size_t i = 0; i < by.size(); ++i) g.keys[by[i]] = key[i];
     g.n = static_cast<int>(members.size());
-    std::map<std::string, std::vector<double>> values;
+    std::map<std::string_view, std::vector<double>> values;
     for (const auto* r : members) {
       for (const auto& [m, v] : r->metrics) values[m].push_back(v);
     }
@@ -280,14 +298,14 @@ std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::v
       double var = 0.0;
       for (double v : vs) var += (v - mean) * (v - mean);
       const double sd = vs.size() > 1 ? std::sqrt(var / static_cast<double>(vs.size() - 1)) : 0.0;
-      g.stats[m] = {mean, sd};
+      g.stats[std::string(m)] = {mean, sd};
     }
     out.push_back(std::move(g));
   }
   return out;
 }
 
-nlohmann::ordered_json TypedField(const std::string& name, const std::string& text) {
+nlohmann::ordered_json TypedField(const std::string& name, std::string_view text) {
   if (text.empty()) return nullptr;
   const FieldSpec* f = FindField(name);
   const bool integer =
@@ -298,7 +316,7 @@ nlohmann::ordered_json TypedField(const std::string& name, const std::string& te
     const json parsed = json::parse(text, nullptr, false);
     if (parsed.is_number()) return parsed;
   }
-  return text;
+  return std::string(text);
 }
 
 }  // namespace tells

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -32,28 +33,36 @@ std::optional<size_t> ColumnOf(std::string_view name);
 inline constexpr size_t kJobColumn = 0, kRoleColumn = 1, kStateColumn = 2, kVerifiedColumn = 3,
                         kAliceJobColumn = 4, kGameColumn = 5;
 
-// A row's fields as text, one per column ("" where the row has none).
+// A row's fields as text, one per column ("" where the row has none), kept one after
+// another in one string: a sweep's rows are many, their fields short.
 class RowFields {
  public:
   RowFields();
+  std::string_view operator[](size_t column) const {
+    return std::string_view(text_).substr(Start(column), ends_[column] - Start(column));
+  }
+  void set(size_t column, std::string_view value);
   // std::out_of_range for a name that is no column.
-  const std::string& at(std::string_view name) const;
-  const std::string& operator[](size_t column) const { return values_[column]; }
-  std::string& operator[](size_t column) { return values_[column]; }
+  std::string_view at(std::string_view name) const;
   bool operator==(const RowFields&) const = default;
 
  private:
-  std::vector<std::string> values_;
+  uint32_t Start(size_t column) const { return column == 0 ? 0 : ends_[column - 1]; }
+  std::string text_;
+  std::vector<uint32_t> ends_;  // where each column's text ends in text_
 };
 
-// A row's metrics, in name order.
+// A row's metrics, in name order. Their names are held once for every row: a sweep's
+// rows share the few the coordinator knows.
 class Metrics {
  public:
-  using Item = std::pair<std::string, double>;
+  using Item = std::pair<std::string_view, double>;
   // Replaces the metrics with these (name, value) pairs, in any order.
   template <class Pairs>
   void Assign(const Pairs& pairs) {
-    items_.assign(pairs.begin(), pairs.end());
+    items_.clear();
+    items_.reserve(pairs.size());
+    for (const auto& [name, value] : pairs) items_.emplace_back(Interned(name), value);
     std::sort(items_.begin(), items_.end());
   }
   const double* find(std::string_view name) const;  // nullptr when absent
@@ -67,13 +76,15 @@ class Metrics {
   bool operator==(const Metrics&) const = default;
 
  private:
+  // The one copy of a metric's name, kept for the life of the process.
+  static std::string_view Interned(std::string_view name);
   std::vector<Item> items_;  // sorted by name
 };
 
 struct JobResult {
   RowFields fields;
   Metrics metrics;
-  const std::string& field(std::string_view name) const;  // "" when the row has none
+  std::string_view field(std::string_view name) const;  // "" when the row has none
   bool done() const { return fields[kStateColumn] == "done"; }
 };
 
@@ -126,6 +137,6 @@ std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::v
 
 // A field's text as JSON of its type: numbers and booleans as such, the rest as strings,
 // null where the row has none.
-nlohmann::ordered_json TypedField(const std::string& name, const std::string& text);
+nlohmann::ordered_json TypedField(const std::string& name, std::string_view text);
 
 }  // namespace tells

@@ -37,9 +37,9 @@ const std::vector<std::string>& PreferredMetrics() {
 // Tables show the preferred metrics only (they are already wide); CSV and JSON show all.
 template <class Rows, class Metrics>
 std::vector<std::string> MetricColumns(const Rows& rows, Metrics metrics_of, bool all) {
-  std::set<std::string> present;
+  std::set<std::string, std::less<>> present;
   for (const auto& r : rows) {
-    for (const auto& [m, v] : metrics_of(r)) present.insert(m);
+    for (const auto& [m, v] : metrics_of(r)) present.emplace(m);
   }
   std::vector<std::string> cols;
   for (const auto& m : PreferredMetrics()) {
@@ -69,20 +69,23 @@ std::vector<std::string> FieldColumns(const std::vector<JobResult>& rows) {
 // made once by the JSON library, so that rows print as its dump(2) of them would.
 class JsonTexts {
  public:
-  const std::string& Name(const std::string& name) { return Cached(names_, name, [&] { return ojson(name).dump(); }); }
-  const std::string& Field(const std::string& field, const std::string& text) {
+  const std::string& Name(std::string_view name) {
+    return Cached(names_, name, [&] { return ojson(name).dump(); });
+  }
+  const std::string& Field(const std::string& field, std::string_view text) {
     return Cached(fields_[field], text, [&] { return TypedField(field, text).dump(); });
   }
 
  private:
+  using Cache = std::map<std::string, std::string, std::less<>>;
   template <class Make>
-  static const std::string& Cached(std::map<std::string, std::string>& cache, const std::string& key, Make make) {
+  static const std::string& Cached(Cache& cache, std::string_view key, Make make) {
     auto it = cache.find(key);
     if (it == cache.end()) it = cache.emplace(key, make()).first;
     return it->second;
   }
-  std::map<std::string, std::string> names_;
-  std::map<std::string, std::map<std::string, std::string>> fields_;
+  Cache names_;
+  std::map<std::string, Cache> fields_;
 };
 
 // The rows as the JSON library's dump(2) of their array prints them, one row at a time
@@ -101,10 +104,10 @@ void PrintJsonRows(const std::vector<JobResult>& rows, const std::vector<std::st
     for (size_t k = 0; k < fields.size(); ++k) {
       const size_t c = columns[k];
       if (c == kAliceJobColumn && alice) continue;
-      const std::string& text = r.fields[c];
+      const std::string_view text = r.fields[c];
       // A job id is its decimal digits, which is its JSON text too.
       const bool id = (c == kJobColumn || c == kAliceJobColumn) && !text.empty();
-      out << sep << texts.Name(fields[k]) << ": " << (id ? text : texts.Field(fields[k], text));
+      out << sep << texts.Name(fields[k]) << ": " << (id ? text : std::string_view(texts.Field(fields[k], text)));
       sep = ",\n    ";
       if (c == kRoleColumn) out << sep << "\"game\": " << texts.Name(r.fields[kGameColumn]);
     }
@@ -135,7 +138,7 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
   auto cells_of = [&](const JobResult& r) {
     std::vector<std::string> cells;
     cells.reserve(header.size());
-    for (const auto& f : fields) cells.push_back(r.field(f));
+    for (const auto& f : fields) cells.emplace_back(r.field(f));
     for (const auto& m : metrics) {
       const double* v = r.metrics.find(m);
       cells.push_back(v == nullptr ? "" : FormatNumber(*v, digits));

@@ -18,7 +18,12 @@ using ojson = nlohmann::ordered_json;
 using report::Alice;
 using report::Series;
 
-ojson SeriesJson(const Series& s) { return {{"step", s.x}, {"value", s.y}}; }
+ojson SeriesJson(const Series& s) {
+  ojson o;
+  o["step"] = s.x;
+  o["value"] = s.y;
+  return o;
+}
 
 // A job's curves, or why not.
 grpc::Status FetchCurves(Connection& c, int64_t job, nlohmann::json* out) {
@@ -32,7 +37,7 @@ grpc::Status FetchCurves(Connection& c, int64_t job, nlohmann::json* out) {
 }
 
 // Figure 2: per Alice with Bobs, her best Bob's curves and the mean over her Bobs, all
-// of a panel on one grid (201 steps up to its longest Bob) for the charts to share.
+// of a panel on one grid (201 steps up to its longest Bob), given once per panel.
 grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
   struct Lines {
     const Alice* alice;
@@ -60,22 +65,24 @@ grpc::Status Figure2(Connection& c, const report::Reporter& r, ojson* panels) {
     double last = 0;
     for (const Lines& l : by_panel[name]) last = std::max(last, report::LastStep(l.lengths));
     ojson alices = ojson::array();
+    ojson panel = {{"name", name}, {"step", report::MeanCurve({}, last).x}};
     for (const Lines& l : by_panel[name]) {
       const Alice& a = *l.alice;
-      auto line = [last](const std::vector<Series>& curves) {
-        return SeriesJson(report::MeanCurve(curves, last));
-      };
-      alices.push_back(
-          {{"alice", a.id},
-           {"beta", a.key.beta},
-           {"label", Cat("β=", report::BetaLabel(a.key.beta))},
-           {"color", report::Color(a.key.beta)},
-           {"best_bob", a.best->id()},
-           {"best",
-            {{"normalized_length", line({l.lengths[l.best]})}, {"alice_beats_bob", line({l.beats[l.best]})}}},
-           {"mean", {{"normalized_length", line(l.lengths)}, {"alice_beats_bob", line(l.beats)}}}});
+      auto line = [last](const std::vector<Series>& curves) { return report::MeanCurve(curves, last).y; };
+      // Members set one by one: a nested initializer list would copy every series.
+      ojson alice = {{"alice", a.id},
+                     {"beta", a.key.beta},
+                     {"label", Cat("β=", report::BetaLabel(a.key.beta))},
+                     {"color", report::Color(a.key.beta)},
+                     {"best_bob", a.best->id()}};
+      alice["best"]["normalized_length"] = line({l.lengths[l.best]});
+      alice["best"]["alice_beats_bob"] = line({l.beats[l.best]});
+      alice["mean"]["normalized_length"] = line(l.lengths);
+      alice["mean"]["alice_beats_bob"] = line(l.beats);
+      alices.push_back(std::move(alice));
     }
-    panels->push_back({{"name", name}, {"alices", alices}});
+    panel["alices"] = std::move(alices);
+    panels->push_back(std::move(panel));
   }
   return grpc::Status::OK;
 }
@@ -171,12 +178,12 @@ Reply ReportData(Connection& c, const Params& params) {
   if (grpc::Status st = Figure2(c, r, &fig2); !st.ok()) return ErrorReply(st);
   if (grpc::Status st = Figure3(c, r, &fig3); !st.ok()) return ErrorReply(st);
   if (grpc::Status st = Figure4(c, r, &fig4); !st.ok()) return ErrorReply(st);
-  return JsonReply({{"sweeps", sweeps},
-                    {"alices", r.alices().size()},
-                    {"claims", claims},
-                    {"figure2", fig2},
-                    {"figure3", fig3},
-                    {"figure4", fig4}});
+  ojson out = {{"sweeps", sweeps}, {"alices", r.alices().size()}};
+  out["claims"] = std::move(claims);
+  out["figure2"] = std::move(fig2);
+  out["figure3"] = std::move(fig3);
+  out["figure4"] = std::move(fig4);
+  return JsonReply(out);
 }
 
 Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {

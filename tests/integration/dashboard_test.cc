@@ -169,9 +169,10 @@ TEST_F(DashboardTest, ClaimsAndTheirVerdictsAreTellsReportS) {
   // Figure 2: a line per Alice with Bobs, in a panel per game and regulariser.
   ASSERT_EQ(report["figure2"].size(), 4u);  // nav action, nav state, keydoor, keydoor (local)
   for (const auto& panel : report["figure2"]) {
+    ASSERT_EQ(panel["step"].size(), 201u);  // the grid the panel's lines share
     for (const auto& a : panel["alices"]) {
-      EXPECT_EQ(a["best"]["normalized_length"]["step"].size(), 201u);
-      EXPECT_EQ(a["mean"]["alice_beats_bob"]["value"].size(), 201u);
+      EXPECT_EQ(a["best"]["normalized_length"].size(), 201u);
+      EXPECT_EQ(a["mean"]["alice_beats_bob"].size(), 201u);
     }
   }
   EXPECT_EQ(report["figure3"]["lines"].size(), 6u);  // keydoor: 3 betas x info_in_return

@@ -15,11 +15,8 @@ function chart(title, width, height, series, data, opts = {}) {
   return box;
 }
 
-// Series on x grids, joined onto one (uPlot's shape: [x, y1, y2, ...]); lines that
-// share their grid (the API gives a panel's lines one) are taken as they are.
+// Series on x grids, joined onto one (uPlot's shape: [x, y1, y2, ...]).
 function join(lines) {
-  const same = (a, b) => a.length === b.length && a.every((x, i) => x === b[i]);
-  if (lines.length && lines.every((l) => same(l.step, lines[0].step))) return [lines[0].step, ...lines.map((l) => l.value)];
   const xs = [...new Set(lines.flatMap((l) => l.step))].sort((a, b) => a - b);
   const index = new Map(xs.map((x, i) => [x, i]));
   return [xs, ...lines.map((l) => {
@@ -41,9 +38,9 @@ export function figure2(panels) {
     charts.replaceChildren(...panels.flatMap((p) => [
       ["normalized_length", "Bob steps per reward / Alice's", true],
       ["alice_beats_bob", "% episodes Alice beats Bob", false]].map(([metric, ylabel, log]) => {
-      const lines = p.alices.map((a) => a[w][metric]);
       const series = p.alices.map((a) => ({ label: `${a.label} (Alice ${a.alice})`, stroke: a.color, width: 1.2, spanGaps: true }));
-      return chart(`${p.name}: ${ylabel}`, 560, 300, series, join(lines), { log, xlabel: "Bob's training steps", ylabel });
+      const data = [p.step, ...p.alices.map((a) => a[w][metric])];  // the panel's lines share its grid
+      return chart(`${p.name}: ${ylabel}`, 560, 300, series, data, { log, xlabel: "Bob's training steps", ylabel });
     })));
   };
   which.addEventListener("change", draw);
