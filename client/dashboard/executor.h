@@ -1,8 +1,8 @@
 // One thread that computes the dashboard's API replies, one at a time, for the HTTP
-// threads that wait on them. A sweep's results take tens of MB while they are built:
-// built always on this thread they reuse its memory, where on each HTTP thread they
-// would each keep their own, and the dashboard uses at most one core of the machine it
-// shares with a coordinator or workers.
+// threads that wait on them. A sweep's rows take MBs while they are built: built always
+// on this thread they reuse its memory, where on each HTTP thread they would each keep
+// their own, and the dashboard uses about one core of the machine it shares with a
+// coordinator or workers. (A reply that streams is written out by its HTTP thread.)
 #pragma once
 
 #include <deque>
