@@ -272,8 +272,8 @@ std::vector<std::string> GroupableFields() {
 }
 
 std::vector<GroupRow> GroupRows(const std::vector<JobResult>& rows, const std::vector<std::string>& by) {
-  std::vector<std::optional<size_t>> columns;
-  for (const auto& f : by) columns.push_back(ColumnOf(f));
+  std::vector<std::optional<size_t>> columns(by.size());
+  std::transform(by.begin(), by.end(), columns.begin(), [](const std::string& f) { return ColumnOf(f); });
   std::map<std::vector<std::string>, std::vector<const JobResult*>> groups;
   for (const auto& r : rows) {
     if (!r.done()) continue;

@@ -93,8 +93,9 @@ class JsonTexts {
 void PrintJsonRows(const std::vector<JobResult>& rows, const std::vector<std::string>& fields,
                    std::ostream& out) {
   JsonTexts texts;
-  std::vector<size_t> columns;
-  for (const auto& f : fields) columns.push_back(*ColumnOf(f));
+  std::vector<size_t> columns(fields.size());
+  std::transform(fields.begin(), fields.end(), columns.begin(),
+                 [](const std::string& f) { return *ColumnOf(f); });
   out << "[";
   for (size_t i = 0; i < rows.size(); ++i) {
     const JobResult& r = rows[i];
@@ -107,7 +108,8 @@ void PrintJsonRows(const std::vector<JobResult>& rows, const std::vector<std::st
       const std::string_view text = r.fields[c];
       // A job id is its decimal digits, which is its JSON text too.
       const bool id = (c == kJobColumn || c == kAliceJobColumn) && !text.empty();
-      out << sep << texts.Name(fields[k]) << ": " << (id ? text : std::string_view(texts.Field(fields[k], text)));
+      out << sep << texts.Name(fields[k]) << ": "
+          << (id ? text : std::string_view(texts.Field(fields[k], text)));
       sep = ",\n    ";
       if (c == kRoleColumn) out << sep << "\"game\": " << texts.Name(r.fields[kGameColumn]);
     }

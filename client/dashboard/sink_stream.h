@@ -18,7 +18,9 @@ class SinkStream : public std::ostream {
  private:
   class Buffer : public std::streambuf {
    public:
-    explicit Buffer(httplib::DataSink& sink) : sink_(sink) { setp(block_.data(), block_.data() + block_.size()); }
+    explicit Buffer(httplib::DataSink& sink) : sink_(sink) {
+      setp(block_.data(), block_.data() + block_.size());
+    }
 
    protected:
     int_type overflow(int_type c) override {
