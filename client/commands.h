@@ -46,6 +46,9 @@ grpc::Status FetchResults(Connection& c, const std::string& sweep, v1::ResultsRe
 // built while the coordinator reads the next (and no page kept once its rows are).
 grpc::Status FetchRows(Connection& c, const std::string& sweep, std::vector<JobResult>* rows,
                        v1::SweepSummary* summary = nullptr, int timeout_s = 120, int page_jobs = 1000);
+// One job of a sweep with its metrics, asked for alone; NOT_FOUND when the sweep has no
+// such job.
+grpc::Status FetchJob(Connection& c, const std::string& sweep, int64_t job, v1::JobSummary* out);
 
 // A sweep's results gathered while it runs, so that once it is over only its last jobs are
 // left to ask for (`tells local` overlaps the fetch with the run). Jobs finish roughly in

@@ -5,6 +5,7 @@
 
 #include "absl/synchronization/notification.h"
 #include "client/commands.h"
+#include "common/base/strings.h"
 
 namespace tells {
 
@@ -127,6 +128,22 @@ grpc::Status FetchRows(Connection& c, const std::string& sweep, std::vector<JobR
     call = std::move(next);
   }
   *rows = builder.Take();
+  return grpc::Status::OK;
+}
+
+grpc::Status FetchJob(Connection& c, const std::string& sweep, int64_t job, v1::JobSummary* out) {
+  // The page of the one job after job - 1: the job itself, if the sweep has it.
+  v1::SweepPage page = FirstPage(sweep);
+  page.set_after_job(job - 1);
+  page.set_max_jobs(1);
+  v1::ResultsReply reply;
+  auto ctx = c.Context(30);
+  if (grpc::Status st = c.stub().Results(ctx.get(), page, &reply); !st.ok()) return st;
+  if (reply.jobs().empty() || reply.jobs(0).id() != job) {
+    return grpc::Status(grpc::StatusCode::NOT_FOUND,
+                        Cat("job ", job, " is not in sweep ", reply.sweep().id()));
+  }
+  *out = std::move(*reply.mutable_jobs(0));
   return grpc::Status::OK;
 }
 

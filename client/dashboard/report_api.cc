@@ -187,21 +187,16 @@ Reply ReportData(Connection& c, const Params& params) {
 }
 
 Reply JobPolicy(Connection& c, const std::string& sweep, int64_t job) {
-  v1::ResultsReply results;
-  if (grpc::Status st = FetchResults(c, sweep, &results); !st.ok()) return ErrorReply(st);
-  const v1::JobSummary* summary = nullptr;
-  for (const auto& j : results.jobs()) {
-    if (j.id() == job) summary = &j;
-  }
-  if (summary == nullptr) return ErrorReply(404, Cat("job ", job, " is not in sweep ", results.sweep().id()));
-  if (summary->role() != v1::ROLE_ALICE)
+  v1::JobSummary summary;
+  if (grpc::Status st = FetchJob(c, sweep, job, &summary); !st.ok()) return ErrorReply(st);
+  if (summary.role() != v1::ROLE_ALICE)
     return ErrorReply(404, Cat("job ", job, " is not an Alice: no policy"));
   v1::JobRef ref;
   ref.set_job_id(job);
   v1::PolicyReply reply;
   auto ctx = c.Context(60);
   if (grpc::Status st = c.stub().Policy(ctx.get(), ref, &reply); !st.ok()) return ErrorReply(st);
-  const auto config = nlohmann::json::parse(summary->config_json(), nullptr, false);
+  const auto config = nlohmann::json::parse(summary.config_json(), nullptr, false);
   auto game = report::GameOf(config);
   if (!game.ok())
     return ErrorReply(502, Cat("job ", job, ": its map does not load: ", game.status().message()));

@@ -188,6 +188,11 @@ TEST_F(DashboardTest, UnknownPathsAndBadInputGetAClearAnswer) {
   EXPECT_EQ(r->status, 404) << r->body;
   r = board_->Get("/api/v1/sweeps/1/jobs/13/policy");  // a Bob
   EXPECT_EQ(r->status, 404) << r->body;
+  r = board_->Get("/api/v1/sweeps/2/jobs/1/policy");  // an Alice, but of the other sweep
+  EXPECT_EQ(r->status, 404) << r->body;
+  EXPECT_NE(r->body.find("job 1 is not in sweep 2"), std::string::npos) << r->body;
+  r = board_->Get("/api/v1/sweeps/1/jobs/99999/policy");
+  EXPECT_EQ(r->status, 404) << r->body;
   r = board_->Get("/api/v1/nothing/here");
   EXPECT_EQ(r->status, 404);
   EXPECT_NE(r->body.find("no such API path"), std::string::npos);
