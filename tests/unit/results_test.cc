@@ -11,7 +11,9 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -186,6 +188,51 @@ TEST(ResultRows, NumbersArePrintedAsPrintfsG) {
       EXPECT_EQ(FormatNumber(v, digits), want) << v << " with " << digits << " digits";
     }
   }
+}
+
+// A row's fields share one string: setting one, longer or shorter, in any order, leaves
+// every other as it was; a name that is no column is an error, not a field.
+TEST(ResultRows, EachFieldOfARowIsItsOwnWhateverIsSetAroundIt) {
+  RowFields f;
+  const size_t beta = *ColumnOf("beta"), last = RowColumns().size() - 1;
+  f.set(beta, "0.025");
+  f.set(kJobColumn, "7");
+  f.set(last, "end");
+  f.set(kRoleColumn, "observer");
+  f.set(kJobColumn, "1234567");  // longer
+  f.set(kRoleColumn, "bob");     // shorter
+  f.set(beta, "");
+  f.set(beta, "-0.5");
+  for (size_t c = 0; c < RowColumns().size(); ++c) {
+    const std::string_view want = c == kJobColumn    ? "1234567"
+                                  : c == kRoleColumn ? "bob"
+                                  : c == beta        ? "-0.5"
+                                  : c == last        ? "end"
+                                                     : "";
+    EXPECT_EQ(f[c], want) << RowColumns()[c];
+  }
+  EXPECT_EQ(f.at("beta"), "-0.5");
+  EXPECT_THROW(f.at("no_such_field"), std::out_of_range);
+  RowFields g;
+  EXPECT_FALSE(f == g);
+  for (size_t c = 0; c < RowColumns().size(); ++c) g.set(c, f[c]);
+  EXPECT_TRUE(f == g);
+}
+
+// Metrics stay in name order whatever order they are set in; setting one again replaces it.
+TEST(ResultRows, MetricsAreInNameOrderAndSetOnce) {
+  Metrics m;
+  m.Assign(std::map<std::string, double>{{"b", 2.0}, {"a", 1.0}});
+  m.set("c", 3.0);
+  m.set("a_", 1.5);
+  m.set("b", 20.0);
+  std::vector<std::string> names;
+  for (const auto& [name, value] : m) names.emplace_back(name);
+  EXPECT_EQ(names, (std::vector<std::string>{"a", "a_", "b", "c"}));
+  EXPECT_EQ(m.at("b"), 20.0);
+  EXPECT_EQ(m.size(), 4u);
+  EXPECT_EQ(m.find("d"), nullptr);
+  EXPECT_THROW(m.at("d"), std::out_of_range);
 }
 
 }  // namespace
