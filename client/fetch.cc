@@ -25,6 +25,15 @@ namespace {
 
 constexpr int kPageJobs = 5000;
 
+// The page of a sweep, named by id, of the jobs after `after_job`.
+v1::SweepPage PageAfter(int64_t sweep_id, int64_t after_job, int max_jobs) {
+  v1::SweepPage page;
+  page.set_sweep_id(sweep_id);
+  page.set_after_job(after_job);
+  page.set_max_jobs(max_jobs);
+  return page;
+}
+
 // Pages through Status or Results from `page` on: asks for the jobs after the last one it
 // has until the coordinator says none follow. The first page may name the sweep; the
 // rest name it by id.
@@ -38,9 +47,7 @@ grpc::Status FetchPages(Connection& c, v1::SweepPage page, Reply* all, int timeo
     if (!st.ok()) return st;
     const bool last = !one.more() || one.jobs().empty();
     if (!last) {  // read before the jobs are moved out
-      page.set_sweep_id(one.sweep().id());
-      page.clear_name();
-      page.set_after_job(one.jobs(one.jobs_size() - 1).id());
+      page = PageAfter(one.sweep().id(), one.jobs(one.jobs_size() - 1).id(), page.max_jobs());
     }
     *all->mutable_sweep() = std::move(*one.mutable_sweep());
     for (auto& j : *one.mutable_jobs()) *all->add_jobs() = std::move(j);
@@ -116,11 +123,8 @@ grpc::Status FetchRows(Connection& c, const std::string& sweep, std::vector<JobR
     const v1::ResultsReply& reply = call->reply;
     std::unique_ptr<PageCall> next;  // asked for before this page's rows are built
     if (reply.more() && !reply.jobs().empty()) {
-      v1::SweepPage page;
-      page.set_sweep_id(reply.sweep().id());
-      page.set_after_job(reply.jobs(reply.jobs_size() - 1).id());
-      page.set_max_jobs(page_jobs);
-      next = StartPage(c, std::move(page), timeout_s);
+      next = StartPage(c, PageAfter(reply.sweep().id(), reply.jobs(reply.jobs_size() - 1).id(), page_jobs),
+                       timeout_s);
     }
     for (const auto& j : reply.jobs()) builder.Add(j);
     if (summary != nullptr) *summary = reply.sweep();
@@ -150,13 +154,9 @@ grpc::Status FetchJob(Connection& c, const std::string& sweep, int64_t job, v1::
 grpc::Status ResultsFollower::CatchUp(int max_pages) {
   int finished = 0;
   for (int i = 0; i < max_pages; ++i) {
-    v1::SweepPage page;
-    page.set_sweep_id(sweep_id_);
-    page.set_after_job(after_);
-    page.set_max_jobs(page_);
     v1::ResultsReply one;
     auto ctx = c_.Context(30);
-    grpc::Status st = c_.stub().Results(ctx.get(), page, &one);
+    grpc::Status st = c_.stub().Results(ctx.get(), PageAfter(sweep_id_, after_, page_), &one);
     if (!st.ok()) return st;
     bool waiting = false;
     for (const auto& j : one.jobs()) {
@@ -177,12 +177,8 @@ grpc::Status ResultsFollower::CatchUp(int max_pages) {
 }
 
 grpc::Status ResultsFollower::Finish(std::vector<JobResult>* rows) {
-  v1::SweepPage page;
-  page.set_sweep_id(sweep_id_);
-  page.set_after_job(after_);
-  page.set_max_jobs(kPageJobs);
   v1::ResultsReply rest;
-  grpc::Status st = FetchResultPages(c_, page, &rest, 120);
+  grpc::Status st = FetchResultPages(c_, PageAfter(sweep_id_, after_, kPageJobs), &rest, 120);
   if (!st.ok()) return st;
   for (const auto& j : rest.jobs()) held_.Add(j);
   *rows = held_.Take();

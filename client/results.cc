@@ -110,9 +110,13 @@ std::string_view Metrics::Interned(std::string_view name) {
   return *it;
 }
 
+std::vector<Metrics::Item>::const_iterator Metrics::LowerBound(std::string_view name) const {
+  return std::lower_bound(items_.begin(), items_.end(), name,
+                          [](const Item& item, std::string_view n) { return item.first < n; });
+}
+
 const double* Metrics::find(std::string_view name) const {
-  const auto it = std::lower_bound(items_.begin(), items_.end(), name,
-                                   [](const Item& item, std::string_view n) { return item.first < n; });
+  const auto it = LowerBound(name);
   return it == items_.end() || it->first != name ? nullptr : &it->second;
 }
 
@@ -123,8 +127,7 @@ double Metrics::at(std::string_view name) const {
 }
 
 void Metrics::set(std::string_view name, double value) {
-  const auto it = std::lower_bound(items_.begin(), items_.end(), name,
-                                   [](const Item& item, std::string_view n) { return item.first < n; });
+  const auto it = items_.begin() + (LowerBound(name) - items_.begin());  // a mutable one
   if (it != items_.end() && it->first == name) {
     it->second = value;
   } else {

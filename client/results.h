@@ -78,6 +78,8 @@ class Metrics {
  private:
   // The one copy of a metric's name, kept for the life of the process.
   static std::string_view Interned(std::string_view name);
+  // Where `name` is, or would go.
+  std::vector<Item>::const_iterator LowerBound(std::string_view name) const;
   std::vector<Item> items_;  // sorted by name
 };
 

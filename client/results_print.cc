@@ -91,11 +91,8 @@ class JsonTexts {
 // The rows as the JSON library's dump(2) of their array prints them, one row at a time
 // rather than the whole array at once.
 void PrintJsonRows(const std::vector<JobResult>& rows, const std::vector<std::string>& fields,
-                   std::ostream& out) {
+                   const std::vector<size_t>& columns, std::ostream& out) {
   JsonTexts texts;
-  std::vector<size_t> columns(fields.size());
-  std::transform(fields.begin(), fields.end(), columns.begin(),
-                 [](const std::string& f) { return *ColumnOf(f); });
   out << "[";
   for (size_t i = 0; i < rows.size(); ++i) {
     const JobResult& r = rows[i];
@@ -130,8 +127,11 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
   const std::vector<std::string> fields = FieldColumns(rows);
   const auto metrics = MetricColumns(
       rows, [](const JobResult& r) -> const auto& { return r.metrics; }, format != "table");
+  std::vector<size_t> columns(fields.size());  // the fields' columns in each row
+  std::transform(fields.begin(), fields.end(), columns.begin(),
+                 [](const std::string& f) { return *ColumnOf(f); });
   if (format == "json") {
-    PrintJsonRows(rows, fields, out);
+    PrintJsonRows(rows, fields, columns, out);
     return;
   }
   std::vector<std::string> header = fields;
@@ -140,7 +140,7 @@ void PrintRows(const std::vector<JobResult>& rows, const std::string& format, st
   auto cells_of = [&](const JobResult& r) {
     std::vector<std::string> cells;
     cells.reserve(header.size());
-    for (const auto& f : fields) cells.emplace_back(r.field(f));
+    for (const size_t c : columns) cells.emplace_back(r.fields[c]);
     for (const auto& m : metrics) {
       const double* v = r.metrics.find(m);
       cells.push_back(v == nullptr ? "" : FormatNumber(*v, digits));

@@ -141,10 +141,11 @@ Reply JobRows(Connection& c, const std::string& sweep, int64_t job) {
   std::vector<JobResult> rows, own, bobs, observers;
   v1::SweepSummary summary;
   if (const grpc::Status st = FetchRows(c, sweep, &rows, &summary); !st.ok()) return ErrorReply(st);
+  const std::string id = std::to_string(job);
   for (auto& r : rows) {
-    if (r.field("job") == std::to_string(job)) own.push_back(r);
-    if (r.field("alice_job") != std::to_string(job)) continue;
-    (r.field("role") == "observer" ? observers : bobs).push_back(r);
+    if (r.fields[kJobColumn] == id) own.push_back(r);
+    if (r.fields[kAliceJobColumn] != id) continue;
+    (r.fields[kRoleColumn] == "observer" ? observers : bobs).push_back(r);
   }
   if (own.empty()) return ErrorReply(404, Cat("job ", job, " is not in sweep ", summary.id()));
   auto as_json = [](const std::vector<JobResult>& subset) {

@@ -31,11 +31,10 @@ void Send(httplib::Response& res, Reply r) {
   res.status = r.status;
   if (r.stream) {
     res.set_chunked_content_provider(
-        r.content_type, [stream = std::make_shared<decltype(r.stream)>(std::move(r.stream))](
-                            size_t /*offset*/, httplib::DataSink& sink) {
+        r.content_type, [stream = std::move(r.stream)](size_t /*offset*/, httplib::DataSink& sink) {
           try {
             SinkStream out(sink);
-            (*stream)(out);
+            stream(out);
           } catch (const std::exception& e) {  // the status is sent: all it can do is stop
             std::cerr << "tells: dashboard: a reply failed while it was sent: " << e.what() << "\n";
             return false;
